@@ -1,0 +1,112 @@
+"""The ``focalad-rl`` command: ``collect | pretrain | finetune | evaluate | report | demo | bench``.
+
+Each subcommand lives in its own module exposing ``CONFIG`` (a config dataclass, optional),
+``add_arguments(parser)`` (optional) and ``run(args, config, run_dir) -> int``. Only the chosen subcommand's
+module is imported, so ``--help`` stays fast. Every subcommand takes ``--config FILE``, ``--set key=value``
+(repeatable), ``--out DIR`` and ``--name NAME``; its outputs go under one run directory with the resolved config.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from dataclasses import dataclass
+
+from focalad_rl.config import ConfigError, load_config
+
+
+@dataclass(frozen=True)
+class Command:
+    module: str
+    help: str
+    issue: int  # where the work is tracked, for the "not implemented yet" message
+
+
+COMMANDS: dict[str, Command] = {
+    "collect": Command("focalad_rl.data.collect", "roll out the expert and write dataset shards", 4),
+    "pretrain": Command("focalad_rl.algos.pretrain", "imitation pretraining of FocalAD (motion + FLA + plan)", 4),
+    "finetune": Command("focalad_rl.algos.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior", 5),
+    "evaluate": Command("focalad_rl.evaluate", "open-loop and closed-loop metrics of a checkpoint", 4),
+    "report": Command("focalad_rl.report.build", "before-and-after robustness report", 6),
+    "demo": Command("focalad_rl.demo", "the main job on the shipped defaults (what `make demo` runs)", 6),
+    "bench": Command("focalad_rl.bench", "run the speed benchmarks under benchmarks/", 3),
+}
+
+
+class NotImplementedYet(Exception):
+    pass
+
+
+def _load(name: str):
+    command = COMMANDS[name]
+    try:
+        return importlib.import_module(command.module)
+    except ModuleNotFoundError as err:
+        if err.name is not None and command.module.startswith(err.name):
+            raise NotImplementedYet(
+                f"focalad-rl {name}: not implemented yet (tracked in issue {command.issue})") from None
+        raise
+
+
+def _top_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="focalad-rl",
+        description="RL fine-tuning framework for the FocalAD driving planner.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="subcommands:\n" + "\n".join(f"  {n:<10} {c.help}" for n, c in COMMANDS.items())
+        + "\n\nRun `focalad-rl SUBCOMMAND --help` for its options.",
+    )
+    parser.add_argument("command", choices=list(COMMANDS), metavar="SUBCOMMAND", help=", ".join(COMMANDS))
+    return parser
+
+
+def _sub_parser(name: str, module) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"focalad-rl {name}", description=COMMANDS[name].help)
+    parser.add_argument("--config", metavar="FILE", help="YAML config file (defaults apply to missing keys)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="dotted override, e.g. --set ppo.lr=1e-5 (repeatable)")
+    parser.add_argument("--out", metavar="DIR", help=f"run directory (default runs/{name}/<name>)")
+    parser.add_argument("--name", help="run name under runs/<command>/ (default: a timestamp)")
+    if module is not None and hasattr(module, "add_arguments"):
+        module.add_arguments(parser)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        _top_parser().print_help()
+        return 0 if argv else 2
+    name = argv[0]
+    if name not in COMMANDS:
+        _top_parser().parse_args(argv[:1])  # prints the usage error and exits 2
+    try:
+        module = _load(name)
+    except NotImplementedYet as err:
+        if any(a in ("-h", "--help") for a in argv[1:]):
+            _sub_parser(name, None).print_help()
+        print(str(err), file=sys.stderr)
+        return 2
+    args = _sub_parser(name, module).parse_args(argv[1:])
+    try:
+        schema = getattr(module, "CONFIG", None)
+        config = load_config(schema, args.config, args.overrides) if schema is not None else None
+        if schema is None and (args.config or args.overrides):
+            raise ConfigError(f"focalad-rl {name} takes no config, got --config/--set")
+        from focalad_rl.runs import make_run_dir
+
+        run_dir = make_run_dir(name, args.name, args.out)
+        if config is not None:
+            run_dir.save_config(config)
+        return int(module.run(args, config, run_dir) or 0)
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"focalad-rl {name}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

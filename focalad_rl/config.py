@@ -1,0 +1,250 @@
+"""Typed configs: dataclass schemas, YAML files, dotted ``--set`` overrides, one-line errors.
+
+Every schema is a (nested) dataclass. A field may carry bounds and choices through :func:`param`::
+
+    @dataclass
+    class PPOConfig:
+        lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam learning rate")
+
+:func:`load_config` reads YAML with ``yaml.safe_load`` (no object construction), applies overrides such as
+``ppo.lr=1e-5`` and checks every key, type and range. Any problem raises :class:`ConfigError` whose message names
+the key, the value and the source (file or ``--set``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A bad config key, type or value; the message is one line naming key, value and source."""
+
+
+def param(default: Any = dataclasses.MISSING, *, low: float | None = None, high: float | None = None,
+          choices: tuple | None = None, doc: str = "", default_factory: Any = dataclasses.MISSING) -> Any:
+    """A dataclass field with bounds (inclusive), allowed choices and a one-line doc."""
+    meta = {"low": low, "high": high, "choices": choices, "doc": doc}
+    if default_factory is not dataclasses.MISSING:
+        return dataclasses.field(default_factory=default_factory, metadata=meta)
+    if isinstance(default, (list, dict)):
+        return dataclasses.field(default_factory=lambda d=default: type(d)(d), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def load_config(schema: type[T], path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()
+                ) -> T:
+    """Build a ``schema`` instance from defaults, an optional YAML file, then ``key.sub=value`` overrides."""
+    data: dict[str, Any] = {}
+    source = "defaults"
+    if path is not None:
+        path = Path(path)
+        source = str(path)
+        if not path.is_file():
+            raise ConfigError(f"{path}: config file not found")
+        try:
+            loaded = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as err:
+            mark = getattr(err, "problem_mark", None)
+            at = f" at line {mark.line + 1}" if mark is not None else ""
+            raise ConfigError(f"{path}: not valid YAML{at}: {getattr(err, 'problem', err)}") from None
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"{path}: top level must be a mapping, got {type(loaded).__name__}")
+        data = loaded
+    config = _build(schema, data, prefix="", source=source)
+    for item in overrides:
+        config = apply_override(config, item)
+    return config
+
+
+def apply_override(config: T, item: str) -> T:
+    """Return a copy of ``config`` with one ``dotted.key=value`` override (value parsed as YAML) applied."""
+    if "=" not in item:
+        raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. ppo.lr=1e-5")
+    key, raw = item.split("=", 1)
+    key = key.strip()
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    parts = key.split(".")
+    return _replace_path(config, parts, value, full_key=key, source="--set")
+
+
+def _replace_path(obj: Any, parts: list[str], value: Any, full_key: str, source: str) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    head = parts[0]
+    done = full_key[: len(full_key) - len(".".join(parts))].rstrip(".")
+    here = f"{done}.{head}" if done else head
+    if head not in fields:
+        raise ConfigError(f"{source}: unknown key '{here}' (known: {', '.join(sorted(fields))})")
+    field = fields[head]
+    hint = _hints(type(obj))[head]
+    if len(parts) == 1:
+        new = _coerce(hint, value, field, key=here, source=source)
+    else:
+        current = getattr(obj, head)
+        if not dataclasses.is_dataclass(current):
+            raise ConfigError(f"{source}: key '{here}' is a value, not a section, so '{full_key}' does not exist")
+        new = _replace_path(current, parts[1:], value, full_key, source)
+    return dataclasses.replace(obj, **{head: new})
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _build(schema: type[T], data: Any, prefix: str, source: str) -> T:
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: key '{prefix.rstrip('.')}' must be a mapping, got {data!r}")
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{source}: unknown key '{prefix}{unknown[0]}' (known: {', '.join(sorted(fields))})")
+    hints = _hints(schema)
+    kwargs = {}
+    for name, field in fields.items():
+        if name not in data:
+            continue
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint):
+            kwargs[name] = _build(hint, data[name] or {}, prefix=f"{prefix}{name}.", source=source)
+        else:
+            kwargs[name] = _coerce(hint, data[name], field, key=f"{prefix}{name}", source=source)
+    try:
+        instance = schema(**kwargs)
+    except TypeError as err:  # a required field without a default
+        raise ConfigError(f"{source}: {err}") from None
+    # defaults are checked too: a schema whose default breaks its own bounds is a bug worth seeing at once
+    for name, field in fields.items():
+        if name not in kwargs and not dataclasses.is_dataclass(hints[name]):
+            _check_bounds(getattr(instance, name), field, key=f"{prefix}{name}", source="defaults")
+    return instance
+
+
+def _coerce(hint: Any, value: Any, field: dataclasses.Field, key: str, source: str) -> Any:
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        non_none = [a for a in args if a is not type(None)]
+        errors = []
+        for arg in non_none:
+            try:
+                return _coerce(arg, value, field, key, source)
+            except ConfigError as err:
+                errors.append(err)
+        raise errors[0]
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, value, prefix=f"{key}.", source=source)
+    if origin in (list, tuple):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{source}: key '{key}' expects a list, got {value!r}")
+        item_type = args[0] if args else Any
+        items = [_coerce(item_type, v, _NO_BOUNDS, f"{key}[{i}]", source) for i, v in enumerate(value)]
+        out = list(items) if origin is list else tuple(items)
+        _check_bounds(out, field, key, source)
+        return out
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{source}: key '{key}' expects a mapping, got {value!r}")
+        vtype = args[1] if len(args) == 2 else Any
+        out = {str(k): _coerce(vtype, v, _NO_BOUNDS, f"{key}.{k}", source) for k, v in value.items()}
+        _check_bounds(out, field, key, source)
+        return out
+    if hint is Any:
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{source}: key '{key}' expects true/false, got {value!r}")
+    elif hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{source}: key '{key}' expects an integer, got {value!r}")
+    elif hint is float:
+        if isinstance(value, str):
+            value = _yaml11_float(value)  # PyYAML reads `1e-5` (no dot) as a string
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{source}: key '{key}' expects a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{source}: key '{key}' must be finite, got {value!r}")
+    elif hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{source}: key '{key}' expects a string, got {value!r}")
+    _check_bounds(value, field, key, source)
+    return value
+
+
+def _yaml11_float(text: str) -> float | str:
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _check_bounds(value: Any, field: dataclasses.Field, key: str, source: str) -> None:
+    meta = field.metadata
+    choices, low, high = meta.get("choices"), meta.get("low"), meta.get("high")
+    values = value if isinstance(value, (list, tuple)) else list(value.values()) if isinstance(value, dict) \
+        else [value]
+    for v in values:
+        if choices is not None and v not in choices:
+            raise ConfigError(f"{source}: key '{key}' = {v!r} is not one of {', '.join(map(str, choices))}")
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            if (low is not None and v < low) or (high is not None and v > high):
+                lo = "-inf" if low is None else low
+                hi = "inf" if high is None else high
+                raise ConfigError(f"{source}: key '{key}' = {v!r} is out of range [{lo}, {hi}]")
+
+
+_NO_BOUNDS = dataclasses.field(metadata={})
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """A plain dict (YAML/JSON-safe) of a config dataclass."""
+    return dataclasses.asdict(config)
+
+
+def save_config(config: Any, path: str | Path) -> Path:
+    """Write the resolved config as YAML (what the run actually used)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+    return path
+
+
+def describe(schema: type) -> list[tuple[str, str, Any, str]]:
+    """(dotted key, type, default, doc) for every leaf of ``schema``: the config reference."""
+    rows = []
+    instance = schema()
+    hints = _hints(schema)
+
+    def walk(cls: type, obj: Any, prefix: str) -> None:
+        h = _hints(cls)
+        for f in dataclasses.fields(cls):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(h[f.name]):
+                walk(h[f.name], value, f"{prefix}{f.name}.")
+            else:
+                t = getattr(h[f.name], "__name__", str(h[f.name]))
+                rng = ""
+                if f.metadata.get("low") is not None or f.metadata.get("high") is not None:
+                    rng = f" [{f.metadata.get('low')}, {f.metadata.get('high')}]"
+                if f.metadata.get("choices"):
+                    rng = f" one of {list(f.metadata['choices'])}"
+                rows.append((prefix + f.name, t, value, (f.metadata.get("doc", "") + rng).strip()))
+
+    del hints
+    walk(schema, instance, "")
+    return rows

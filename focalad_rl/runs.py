@@ -1,0 +1,95 @@
+"""Run directories: every command writes under one folder with its resolved config, logs and metrics.
+
+Layout of ``runs/<command>/<name>/`` (or ``--out``)::
+
+    config.yaml      the resolved config the run used
+    logs/            torchrl CSV (and TensorBoard, when installed) scalars
+    checkpoints/     model and optimizer states
+    metrics.json     the run's final numbers
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from focalad_rl.config import save_config
+
+
+@dataclass
+class RunDir:
+    """Where one command's outputs go."""
+
+    root: Path
+
+    @property
+    def logs(self) -> Path:
+        return self.root / "logs"
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.root / "checkpoints"
+
+    @property
+    def metrics_path(self) -> Path:
+        return self.root / "metrics.json"
+
+    def save_config(self, config: Any) -> Path:
+        return save_config(config, self.root / "config.yaml")
+
+    def write_metrics(self, metrics: dict[str, Any]) -> Path:
+        return write_json_atomic(self.metrics_path, metrics)
+
+    def logger(self, exp_name: str = "run"):
+        """A torchrl logger writing CSV under logs/ (TensorBoard instead when ``FOCALAD_LOGGER=tensorboard``)."""
+        from torchrl.record.loggers import get_logger
+
+        backend = os.environ.get("FOCALAD_LOGGER", "csv")
+        if backend == "tensorboard":
+            try:
+                import tensorboard  # noqa: F401
+            except ImportError:
+                backend = "csv"
+        return get_logger(backend, logger_name=str(self.logs), experiment_name=exp_name)
+
+
+def make_run_dir(command: str, name: str | None = None, out: str | Path | None = None) -> RunDir:
+    """Create ``out`` or ``runs/<command>/<name or timestamp>`` and return it."""
+    root = Path(out) if out is not None else Path("runs") / command / (name or time.strftime("%Y%m%d-%H%M%S"))
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "logs").mkdir(exist_ok=True)
+    (root / "checkpoints").mkdir(exist_ok=True)
+    return RunDir(root)
+
+
+def write_json_atomic(path: str | Path, data: Any) -> Path:
+    """Write JSON through a temp file, fsync, rename: a crash never leaves half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w") as fh:
+        json.dump(data, fh, indent=2, sort_keys=True, default=_json_default)
+        fh.write("\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    return path
+
+
+def _json_default(obj: Any) -> Any:
+    try:
+        import numpy as np
+
+        if isinstance(obj, np.generic):
+            return obj.item()
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+    except ImportError:
+        pass
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

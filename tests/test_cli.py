@@ -1,0 +1,35 @@
+"""The CLI: subcommands listed, unknown config keys refused by name, package layout."""
+
+import subprocess
+import sys
+
+from focalad_rl.cli import COMMANDS, main
+
+
+def test_help_lists_every_subcommand(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for name in ("collect", "pretrain", "finetune", "evaluate", "report", "demo", "bench"):
+        assert name in out
+    assert set(COMMANDS) == {"collect", "pretrain", "finetune", "evaluate", "report", "demo", "bench"}
+
+
+def test_unknown_config_key_exits_nonzero_naming_it(capsys, tmp_path):
+    assert main(["demo", "--out", str(tmp_path / "r"), "--set", "nope.x=1"]) == 2
+    err = capsys.readouterr().err
+    assert "nope" in err and len(err.strip().splitlines()) == 1
+
+
+def test_python_dash_m_works(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "focalad_rl", "--help"], capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert res.returncode == 0 and "finetune" in res.stdout
+
+
+def test_subpackages_are_mapped_not_top_level(tmp_path):
+    code = ("import importlib.util as u, focalad_rl.envs, focalad_rl.algos;"
+            "print(u.find_spec('envs') is None or 'site-packages' in (u.find_spec('envs').origin or ''),"
+            " u.find_spec('algos') is None or 'site-packages' in (u.find_spec('algos').origin or ''))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["True", "True"]

@@ -1,0 +1,84 @@
+"""Typed config loading: defaults, YAML, overrides and one-line errors naming key, value and source."""
+
+from dataclasses import dataclass, field
+
+import pytest
+
+from focalad_rl.config import ConfigError, describe, load_config, param, save_config
+
+
+@dataclass
+class PPO:
+    lr: float = param(3e-4, low=0.0, high=1.0)
+    epochs: int = param(4, low=1)
+    mode: str = param("clip", choices=("clip", "kl"))
+
+
+@dataclass
+class Root:
+    seed: int = param(0, low=0)
+    ppo: PPO = field(default_factory=PPO)
+    scenarios: list[str] = param(["nominal"])
+
+
+def test_defaults_file_and_overrides_compose(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("seed: 3\nppo:\n  epochs: 8\n")
+    cfg = load_config(Root, path, ["ppo.lr=1e-5", "scenarios=[cut-in, merge]"])
+    assert cfg.seed == 3 and cfg.ppo.epochs == 8 and cfg.ppo.lr == pytest.approx(1e-5)
+    assert cfg.ppo.mode == "clip" and cfg.scenarios == ["cut-in", "merge"]
+
+
+def test_int_is_accepted_for_float():
+    assert load_config(Root, None, ["ppo.lr=1"]).ppo.lr == 1.0
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("nope.x=1", "'nope'"),
+    ("ppo.nope=1", "'ppo.nope'"),
+    ("ppo.lr=2.0", "out of range [0.0, 1.0]"),
+    ("ppo.epochs=0", "'ppo.epochs' = 0"),
+    ("ppo.epochs=1.5", "expects an integer"),
+    ("ppo.mode=bad", "not one of clip, kl"),
+    ("seed.x=1", "'seed' is a value"),
+    ("ppo.lr=.nan", "finite"),
+    ("ppo", "KEY=VALUE"),
+])
+def test_bad_overrides_name_the_key(override, needle):
+    with pytest.raises(ConfigError) as err:
+        load_config(Root, None, [override])
+    message = str(err.value)
+    assert needle in message and "--set" in message and "\n" not in message
+
+
+def test_bad_file_names_file_and_key(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("ppo:\n  lr: fast\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml: key 'ppo.lr' expects a number, got 'fast'"):
+        load_config(Root, path)
+    path.write_text("ppo: [1, 2\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml: not valid YAML at line"):
+        load_config(Root, path)
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(Root, tmp_path / "missing.yaml")
+
+
+def test_yaml_is_read_safely(tmp_path):
+    """A YAML tag that would construct a Python object is refused, not executed."""
+    path = tmp_path / "evil.yaml"
+    marker = tmp_path / "pwned"
+    path.write_text(f"seed: !!python/object/apply:os.system ['touch {marker}']\n")
+    with pytest.raises(ConfigError):
+        load_config(Root, path)
+    assert not marker.exists()
+
+
+def test_saved_config_round_trips(tmp_path):
+    cfg = load_config(Root, None, ["ppo.lr=0.5", "seed=7"])
+    path = save_config(cfg, tmp_path / "config.yaml")
+    assert load_config(Root, path) == cfg
+
+
+def test_describe_lists_every_leaf():
+    keys = [row[0] for row in describe(Root)]
+    assert keys == ["seed", "ppo.lr", "ppo.epochs", "ppo.mode", "scenarios"]
