@@ -1,0 +1,98 @@
+"""Plain-text and markdown tables shaped like the paper's: planning (L2 / collision at 1/2/3 s + Avg), motion
+(minADE / minFDE / MR / EPA) and closed loop per scenario with 95 % intervals.
+
+Inputs are the metric dicts of :mod:`focalad_rl.metrics` (fractions); the tables print rates in percent, as the
+paper does. ``None`` / nan print as "–".
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from focalad_rl.metrics.planning import HORIZONS_S
+
+STYLES = ("markdown", "text")
+MISSING = "–"
+
+
+def format_planning_table(rows: Mapping[str, Mapping[str, float]], style: str = "markdown", digits: int = 2,
+                          convention: str | None = None) -> str:
+    """Methods as rows, L2 (m) and collision (%) at 1 s, 2 s, 3 s and Avg as columns.
+
+    Args:
+        rows: method name → :func:`focalad_rl.metrics.planning_metrics` dict (collision as fraction).
+        style: "markdown" or "text".
+        digits: decimals.
+        convention: if given ("stp3" / "uniad"), named in the header so the two are never mixed up.
+    """
+    tag = f" [{convention}]" if convention else ""
+    horizons = [f"{h}s" for h in HORIZONS_S] + ["avg"]
+    header = (["Method"] + [f"L2 (m){tag} {h}" for h in horizons]
+              + [f"Col. (%){tag} {h}" for h in horizons])
+    body = []
+    for name, m in rows.items():
+        body.append([name] + [_number(m.get(f"l2_{h}"), digits) for h in horizons]
+                    + [_number(_percent(m.get(f"collision_{h}")), digits) for h in horizons])
+    return _render(header, body, style)
+
+
+def format_motion_table(rows: Mapping[str, Mapping[str, float]], style: str = "markdown") -> str:
+    """Methods as rows; minADE (m), minFDE (m), MR, EPA as columns (the paper's 2 / 2 / 3 / 3 decimals)."""
+    header = ["Method", "minADE (m)", "minFDE (m)", "MR", "EPA"]
+    body = [[name, _number(m.get("min_ade"), 2), _number(m.get("min_fde"), 2), _number(m.get("miss_rate"), 3),
+             _number(m.get("epa"), 3)] for name, m in rows.items()]
+    return _render(header, body, style)
+
+
+def format_closed_loop_table(table: Mapping[str, Any], style: str = "markdown", digits: int = 1) -> str:
+    """Per-scenario closed-loop table from :func:`focalad_rl.metrics.closed_loop_table`.
+
+    Rows: each scenario, then "adversarial" (pooled non-nominal) and "all". A last line gives the collision
+    increase factor and the mean ability.
+    """
+    header = ["Scenario", "n", "Collision (%) [95% CI]", "Success (%) [95% CI]", "Route compl. (%)",
+              "Efficiency (%)", "Comfort (%)", "DS"]
+    groups = list(table["scenarios"].items()) + [("adversarial", table["adversarial"]), ("all", table["all"])]
+    body = [[name, str(s["n"]), _rate(s["collision"], digits), _rate(s["success"], digits),
+             _number(_percent(s["route_completion"]), digits), _number(_percent(s["efficiency"]), digits),
+             _number(_percent(s["comfort"]), digits), _number(_percent(s["driving_score"]), digits)]
+            for name, s in groups if s["n"]]
+    factor = table.get("collision_increase_factor")
+    ability = table.get("abilities", {}).get("mean")
+    footer = (f"Collision increase factor (adversarial / nominal): "
+              f"{_number(factor, 2)}{'x' if _finite(factor) else ''}; mean ability: "
+              f"{_number(_percent(ability), digits)}{' %' if _finite(ability) else ''}")
+    return _render(header, body, style) + "\n\n" + footer
+
+
+def _rate(entry: Mapping[str, Any], digits: int) -> str:
+    low, high = entry["ci"]
+    return f"{_number(_percent(entry['rate']), digits)} [{_number(_percent(low), digits)}, " \
+           f"{_number(_percent(high), digits)}]"
+
+
+def _percent(value: float | None) -> float | None:
+    return None if value is None else 100.0 * value
+
+
+def _finite(value: Any) -> bool:
+    return value is not None and math.isfinite(value)
+
+
+def _number(value: float | None, digits: int) -> str:
+    return f"{value:.{digits}f}" if _finite(value) else MISSING
+
+
+def _render(header: Sequence[str], body: Sequence[Sequence[str]], style: str) -> str:
+    if style not in STYLES:
+        raise ValueError(f"style must be one of {STYLES}, got {style!r}")
+    if style == "markdown":
+        lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|"]
+        lines += ["| " + " | ".join(row) + " |" for row in body]
+        return "\n".join(lines)
+    widths = [max(len(str(r[i])) for r in [header, *body]) for i in range(len(header))]
+    def line(row: Sequence[str]) -> str:
+        return "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w) for i, (c, w) in enumerate(zip(row, widths)))
+    return "\n".join([line(header), "  ".join("-" * w for w in widths), *(line(r) for r in body)])
