@@ -1,0 +1,198 @@
+"""Exact, faster lane geometry and closest-lane search for highway-env road networks.
+
+Most highway-env roads are built from ``StraightLane`` segments along a world axis (direction exactly (±1, 0) or
+(0, ±1)). For those, ``np.dot(position - start, direction)`` multiplies by exact 0s and ±1s, so the stock result
+equals one subtraction, bit for bit. NumPy's ``dot`` (OpenBLAS ``ddot``) accumulates from +0.0, so it never returns
+-0.0; we add ``+ 0.0`` to reproduce that too. Every other lane type keeps its stock code.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from highway_env.road.lane import AbstractLane, SineLane, StraightLane
+from highway_env.road.road import LaneIndex, RoadNetwork
+from highway_env.utils import get_class_path
+
+from focalad_rl.envs.fast_subclass import derive_fast_subclass
+
+_TWO_PI = 2 * math.pi
+
+
+def _unit_axis(direction: np.ndarray) -> tuple[int, float] | None:
+    """(component index, ±1.0) if ``direction`` is an exact world-axis unit vector, else None."""
+    x, y = float(direction[0]), float(direction[1])
+    if abs(x) == 1.0 and y == 0.0:
+        return 0, x
+    if abs(y) == 1.0 and x == 0.0:
+        return 1, y
+    return None
+
+
+class _AxisAlignedCoordinates:
+    """Mixin: bit-identical ``local_coordinates`` of a straight lane whose direction is a world axis."""
+
+    _stock_class: type[StraightLane]
+    _start_x: float
+    _start_y: float
+    _long_axis: int
+    _long_sign: float
+    _lat_axis: int
+    _lat_sign: float
+
+    def _cache_axes(self) -> None:
+        """Store the start point and the axis/sign of both lane directions as plain floats."""
+        self._start_x, self._start_y = float(self.start[0]), float(self.start[1])
+        self._long_axis, self._long_sign = _unit_axis(self.direction)
+        self._lat_axis, self._lat_sign = _unit_axis(self.direction_lateral)
+
+    def _straight_local_coordinates(self, position: np.ndarray) -> tuple[float, float]:
+        offset = (float(position[0]) - self._start_x, float(position[1]) - self._start_y)
+        # "+ 0.0": ddot's zero-initialised accumulator turns -0.0 into +0.0; so do we.
+        return (
+            offset[self._long_axis] * self._long_sign + 0.0,
+            offset[self._lat_axis] * self._lat_sign + 0.0,
+        )
+
+    def to_config(self) -> dict:
+        """Serialise as the stock class, so configs stay loadable without this module."""
+        config = super().to_config()
+        config["class_path"] = get_class_path(self._stock_class)
+        return config
+
+
+class AxisAlignedStraightLane(_AxisAlignedCoordinates, StraightLane):
+    """A ``StraightLane`` along a world axis; same numbers as the stock lane, fewer NumPy calls."""
+
+    _stock_class = StraightLane
+
+    def local_coordinates(self, position: np.ndarray) -> tuple[float, float]:
+        return self._straight_local_coordinates(position)
+
+
+class AxisAlignedSineLane(_AxisAlignedCoordinates, SineLane):
+    """A ``SineLane`` whose underlying chord is along a world axis (the merge-v0 ramp)."""
+
+    _stock_class = SineLane
+
+    def local_coordinates(self, position: np.ndarray) -> tuple[float, float]:
+        longitudinal, lateral = self._straight_local_coordinates(position)
+        # Same expression as SineLane.local_coordinates, so np.sin sees the very same argument.
+        return longitudinal, lateral - self.amplitude * np.sin(self.pulsation * longitudinal + self.phase)
+
+
+_AXIS_ALIGNED_TWIN = {StraightLane: AxisAlignedStraightLane, SineLane: AxisAlignedSineLane}
+
+
+def accelerate_lane(lane: AbstractLane) -> AbstractLane:
+    """Swap an exact ``StraightLane``/``SineLane`` along a world axis to its fast twin, in place; else no-op.
+
+    Lanes are treated as immutable afterwards (the start point and directions are cached as floats).
+    """
+    twin = _AXIS_ALIGNED_TWIN.get(type(lane))
+    if twin is not None and _unit_axis(lane.direction) and _unit_axis(lane.direction_lateral):
+        lane.__class__ = twin
+        lane._cache_axes()
+    return lane
+
+
+class FastRoadNetwork(RoadNetwork):
+    """A ``RoadNetwork`` whose ``get_closest_lane_index`` is pure-float arithmetic for axis-aligned lanes.
+
+    The lane table is built lazily and rebuilt after ``add_lane``; if you edit ``graph`` directly after the
+    first query, call :meth:`invalidate_lane_table`.
+    """
+
+    def add_lane(self, _from: str, _to: str, lane: AbstractLane) -> None:
+        RoadNetwork.add_lane(self, _from, _to, lane)
+        self.invalidate_lane_table()
+
+    def invalidate_lane_table(self) -> None:
+        """Forget the cached lane table (call after mutating ``graph`` by hand)."""
+        self.__dict__.pop("_lane_table", None)
+
+    def _build_lane_table(self) -> list[tuple[LaneIndex, AbstractLane, tuple | None]]:
+        """Lanes in the stock search order; axis-aligned straight ones carry their geometry as floats."""
+        table = []
+        for _from, to_dict in self.graph.items():
+            for _to, lanes in to_dict.items():
+                for _id, lane in enumerate(lanes):
+                    accelerate_lane(lane)
+                    geometry = None
+                    if type(lane) is AxisAlignedStraightLane:
+                        geometry = (
+                            lane._start_x,
+                            lane._start_y,
+                            lane._long_axis,
+                            lane._long_sign,
+                            lane._lat_axis,
+                            lane._lat_sign,
+                            float(lane.length),
+                            float(lane.heading),
+                        )
+                    table.append(((_from, _to, _id), lane, geometry))
+        self._lane_table = table
+        return table
+
+    def get_closest_lane_index(self, position: np.ndarray, heading: float | None = None) -> LaneIndex:
+        """Same lane as ``RoadNetwork.get_closest_lane_index`` (incl. np.argmin's first-minimum/NaN rules)."""
+        table = self.__dict__.get("_lane_table") or self._build_lane_table()
+        if not table:
+            return RoadNetwork.get_closest_lane_index(self, position, heading)
+        offset = (float(position[0]), float(position[1]))
+        heading_value = None if heading is None else float(heading)
+        best_index, best_distance = None, None
+        for index, lane, geometry in table:
+            if geometry is None:
+                distance = lane.distance_with_heading(position, heading)
+            else:
+                start_x, start_y, long_axis, long_sign, lat_axis, lat_sign, length, lane_heading = geometry
+                delta = (offset[0] - start_x, offset[1] - start_y)
+                s = delta[long_axis] * long_sign + 0.0
+                r = delta[lat_axis] * lat_sign + 0.0
+                # Same association order as AbstractLane.distance_with_heading.
+                distance = abs(r) + max(s - length, 0) + max(0 - s, 0)
+                if heading_value is not None:
+                    # utils.wrap_to_pi; Python's float % matches NumPy's floor-mod bit for bit.
+                    angle = abs(((heading_value - lane_heading + math.pi) % _TWO_PI) - math.pi)
+                    distance = distance + 1.0 * angle
+            if distance != distance:
+                return index  # np.argmin returns the first NaN
+            if best_distance is None or distance < best_distance:
+                best_index, best_distance = index, distance
+        return best_index
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state.pop("_lane_table", None)
+        return state
+
+
+def accelerate_network(network: RoadNetwork) -> RoadNetwork:
+    """Make ``network`` use the fast closest-lane search and fast axis-aligned lanes, in place.
+
+    Plain ``RoadNetwork`` objects become :class:`FastRoadNetwork`; subclasses get a derived ``Fast<Name>`` that
+    only replaces methods they did not override themselves.
+    """
+    if not isinstance(network, FastRoadNetwork):
+        if type(network) is RoadNetwork:
+            network.__class__ = FastRoadNetwork
+        else:
+            network.__class__ = derive_fast_subclass(
+                type(network),
+                [
+                    (RoadNetwork, "get_closest_lane_index", FastRoadNetwork.get_closest_lane_index),
+                    (RoadNetwork, "add_lane", FastRoadNetwork.add_lane),
+                    (object, "__getstate__", FastRoadNetwork.__getstate__),
+                ],
+                helpers={
+                    "invalidate_lane_table": FastRoadNetwork.invalidate_lane_table,
+                    "_build_lane_table": FastRoadNetwork._build_lane_table,
+                },
+                module=__name__,
+            )
+    for lane in network.lanes_list():
+        accelerate_lane(lane)
+    network.invalidate_lane_table()
+    return network

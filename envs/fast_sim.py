@@ -1,0 +1,57 @@
+"""Exact fast simulation for highway-env: same seeds and actions, bit-identical episodes, several times faster.
+
+Opt in on an already-built road (e.g. right after an env's ``_create_vehicles``)::
+
+    from focalad_rl.envs.fast_sim import enable_fast_simulation, fast_vehicle
+    enable_fast_simulation(env.unwrapped.road)      # after every reset: reset() builds a new road
+    road.vehicles.append(fast_vehicle(spawned))      # vehicles added later (optional: unconverted ones work)
+
+or build roads directly with :class:`FastRoad` / :class:`FastRoadNetwork`. What is accelerated:
+
+* ``FastRoad.neighbour_vehicles``: per-substep, per-lane cached coordinates instead of N local_coordinates calls;
+* ``FastRoad.step``: vectorised conservative bounding-circle prefilter; stock ``handle_collisions`` for the rest;
+* ``FastRoadNetwork.get_closest_lane_index`` and axis-aligned lanes' ``local_coordinates``: float arithmetic;
+* ``fast_class``: vehicle helpers without scalar ``np.clip``.
+"""
+
+from __future__ import annotations
+
+from highway_env.road.road import Road
+
+from focalad_rl.envs.fast_network import (
+    AxisAlignedSineLane,
+    AxisAlignedStraightLane,
+    FastRoadNetwork,
+    accelerate_lane,
+    accelerate_network,
+)
+from focalad_rl.envs.fast_road import FastRoad, fast_road_class
+from focalad_rl.envs.fast_vehicles import clip_scalar, fast_class, fast_vehicle
+
+__all__ = [
+    "AxisAlignedSineLane",
+    "AxisAlignedStraightLane",
+    "FastRoad",
+    "FastRoadNetwork",
+    "accelerate_lane",
+    "accelerate_network",
+    "clip_scalar",
+    "enable_fast_simulation",
+    "fast_class",
+    "fast_road_class",
+    "fast_vehicle",
+]
+
+
+def enable_fast_simulation(road: Road) -> Road:
+    """Convert a stock road, its network and its vehicles to the fast, bit-identical classes, in place.
+
+    Idempotent. Objects (obstacles, landmarks) keep their class: they have no hot methods.
+    """
+    road.__class__ = fast_road_class(type(road))
+    if road.network is not None:
+        accelerate_network(road.network)
+    for vehicle in road.vehicles:
+        fast_vehicle(vehicle)
+    road.invalidate_scene_cache()
+    return road
