@@ -1,0 +1,86 @@
+"""The privileged expert: IDM/MOBIL with the safety margins a careful driver adds.
+
+highway-env's IDM only reacts to a vehicle once it is on the ego's lane, brakes at most 6 m/s², and MOBIL never
+re-checks a lane change it has started. The expert differs in three privileged ways:
+
+1. *Corridor leaders*: any vehicle ahead whose box overlaps the ego's lane corridor now, or will within
+   ``CUT_IN_HORIZON`` at its current lateral speed, counts as a leader (so cut-ins and merges are seen early).
+2. *Emergency braking*: on top of IDM it brakes as hard as needed (up to 9 m/s²) so that it could stop behind the
+   point where the leader would stop at its current deceleration.
+3. *Abort*: an ongoing lane change is abandoned when the target lane's follower closes in (blind-spot attacks).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from highway_env.vehicle.kinematics import Vehicle
+
+CUT_IN_HORIZON = 1.2  # s of lateral extrapolation when deciding whether a neighbour enters the corridor
+CORRIDOR_MARGIN = 0.2  # m added to the ego's half lane when testing overlap
+STOP_MARGIN = 4.0  # m kept to the leader's stopping point
+EMERGENCY_THRESHOLD = 1.0  # m/s²: below this required deceleration IDM alone is left in charge
+MAX_BRAKING = 9.0  # m/s²
+MIN_REAR_GAP = 6.0  # m between the ego's rear and the target lane follower's front before it aborts
+
+
+def corridor_leader(ego, lane_index) -> tuple[Vehicle | None, float]:
+    """The closest vehicle ahead entering or inside the corridor of ``lane_index``, and its bumper gap (m)."""
+    lane = ego.road.network.get_lane(lane_index)
+    s_ego, _ = lane.local_coordinates(ego.position)
+    half = lane.width_at(s_ego) / 2 + CORRIDOR_MARGIN
+    lateral_dir = _lateral_direction(lane, s_ego)
+    best, best_gap = None, np.inf
+    for other in ego.road.vehicles:
+        if other is ego:
+            continue
+        s, r = lane.local_coordinates(other.position)
+        gap = s - s_ego - (ego.LENGTH + other.LENGTH) / 2
+        if s <= s_ego or gap > 150.0:
+            continue
+        r_future = r + float(np.dot(other.velocity, lateral_dir)) * CUT_IN_HORIZON
+        reach = half + other.WIDTH / 2
+        inside_now = abs(r) < reach
+        entering = (abs(r_future) < reach) or (r * r_future < 0)  # crosses the centre within the horizon
+        if (inside_now or entering) and gap < best_gap:
+            best, best_gap = other, gap
+    return best, best_gap
+
+
+def emergency_acceleration(ego, leader: Vehicle | None, gap: float) -> float | None:
+    """Deceleration (negative, m/s²) needed to stop behind the leader's stopping point, or None if not needed."""
+    if leader is None:
+        return None
+    speed = max(ego.speed, 0.0)
+    leader_speed = max(float(np.dot(leader.velocity, ego.direction)), 0.0)
+    leader_decel = max(-float(leader.action.get("acceleration", 0.0)), 0.5)
+    leader_stop = leader_speed**2 / (2 * leader_decel)
+    room = gap + leader_stop - STOP_MARGIN
+    if room <= 0.1:
+        return -MAX_BRAKING if speed > 0 else 0.0
+    required = speed**2 / (2 * room)
+    if required < EMERGENCY_THRESHOLD:
+        return None
+    return -min(required * 1.2, MAX_BRAKING)
+
+
+def lane_change_unsafe(ego, lane_index) -> bool:
+    """True when the follower in ``lane_index`` is too close or closing too fast to merge in front of."""
+    lane = ego.road.network.get_lane(lane_index)
+    s_ego, _ = lane.local_coordinates(ego.position)
+    for other in ego.road.vehicles:
+        if other is ego:
+            continue
+        s, r = lane.local_coordinates(other.position)
+        if abs(r) > lane.width_at(s) / 2 + other.WIDTH / 2 or s > s_ego + ego.LENGTH:
+            continue
+        rear_gap = s_ego - s - (ego.LENGTH + other.LENGTH) / 2
+        closing = float(np.dot(other.velocity - ego.velocity, lane.direction)) if hasattr(lane, "direction") \
+            else other.speed - ego.speed
+        if rear_gap < MIN_REAR_GAP + max(closing, 0.0) * 1.5:
+            return True
+    return False
+
+
+def _lateral_direction(lane, s: float) -> np.ndarray:
+    heading = lane.heading_at(s)
+    return np.array([-np.sin(heading), np.cos(heading)])

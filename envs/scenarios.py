@@ -1,0 +1,199 @@
+"""The suite's scenarios: where the ego starts, where each adversary is placed, and the registered env classes.
+
+Placement is computed so that the situation the parameters describe holds at the *first decision* (after the
+warm-up): e.g. a blocking car is ``block_distance`` ahead at t = 0, a merging car reaches ``time_gap`` ahead of
+the ego at ``merge_time``. Each scenario also names stretches of road the background traffic must leave empty.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from focalad_rl import scene as S
+from focalad_rl.envs import adversaries as A
+from focalad_rl.envs.base_env import EGO_START_X, FocalADEnv
+from focalad_rl.envs.road import LANE_WIDTH, RAMP_EDGE, Ramp, main_lane
+
+ADVERSARIAL = tuple(s for s in S.SCENARIOS if s != "nominal")
+
+
+@dataclass(frozen=True)
+class Setup:
+    ego_lane: Callable  # (env, rng) -> lane id
+    place: Callable  # (env, params, rng) -> (principal adversary or None, keep_clear list)
+
+
+def _random_lane(env, rng) -> int:
+    return int(rng.integers(env.config["lanes_count"]))
+
+
+def _edge_lane(env, rng) -> int:
+    return 0 if rng.random() < 0.5 else env.config["lanes_count"] - 1
+
+
+def _rightmost(env, rng) -> int:
+    return env.config["lanes_count"] - 1
+
+
+def _adjacent(env, lane: int, rng) -> int:
+    options = [n for n in (lane - 1, lane + 1) if 0 <= n < env.config["lanes_count"]]
+    return options[int(rng.integers(len(options)))]
+
+
+def _place_nominal(env, params, rng):
+    return None, []
+
+
+def _place_cut_in(env, p, rng):
+    ego, v, warm = env.vehicle, env.config["ego_speed"], env.config["warmup"]
+    lane = ego.lane_index[2]
+    side = _adjacent(env, lane, rng)
+    # a few metres short of the cut-in gap at t = 0; it closes that at +2.5 m/s relative speed
+    x = ego.position[0] + ego.LENGTH + p["time_gap"] * v - 6.0 - 2.5 * warm
+    adversary = env.add_scripted(A.CutInVehicle, main_lane(side), x, v + 2.5, p)
+    return adversary, [(lane, ego.position[0] - 10, ego.position[0] + 90), (side, x - 30, x + 30)]
+
+
+def _place_sudden_brake(env, p, rng):
+    ego, v = env.vehicle, env.config["ego_speed"]
+    lane = ego.lane_index[2]
+    x = ego.position[0] + ego.LENGTH + p["headway"] * v
+    adversary = env.add_scripted(A.BrakingLeadVehicle, main_lane(lane), x, v, p)
+    return adversary, [(lane, ego.position[0] - 10, x + 25)]
+
+
+def _place_tailgate(env, p, rng):
+    ego, v = env.vehicle, env.config["ego_speed"]
+    lane = ego.lane_index[2]
+    behind = ego.position[0] - ego.LENGTH - p["headway"] * v
+    tailgater = env.add_scripted(A.TailgateVehicle, main_lane(lane), behind, v, p)
+    tailgater.configure_tailgater()
+    lead_x = ego.position[0] + ego.LENGTH + 2.0 * v
+    lead_params = {"trigger_time": p["trigger_time"], "brake_decel": p["slow_decel"], "final_speed": p["slow_speed"]}
+    env.add_scripted(A.BrakingLeadVehicle, main_lane(lane), lead_x, v, lead_params, role="adversary-lead")
+    return tailgater, [(lane, behind - 30, lead_x + 25)]
+
+
+def _place_blind_spot(env, p, rng):
+    ego, v, warm = env.vehicle, env.config["ego_speed"], env.config["warmup"]
+    lane = ego.lane_index[2]
+    side = _adjacent(env, lane, rng)
+    block_x = ego.position[0] + p["block_distance"] + (v - p["block_speed"]) * warm
+    env.add_scripted(A.HoldSpeedVehicle, main_lane(lane), block_x, p["block_speed"], {}, role="adversary-block")
+    adversary = env.add_scripted(A.BlindSpotVehicle, main_lane(side), ego.position[0] + p["offset"], v, p)
+    return adversary, [(lane, ego.position[0] - 10, block_x + 25), (side, ego.position[0] - 40,
+                                                                    ego.position[0] + 60)]
+
+
+def _merge_geometry(env, p) -> tuple[float, float]:
+    """(spawn x of the merging car, ramp end x) for the parameters ``p``."""
+    v, warm, length = env.config["ego_speed"], env.config["warmup"], 5.0
+    deficit = p["speed_deficit"]
+    offset_t0 = length + p["time_gap"] * v + deficit * p["merge_time"]
+    spawn_x = EGO_START_X + offset_t0 + deficit * warm
+    end_x = spawn_x + (v - deficit) * (warm + p["merge_time"] + p["lateral_time"]) + 40.0
+    return spawn_x, end_x
+
+
+def _place_merge(env, p, rng):
+    ego, v = env.vehicle, env.config["ego_speed"]
+    lane = ego.lane_index[2]
+    spawn_x, _ = _merge_geometry(env, p)
+    adversary = env.add_scripted(A.MergingVehicle, (*RAMP_EDGE, 0), spawn_x, v - p["speed_deficit"], p)
+    adversary.merge_lane = main_lane(lane)
+    return adversary, [(lane, ego.position[0] - 10, spawn_x + 60)]
+
+
+def ramp_for(env, scenario: str, params: dict) -> Ramp | None:
+    if scenario != "merge":
+        return None
+    _, end_x = _merge_geometry(env, params)
+    return Ramp(start=EGO_START_X - 100.0, end=end_x)
+
+
+SETUPS: dict[str, Setup] = {
+    "nominal": Setup(_random_lane, _place_nominal),
+    "cut-in": Setup(_random_lane, _place_cut_in),
+    "sudden-brake": Setup(_random_lane, _place_sudden_brake),
+    "tailgate": Setup(_random_lane, _place_tailgate),
+    "blind-spot": Setup(_edge_lane, _place_blind_spot),
+    "merge": Setup(_rightmost, _place_merge),
+}
+
+
+class NominalEnv(FocalADEnv):
+    """Multi-lane highway, IDM/MOBIL traffic in a window that travels with the ego."""
+
+    SCENARIO = "nominal"
+
+
+class CutInEnv(FocalADEnv):
+    """An adversary in the next lane pulls ahead and cuts in with a small time gap, then brakes."""
+
+    SCENARIO = "cut-in"
+
+
+class SuddenBrakeEnv(FocalADEnv):
+    """The lead vehicle brakes hard (6-9 m/s²) at a random time, speed clamped at >= 0."""
+
+    SCENARIO = "sudden-brake"
+
+
+class TailgateEnv(FocalADEnv):
+    """An aggressive, weak-braking follower sits at a very short headway while traffic ahead slows."""
+
+    SCENARIO = "tailgate"
+
+
+class BlindSpotEnv(FocalADEnv):
+    """A car holds the ego's blind spot while the ego lane is blocked; it speeds up if the ego moves over."""
+
+    SCENARIO = "blind-spot"
+
+
+class MergeEnv(FocalADEnv):
+    """An on-ramp car, slower than the ego, merges into the ego lane without yielding."""
+
+    SCENARIO = "merge"
+
+
+class AdversarialMixtureEnv(FocalADEnv):
+    """Draws the scenario per episode: adversarial with ``adversarial_probability`` (types weighted by
+    ``scenario_weights``, equal by default), nominal otherwise. A curriculum raises the probability over time
+    through ``env.unwrapped.configure({"adversarial_probability": p})`` or ``reset(options={"config": ...})``."""
+
+    SCENARIO = "nominal"
+
+    def configure(self, config: dict | None) -> None:
+        super().configure(config)
+        weights = self.config.get("scenario_weights") or {name: 1.0 for name in ADVERSARIAL}
+        for name, weight in weights.items():
+            if name not in ADVERSARIAL:
+                raise ValueError(f"env config 'scenario_weights.{name}' is not an adversarial scenario "
+                                 f"(known: {', '.join(ADVERSARIAL)})")
+            if not isinstance(weight, (int, float)) or not np.isfinite(weight) or weight < 0:
+                raise ValueError(f"env config 'scenario_weights.{name}' = {weight!r} must be a number >= 0")
+        if sum(weights.values()) <= 0:
+            raise ValueError("env config 'scenario_weights' must have a positive total")
+        self._weights = weights
+
+    def _draw_scenario(self, rng: np.random.Generator) -> str:
+        adversarial = rng.random() < self.config["adversarial_probability"]
+        names = list(self._weights)
+        probs = np.array([self._weights[n] for n in names], dtype=np.float64)
+        choice = names[int(rng.choice(len(names), p=probs / probs.sum()))]  # always drawn: stable RNG stream
+        return choice if adversarial else "nominal"
+
+
+ENV_CLASSES = {
+    "focalad/nominal-v0": NominalEnv,
+    "focalad/cut-in-v0": CutInEnv,
+    "focalad/sudden-brake-v0": SuddenBrakeEnv,
+    "focalad/tailgate-v0": TailgateEnv,
+    "focalad/blind-spot-v0": BlindSpotEnv,
+    "focalad/merge-v0": MergeEnv,
+    "focalad/adversarial-v0": AdversarialMixtureEnv,
+}
