@@ -228,6 +228,8 @@ class FocalADEnv(AbstractEnv):
             "on_road": bool(ego.on_road),
             "seed": self._episode_seed if self._episode_seed is not None else -1,
         })
+        if isinstance(self.observation_type, SceneObservation):
+            info["agent_ids"] = self.observation_type.agent_ids.copy()  # stable id per agent slot, -1 empty
         return info
 
     def render(self):

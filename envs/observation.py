@@ -42,8 +42,9 @@ def agent_features(states: np.ndarray, ego_xy: np.ndarray, ego_heading: float) -
 
 
 def build_scene(history: list[Snapshot], road, ego, noise: dict | None = None,
-                rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
-    """The observation dict at the latest snapshot of ``history`` (oldest first; the ego is row 0)."""
+                rng: np.random.Generator | None = None) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """The observation dict at the latest snapshot of ``history`` (oldest first; the ego is row 0), and the
+    [N] int64 stable ids of the vehicles in each agent slot (-1 for an empty slot)."""
     n, h = S.NUM_AGENTS, S.HISTORY_FRAMES
     frames = history[-h:]
     current = frames[-1]
@@ -73,6 +74,8 @@ def build_scene(history: list[Snapshot], road, ego, noise: dict | None = None,
         _add_detection_noise(agents, valid, noise, rng)
 
     lane_map, lane_valid = _lane_map(road, ego_xy, ego_heading)
+    slot_ids = np.full(n, -1, dtype=np.int64)
+    slot_ids[: len(selected)] = selected
     return {
         "agents": agents.astype(np.float32),
         "agents_valid": valid.astype(np.int8),
@@ -80,7 +83,7 @@ def build_scene(history: list[Snapshot], road, ego, noise: dict | None = None,
         "ego_status": _ego_status(frames, road, ego).astype(np.float32),
         "map": lane_map.astype(np.float32),
         "map_valid": lane_valid.astype(np.int8),
-    }
+    }, slot_ids
 
 
 def _ego_status(frames: list[Snapshot], road, ego) -> np.ndarray:
@@ -154,5 +157,6 @@ class SceneObservation(ObservationType):
 
     def observe(self) -> dict[str, np.ndarray]:
         env = self.env
-        return build_scene(env.ground_truth.snapshots, env.road, env.vehicle,
-                           env.config["detection_noise"], env.noise_rng)
+        obs, self.agent_ids = build_scene(env.ground_truth.snapshots, env.road, env.vehicle,
+                                          env.config["detection_noise"], env.noise_rng)
+        return obs
