@@ -1,0 +1,34 @@
+"""ModelConfig: the typed schema of the FocalAD network (sizes, ELAI switches, scalings)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from focalad_rl.config import ConfigError, param
+from focalad_rl.scene import NUM_AGENTS
+
+
+@dataclass
+class ModelConfig:
+    """Sizes and switches of :class:`focalad_rl.model.FocalAD`.
+
+    ``use_elai=False`` builds the no-ELAI baseline (a SparseDrive-style parallel planner) from the same code: the
+    queries are not refined and the ELAI outputs are placeholders (see :class:`focalad_rl.model.FocalAD`).
+    """
+
+    hidden_dim: int = param(64, low=8, high=1024, doc="feature width D of every token and query")
+    heads: int = param(4, low=1, high=32, doc="attention heads; must divide hidden_dim")
+    encoder_layers: int = param(2, low=0, high=8, doc="scene transformer layers (agent self-attn + map cross-attn)")
+    decoder_layers: int = param(1, low=0, high=8, doc="motion-planner layers (mode queries cross-attend the scene)")
+    ffn_mult: int = param(2, low=1, high=8, doc="feed-forward width as a multiple of hidden_dim")
+    dropout: float = param(0.1, low=0.0, high=0.9, doc="dropout on residual branches (off in eval mode)")
+    use_elai: bool = param(True, doc="Ego-Local-Agents Interactor on; false gives the no-ELAI baseline")
+    top_k: int = param(5, low=1, high=NUM_AGENTS, doc="number of critical neighbours ELAI selects")
+    gamma: float = param(1.0, low=0.0, high=100.0, doc="scale of the top-k refinement of the motion queries")
+    beta: float = param(1.0, low=0.0, high=100.0, doc="scale of the h_ego' refinement of the plan queries")
+    plan_modes: int = param(6, low=1, high=64, doc="ego plan modes")
+    motion_modes: int = param(6, low=1, high=64, doc="agent motion modes")
+
+    def __post_init__(self) -> None:
+        if self.hidden_dim % self.heads:  # caught at load time so a bad YAML fails with a one-line message
+            raise ConfigError(f"model: hidden_dim={self.hidden_dim} must be divisible by heads={self.heads}")
