@@ -1,0 +1,23 @@
+"""LossConfig: weights and switches of the imitation objective (motion WTA + FLA + planning WTA)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from focalad_rl.config import param
+
+
+@dataclass
+class LossConfig:
+    """total = motion·L_motion + motion_cls·L_motion_cls + fla·L_FLA + plan·L_plan + plan_cls·L_plan_cls
+    + score·L_score (the last only when score > 0)."""
+
+    motion: float = param(1.0, low=0.0, doc="weight of the winner-takes-all motion regression")
+    motion_cls: float = param(0.5, low=0.0, doc="weight of the motion mode classification (CE to the winner)")
+    fla: float = param(1.0, low=0.0, doc="weight of the Focal-Local-Agents loss")
+    plan: float = param(1.0, low=0.0, doc="weight of the winner-takes-all plan regression")
+    plan_cls: float = param(0.5, low=0.0, doc="weight of the plan mode classification")
+    score: float = param(0.0, low=0.0, doc="weight of the BCE of sigmoid(scores) vs the critical labels (0 = off)")
+    regression: str = param("smooth_l1", choices=("smooth_l1", "l2"), doc="per-step position loss")
+    smooth_l1_beta: float = param(1.0, low=1e-6, doc="m, where smooth-L1 turns from quadratic to linear")
+    detach_fla_weights: bool = param(True, doc="stop FLA gradients into the scores (see losses/fla.py)")

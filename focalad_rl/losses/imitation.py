@@ -1,0 +1,69 @@
+"""The imitation objective: motion WTA + FLA + planning WTA (+ optional score supervision), as named scalars."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+
+from focalad_rl.losses.config import LossConfig
+from focalad_rl.losses.fla import fla_loss
+from focalad_rl.losses.score import score_bce
+from focalad_rl.losses.wta import masked_mean, wta_loss
+
+#: keys of the dict :func:`imitation_loss` returns (all scalar tensors; only "total" is meant for backward)
+LOSS_KEYS = ("total", "motion", "motion_cls", "fla", "plan", "plan_cls", "score", "motion_min_ade",
+             "plan_min_ade", "agents_supervised")
+
+
+def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | None = None
+                   ) -> dict[str, torch.Tensor]:
+    """Imitation loss of a FocalAD ``output`` against the ground truth in ``scene`` (batch [B]).
+
+    Reads from ``output``: motion_traj [B, N, Km, 12, 2], motion_logits [B, N, Km], plan_traj [B, Kp, 6, 2],
+    plan_logits [B, Kp], scores [B, N], topk_index [B, k], topk_valid [B, k]. From ``scene``: agents_future
+    [B, N, 12, 5] (x, y used), agents_future_valid [B, N, 12], agents_valid [B, N, H], ego_future [B, 6, 3]
+    (x, y used), ego_future_valid [B, 6], critical [B, N] (only when config.score > 0).
+
+    An agent is supervised when it is present now (the model cannot anchor a prediction for an agent it does
+    not see) and has at least one valid future step; motion losses average over supervised agents, plan losses
+    over samples with a valid ego future step. Every term is 0, never NaN, when nothing qualifies.
+
+    Returns:
+        dict with LOSS_KEYS: total (weighted sum), motion (WTA regression), motion_cls, fla, plan, plan_cls,
+        score (BCE of sigmoid(scores) vs critical, present agents; weighted into total only if config.score > 0),
+        and detached diagnostics motion_min_ade / plan_min_ade (m) and agents_supervised (count).
+    """
+    config = config or LossConfig()
+    reg_kwargs = {"regression": config.regression, "smooth_l1_beta": config.smooth_l1_beta}
+    present = scene.get("agents_valid")[..., -1]
+    future_valid = scene.get("agents_future_valid") & present.unsqueeze(-1)
+    motion = wta_loss(output.get("motion_traj"), output.get("motion_logits"),
+                      scene.get("agents_future")[..., :2], future_valid, **reg_kwargs)
+    plan = wta_loss(output.get("plan_traj"), output.get("plan_logits"), scene.get("ego_future")[..., :2],
+                    scene.get("ego_future_valid"), **reg_kwargs)
+    scores = output.get("scores")
+    fla, _ = fla_loss(motion.reg, motion.has_target, scores, output.get("topk_index"), output.get("topk_valid"),
+                      detach=config.detach_fla_weights)
+    losses = {
+        "motion": masked_mean(motion.reg, motion.has_target),
+        "motion_cls": masked_mean(motion.cls, motion.has_target),
+        "fla": fla,
+        "plan": masked_mean(plan.reg, plan.has_target),
+        "plan_cls": masked_mean(plan.cls, plan.has_target),
+    }
+    if config.score > 0:
+        losses["score"] = score_bce(scores, scene.get("critical"), present)
+    elif "critical" in scene:
+        with torch.no_grad():  # still logged, so its curve exists before anyone switches it on
+            losses["score"] = score_bce(scores, scene.get("critical"), present)
+    else:
+        losses["score"] = scores.new_zeros(())
+    total = (config.motion * losses["motion"] + config.motion_cls * losses["motion_cls"] + config.fla * fla
+             + config.plan * losses["plan"] + config.plan_cls * losses["plan_cls"])
+    if config.score > 0:
+        total = total + config.score * losses["score"]
+    with torch.no_grad():
+        diagnostics = {"motion_min_ade": masked_mean(motion.min_ade, motion.has_target),
+                       "plan_min_ade": masked_mean(plan.min_ade, plan.has_target),
+                       "agents_supervised": motion.has_target.sum().to(scores.dtype)}
+    return {"total": total, **losses, **diagnostics}
