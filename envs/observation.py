@@ -2,7 +2,7 @@
 
 The N nearest vehicles by centre distance (behind the ego included, unlike highway-env's Kinematics default),
 H = 4 frames at 0.5 s, all in the ego frame of the current decision, plus the ego's history and status and the
-lane centre lines around it. Masks are ``int8`` 0/1 (gymnasium ``MultiBinary``); ``scene_from_observation``
+lane centre lines around it. Masks are ``int8`` 0/1 (a 0/1 ``Box``); ``scene_from_observation``
 turns an observation into the bool TensorDict of the contract.
 """
 
@@ -27,7 +27,7 @@ def observation_space() -> spaces.Dict:
     for key in S.OBSERVATION_KEYS:
         field = S.SCENE_FIELDS[key]
         if field.kind == "bool":
-            out[key] = spaces.MultiBinary(list(field.shape))
+            out[key] = spaces.Box(0, 1, shape=field.shape, dtype=np.int8)  # torchrl can't map nd MultiBinary
         else:
             out[key] = spaces.Box(-POSITION_BOUND, POSITION_BOUND, shape=field.shape, dtype=np.float32)
     return spaces.Dict(out)
