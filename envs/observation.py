@@ -61,14 +61,20 @@ def build_scene(history: list[Snapshot], road, ego, noise: dict | None = None,
     valid = np.zeros((n, h), dtype=bool)
     ego_hist = np.zeros((h, S.AGENT_FEATURES), dtype=np.float64)
     offset = h - len(frames)  # missing early frames stay invalid
+    slot_of = {int(i): slot for slot, i in enumerate(selected)}
+    gathered, where = [], []
     for f, snap in enumerate(frames):
-        rows = snap.row_of()
-        hit = [(slot, rows[int(i)]) for slot, i in enumerate(selected) if int(i) in rows]
-        if hit:
-            slots, idx = map(np.array, zip(*hit))
-            agents[slots, offset + f] = agent_features(snap.states[idx], ego_xy, ego_heading)
-            valid[slots, offset + f] = True
-        ego_hist[offset + f] = agent_features(snap.states[0], ego_xy, ego_heading)
+        for row, vid in enumerate(snap.ids.tolist()):
+            slot = slot_of.get(vid)
+            if slot is not None:
+                gathered.append(snap.states[row])
+                where.append((slot, offset + f))
+    if gathered:  # one vectorised frame change for every (slot, frame) present
+        slots, cols = np.array(where).T
+        agents[slots, cols] = agent_features(np.array(gathered), ego_xy, ego_heading)
+        valid[slots, cols] = True
+    ego_rows = np.array([snap.states[0] for snap in frames])
+    ego_hist[offset:] = agent_features(ego_rows, ego_xy, ego_heading)
 
     if noise is not None and noise.get("enabled") and rng is not None:
         _add_detection_noise(agents, valid, noise, rng)

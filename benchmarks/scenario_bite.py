@@ -1,0 +1,84 @@
+"""Do the adversaries bite, and can a careful driver survive them?
+
+For every adversarial scenario, over the same held-out seeds: the collision rate of a constant-velocity
+lane-keeping ego (should be high: the adversary bites) and of the privileged expert (should be low: the
+scenario is solvable), with 95% Wilson intervals, plus whether the expert survived each episode.
+
+    python benchmarks/scenario_bite.py --seeds 50 --out docs/results/scenario_bite.json
+
+Prints one JSON line per scenario and a summary line; ``--out`` keeps the raw per-episode records.
+Targets (issue 3): constant velocity collides in >= 50% of cut-in and sudden-brake episodes; the expert avoids
+collision in >= 90% of every adversarial scenario's episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+SCENARIOS = ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
+SEED_BASE = 900_000  # disjoint from every training/validation seed range
+
+
+def run_episode(job: tuple[str, str, int, float]) -> dict:
+    scenario, driver, seed, difficulty = job
+    import gymnasium as gym
+
+    import focalad_rl.envs  # noqa: F401  (registers the ids in spawned workers)
+    from focalad_rl.envs.policies import constant_velocity_plan, null_action
+
+    env = gym.make(f"focalad/{scenario}-v0", config={"ego_driver": "expert" if driver == "expert" else "policy",
+                                                      "difficulty": difficulty})
+    obs, info = env.reset(seed=seed)
+    done, steps = False, 0
+    while not done:
+        action = null_action() if driver == "expert" else constant_velocity_plan(obs)
+        obs, _, term, trunc, info = env.step(action)
+        steps += 1
+        done = term or trunc
+    return {"scenario": scenario, "driver": driver, "seed": seed, "collided": bool(info["crashed"]),
+            "steps": steps, "adversary": info["adversary"]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=50)
+    parser.add_argument("--difficulty", type=float, default=0.5)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args()
+
+    from focalad_rl.metrics import wilson_interval
+
+    jobs = [(s, d, SEED_BASE + i, args.difficulty) for s in SCENARIOS for d in ("constant-velocity", "expert")
+            for i in range(args.seeds)]
+    start = time.perf_counter()
+    with mp.get_context("spawn").Pool(args.workers) as pool:
+        records = pool.map(run_episode, jobs, chunksize=4)
+    wall = time.perf_counter() - start
+
+    summary = {}
+    for scenario in SCENARIOS:
+        row = {"scenario": scenario, "seeds": args.seeds, "difficulty": args.difficulty}
+        for driver in ("constant-velocity", "expert"):
+            hits = [r["collided"] for r in records if r["scenario"] == scenario and r["driver"] == driver]
+            low, high = wilson_interval(sum(hits), len(hits))
+            row[driver] = {"collision_rate": sum(hits) / len(hits), "ci95": [low, high], "n": len(hits)}
+        row["bites"] = row["constant-velocity"]["collision_rate"] >= 0.5
+        row["solvable"] = row["expert"]["collision_rate"] <= 0.1
+        summary[scenario] = row
+        print(json.dumps(row))
+    total = {"benchmark": "scenario_bite", "wall_s": round(wall, 1), "episodes": len(records),
+             "all_solvable": all(r["solvable"] for r in summary.values()),
+             "cut_in_and_sudden_brake_bite": summary["cut-in"]["bites"] and summary["sudden-brake"]["bites"]}
+    print(json.dumps(total))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"summary": summary, "total": total, "episodes": records}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
