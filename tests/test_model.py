@@ -6,7 +6,7 @@ import torch
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.losses import imitation_loss
 from focalad_rl.model import ABSENT_SCORE, ELAI, OUTPUT_KEYS, FocalAD, ModelConfig, make_model
-from focalad_rl.model.elai import refine_queries, select_topk
+from focalad_rl.model.elai import refine_queries, select_topk, topk_weights
 from focalad_rl.scene import (
     HISTORY_FRAMES,
     LANE_POINTS,
@@ -127,11 +127,15 @@ def test_refine_queries_equations_by_hand():
     b, n, km, kp, d = 1, 4, 2, 3, 3
     q_motion = torch.randn(b, n, km, d)
     q_plan = torch.randn(b, kp, d)
-    h_n = torch.tensor([[[1.0, 2.0, 3.0], [-1.0, 0.0, 4.0]]])
+    h_enc = torch.randn(b, n, d)
+    h_enc[0, 2] = torch.tensor([1.0, 2.0, 3.0])
+    h_enc[0, 0] = torch.tensor([-1.0, 0.0, 4.0])
     index = torch.tensor([[2, 0]])
     alpha = torch.tensor([[0.75, 0.25]])
+    weight = topk_weights(index, alpha, n)
+    assert weight.tolist() == [[0.25, 0.0, 0.75, 0.0]]
     h_ego_prime = torch.tensor([[0.5, -0.5, 2.0]])
-    new_m, new_p = refine_queries(q_motion, q_plan, h_n, index, alpha, h_ego_prime, gamma=2.0, beta=0.5)
+    new_m, new_p = refine_queries(q_motion, q_plan, h_enc, weight, h_ego_prime, gamma=2.0, beta=0.5)
     delta = new_m - q_motion
     assert torch.allclose(delta[0, 2], torch.tensor([1.5, 3.0, 4.5]).expand(km, d))  # 2·0.75·h
     assert torch.allclose(delta[0, 0], torch.tensor([-0.5, 0.0, 2.0]).expand(km, d))  # 2·0.25·h

@@ -27,29 +27,30 @@ def key_mask(key_valid: torch.Tensor, may_be_empty: bool = True) -> KeyMask:
     """Build a :class:`KeyMask` from ``key_valid`` [B, S] bool.
 
     Softmax over an all-masked row is 0/0 = NaN, and "every agent absent" / "no lane in view" are ordinary
-    scenes, so such rows attend to the (ignored) padding and :func:`attend` zeroes their result.
+    scenes, so such rows attend to the (ignored) padding and the attention zeroes their result.
     """
+    b, s = key_valid.shape
     if not may_be_empty:
-        return KeyMask(_additive(key_valid), None)
+        return KeyMask(_additive(key_valid).view(b, 1, 1, s), None)
     any_valid = key_valid.any(-1, keepdim=True)
-    return KeyMask(_additive(key_valid | ~any_valid), any_valid[:, :, None].float())
+    return KeyMask(_additive(key_valid | ~any_valid).view(b, 1, 1, s), any_valid.view(b, 1, 1).float())
 
 
 def _additive(key_valid: torch.Tensor) -> torch.Tensor:
-    return torch.zeros(key_valid.shape, device=key_valid.device).masked_fill_(~key_valid, float("-inf"))[
-        :, None, None, :]
+    return torch.where(key_valid, 0.0, float("-inf"))
 
 
-def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, heads: int, mask: KeyMask | None) -> torch.Tensor:
-    """Scaled dot-product attention on [B, Q, D] queries and [B, S, D] keys/values → [B, Q, D] (before out-proj)."""
-    b, q_len, dim = q.shape
-    s_len = k.shape[1]
-    head_dim = dim // heads
-    q = q.view(b, q_len, heads, head_dim).transpose(1, 2)
-    k = k.view(b, s_len, heads, head_dim).transpose(1, 2)
-    v = v.view(b, s_len, heads, head_dim).transpose(1, 2)
+def split_heads(x: torch.Tensor, parts: int, heads: int) -> tuple[torch.Tensor, ...]:
+    """[B, S, parts·D] packed projections → ``parts`` tensors [B, heads, S, D / heads] (one view, one permute)."""
+    b, s, width = x.shape
+    return x.view(b, s, parts, heads, width // (parts * heads)).permute(2, 0, 3, 1, 4).unbind(0)
+
+
+def attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: KeyMask | None) -> torch.Tensor:
+    """SDPA on [B, h, Q, d] / [B, h, S, d] heads → [B, Q, h·d] (before the output projection)."""
     out = F.scaled_dot_product_attention(q, k, v, attn_mask=None if mask is None else mask.attn_mask)
-    return out.transpose(1, 2).reshape(b, q_len, dim)
+    b, heads, q_len, head_dim = out.shape
+    return out.transpose(1, 2).reshape(b, q_len, heads * head_dim)
 
 
 def _zero_empty(out: torch.Tensor, mask: KeyMask | None) -> torch.Tensor:
@@ -67,8 +68,9 @@ class MaskedAttention(nn.Module):
         self.out = nn.Linear(dim, dim)
 
     def forward(self, query: torch.Tensor, memory: torch.Tensor, mask: KeyMask | None = None) -> torch.Tensor:
-        k, v = self.key_value(memory).chunk(2, dim=-1)
-        return _zero_empty(self.out(attend(self.query(query), k, v, self.heads, mask)), mask)
+        (q,) = split_heads(self.query(query), 1, self.heads)
+        k, v = split_heads(self.key_value(memory), 2, self.heads)
+        return _zero_empty(self.out(attend(q, k, v, mask)), mask)
 
 
 class MaskedSelfAttention(nn.Module):
@@ -81,8 +83,8 @@ class MaskedSelfAttention(nn.Module):
         self.out = nn.Linear(dim, dim)
 
     def forward(self, x: torch.Tensor, mask: KeyMask | None = None) -> torch.Tensor:
-        q, k, v = self.qkv(x).chunk(3, dim=-1)
-        return _zero_empty(self.out(attend(q, k, v, self.heads, mask)), mask)
+        q, k, v = split_heads(self.qkv(x), 3, self.heads)
+        return _zero_empty(self.out(attend(q, k, v, mask)), mask)
 
 
 def dropout(x: torch.Tensor, p: float, training: bool) -> torch.Tensor:

@@ -49,13 +49,14 @@ def rollout(start: torch.Tensor, velocity: torch.Tensor, residuals: torch.Tensor
     """Absolute positions: start + v·t + Σ residuals.
 
     Args:
-        start: [..., 2] m. velocity: [..., 2] m/s. residuals: [..., K, T, 2] per-step, in STEP_RESIDUAL_SCALE
+        start: [..., 2] m. velocity: [..., 2] m/s (contiguous or viewable). residuals: [..., K, T, 2] per-step, in STEP_RESIDUAL_SCALE
         units. times: [T] s after now. Leading dims of start/velocity broadcast against [..., K].
 
     Returns:
         [..., K, T, 2] m.
     """
-    prior = start[..., None, None, :] + velocity[..., None, None, :] * times[:, None]
+    lead = start.shape[:-1]
+    prior = start.view(*lead, 1, 1, 2) + velocity.view(*lead, 1, 1, 2) * times.view(-1, 1)
     return prior + torch.cumsum(residuals * STEP_RESIDUAL_SCALE, dim=-2)
 
 

@@ -51,13 +51,11 @@ class ELAIOutput(NamedTuple):
 
 def edge_features(agents_now: torch.Tensor, ego_now: torch.Tensor) -> torch.Tensor:
     """Relative state of each agent to the ego, scaled: [B, N, 8], [B, 8] (contract features) → [B, N, 6]."""
-    ego = ego_now.unsqueeze(-2)
-    dp = (agents_now[..., 0:2] - ego[..., 0:2]) / POSITION_SCALE
-    ca, sa, ce, se = agents_now[..., 2], agents_now[..., 3], ego[..., 2], ego[..., 3]
+    diff = agents_now - ego_now.unsqueeze(-2)  # Δx, Δy, ·, ·, Δvx, Δvy, ·, ·
+    ca, sa, ce, se = agents_now[..., 2], agents_now[..., 3], ego_now[..., 2:3], ego_now[..., 3:4]
     # heading difference as (cos, sin) of θ_i − θ_ego: no wrap-around discontinuity
     dtheta = torch.stack([ca * ce + sa * se, sa * ce - ca * se], dim=-1)
-    dv = (agents_now[..., 4:6] - ego[..., 4:6]) / SPEED_SCALE
-    return torch.cat([dp, dtheta, dv], dim=-1)
+    return torch.cat([diff[..., 0:2] / POSITION_SCALE, dtheta, diff[..., 4:6] / SPEED_SCALE], dim=-1)
 
 
 def select_topk(scores: torch.Tensor, present: torch.Tensor, k: int
@@ -73,36 +71,40 @@ def select_topk(scores: torch.Tensor, present: torch.Tensor, k: int
         (all zeros when no agent is present).
     """
     k = min(k, scores.shape[-1])
-    ranked = scores.masked_fill(~present, float("-inf"))  # an absent agent can never outrank a present one
-    _, topk_index = ranked.topk(k, dim=-1)
+    ranked = torch.where(present, scores, float("-inf"))  # an absent agent can never outrank a present one
+    top_scores, topk_index = ranked.topk(k, dim=-1)
     topk_valid = present.gather(-1, topk_index)
-    logits = scores.gather(-1, topk_index).masked_fill(~topk_valid, float("-inf"))
     # a row with nothing valid would be softmax(-inf…) = NaN: give it zeros, then mask
-    logits = logits.masked_fill(~topk_valid.any(-1, keepdim=True), 0.0)
-    alpha = torch.softmax(logits, dim=-1) * topk_valid.to(scores.dtype)
+    logits = torch.where(topk_valid.any(-1, keepdim=True), top_scores, 0.0)
+    alpha = torch.softmax(logits, dim=-1) * topk_valid
     return topk_index, topk_valid, alpha
 
 
-def refine_queries(q_motion: torch.Tensor, q_plan: torch.Tensor, h_neighbors: torch.Tensor,
-                   topk_index: torch.Tensor, alpha: torch.Tensor, h_ego_prime: torch.Tensor, gamma: float,
-                   beta: float) -> tuple[torch.Tensor, torch.Tensor]:
+def topk_weights(topk_index: torch.Tensor, alpha: torch.Tensor, num_agents: int) -> torch.Tensor:
+    """α scattered to the selected slots: [B, k] int64, [B, k] → [B, N], 0 outside the top-k.
+
+    With it Eq. 5 and the aggregate Σ_topk α_i h_i^N become dense products over all N agents (fewer ops than
+    gathering the top-k rows and scattering them back; the top-k slots are distinct, so scatter is exact).
+    """
+    return alpha.new_zeros(alpha.shape[0], num_agents).scatter(1, topk_index, alpha)
+
+
+def refine_queries(q_motion: torch.Tensor, q_plan: torch.Tensor, h_enc: torch.Tensor, weight: torch.Tensor,
+                   h_ego_prime: torch.Tensor, gamma: float, beta: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Paper Eqs. 5 and 7.
 
     Args:
         q_motion: [B, N, D] or [B, N, Km, D] motion queries (all modes of agent i get the same update).
-        q_plan: [B, Kp, D] plan queries. h_neighbors: [B, k, D] h^N of the selected agents.
-        topk_index: [B, k] their slots. alpha: [B, k] (0 for invalid picks, so they add nothing).
+        q_plan: [B, Kp, D] plan queries. h_enc: [B, N, D] enhanced features (h^N are its top-k rows).
+        weight: [B, N] α on the top-k slots, 0 elsewhere (:func:`topk_weights`).
         h_ego_prime: [B, D]. gamma, beta: scalars.
 
     Returns:
-        (Q_motion + γ·α_i·h_i^N on the top-k rows, Q_plan + β·h_ego′).
+        (Q_motion + γ·α_i·h_i^N on the top-k rows, unchanged elsewhere; Q_plan + β·h_ego′).
     """
-    update = gamma * alpha.unsqueeze(-1) * h_neighbors  # [B, k, D]
-    index = topk_index.unsqueeze(-1).expand_as(update)
-    # top-k slots are distinct, so scatter (not scatter_add) is exact
-    per_agent = update.new_zeros(q_motion.shape[0], q_motion.shape[1], update.shape[-1]).scatter(1, index, update)
-    per_agent = per_agent.view(*per_agent.shape[:2], *([1] * (q_motion.dim() - 3)), per_agent.shape[-1])
-    return q_motion + per_agent, q_plan + beta * h_ego_prime.unsqueeze(-2)
+    update = (gamma * weight).unsqueeze(-1) * h_enc  # [B, N, D]
+    update = update.view(*update.shape[:2], *([1] * (q_motion.dim() - 3)), update.shape[-1])
+    return q_motion + update, q_plan + beta * h_ego_prime.unsqueeze(-2)
 
 
 class ELAI(nn.Module):
@@ -137,12 +139,11 @@ class ELAI(nn.Module):
         c_ego = self.interact(h_ego.unsqueeze(1), kv, key_mask(present)).squeeze(1)
         enc = self.score_mlp(torch.cat([kv, c_ego.unsqueeze(1).expand(-1, kv.shape[1], -1)], dim=-1))
         h_enc, raw_scores = enc[..., :-1], enc[..., -1]
-        scores = raw_scores.masked_fill(~present, ABSENT_SCORE)
+        scores = torch.where(present, raw_scores, ABSENT_SCORE)
         topk_index, topk_valid, alpha = select_topk(scores, present, self.top_k)
-        h_neighbors = h_enc.gather(1, topk_index.unsqueeze(-1).expand(-1, -1, h_enc.shape[-1]))
-        topk_aggregate = (alpha.unsqueeze(-1) * h_neighbors).sum(1)
+        weight = topk_weights(topk_index, alpha, scores.shape[1])
+        topk_aggregate = torch.bmm(weight.unsqueeze(1), h_enc).squeeze(1)  # Σ_topk α_i h_i^N
         h_ego_prime = self.ego_mlp(torch.cat([h_ego, topk_aggregate], dim=-1))
-        q_motion, q_plan = refine_queries(q_motion, q_plan, h_neighbors, topk_index, alpha, h_ego_prime,
-                                          self.gamma, self.beta)
+        q_motion, q_plan = refine_queries(q_motion, q_plan, h_enc, weight, h_ego_prime, self.gamma, self.beta)
         return ELAIOutput(q_motion, q_plan, scores, topk_index, topk_valid, alpha, h_enc, topk_aggregate, h_ego,
                           h_ego_prime, c_ego)

@@ -79,7 +79,7 @@ class LanePolylineEncoder(nn.Module):
 
     def forward(self, lanes: torch.Tensor, map_valid: torch.Tensor) -> torch.Tensor:
         """lanes [B, M, P, 4], map_valid [B, M, P] bool → [B, M, D] (a lane with no point → 0)."""
-        points = self.points(lanes / self.scale) * map_valid.unsqueeze(-1).to(lanes.dtype)
+        points = self.points(lanes / self.scale) * map_valid.unsqueeze(-1)
         return points.amax(dim=-2)
 
 
