@@ -112,51 +112,62 @@ class FastRoadNetwork(RoadNetwork):
         """Forget the cached lane table (call after mutating ``graph`` by hand)."""
         self.__dict__.pop("_lane_table", None)
 
-    def _build_lane_table(self) -> list[tuple[LaneIndex, AbstractLane, tuple | None]]:
-        """Lanes in the stock search order; axis-aligned straight ones carry their geometry as floats."""
-        table = []
+    def _build_lane_table(self) -> tuple[list[tuple], list[tuple]]:
+        """Lanes in the stock search order, plus "longitudinal groups" of axis-aligned straight lanes.
+
+        Lanes of one road share the longitudinal axis, start, length and heading, hence the same
+        longitudinal and heading terms of ``distance_with_heading``: those are computed once per group.
+        Entries: (index, lane, group or None, lateral axis, lateral start).
+        """
+        table, groups, group_of = [], [], {}
         for _from, to_dict in self.graph.items():
             for _to, lanes in to_dict.items():
                 for _id, lane in enumerate(lanes):
                     accelerate_lane(lane)
-                    geometry = None
-                    if type(lane) is AxisAlignedStraightLane:
-                        geometry = (
-                            lane._start_x,
-                            lane._start_y,
-                            lane._long_axis,
-                            lane._long_sign,
-                            lane._lat_axis,
-                            lane._lat_sign,
-                            float(lane.length),
-                            float(lane.heading),
-                        )
-                    table.append(((_from, _to, _id), lane, geometry))
-        self._lane_table = table
-        return table
+                    if type(lane) is not AxisAlignedStraightLane:
+                        table.append(((_from, _to, _id), lane, None, 0, 0.0))
+                        continue
+                    start = (lane._start_x, lane._start_y)
+                    key = (
+                        lane._long_axis,
+                        start[lane._long_axis],
+                        lane._long_sign,
+                        float(lane.length),
+                        float(lane.heading),
+                    )
+                    if key not in group_of:
+                        group_of[key] = len(groups)
+                        groups.append(key)
+                    # |r| = |(c - start) * (+-1) + 0.0| = |c - start| exactly.
+                    table.append(((_from, _to, _id), lane, group_of[key], lane._lat_axis, start[lane._lat_axis]))
+        self._lane_table = (table, groups)
+        return self._lane_table
 
     def get_closest_lane_index(self, position: np.ndarray, heading: float | None = None) -> LaneIndex:
         """Same lane as ``RoadNetwork.get_closest_lane_index`` (incl. np.argmin's first-minimum/NaN rules)."""
-        table = self.__dict__.get("_lane_table") or self._build_lane_table()
+        table, groups = self.__dict__.get("_lane_table") or self._build_lane_table()
         if not table:
             return RoadNetwork.get_closest_lane_index(self, position, heading)
-        offset = (float(position[0]), float(position[1]))
+        coordinates = (float(position[0]), float(position[1]))
         heading_value = None if heading is None else float(heading)
+        group_terms = []
+        for long_axis, long_start, long_sign, length, lane_heading in groups:
+            s = (coordinates[long_axis] - long_start) * long_sign + 0.0
+            angle = None
+            if heading_value is not None:
+                # utils.wrap_to_pi; Python's float % matches NumPy's floor-mod bit for bit.
+                angle = 1.0 * abs(((heading_value - lane_heading + math.pi) % _TWO_PI) - math.pi)
+            group_terms.append((max(s - length, 0), max(0 - s, 0), angle))
         best_index, best_distance = None, None
-        for index, lane, geometry in table:
-            if geometry is None:
+        for index, lane, group, lat_axis, lat_start in table:
+            if group is None:
                 distance = lane.distance_with_heading(position, heading)
             else:
-                start_x, start_y, long_axis, long_sign, lat_axis, lat_sign, length, lane_heading = geometry
-                delta = (offset[0] - start_x, offset[1] - start_y)
-                s = delta[long_axis] * long_sign + 0.0
-                r = delta[lat_axis] * lat_sign + 0.0
+                excess, shortfall, angle = group_terms[group]
                 # Same association order as AbstractLane.distance_with_heading.
-                distance = abs(r) + max(s - length, 0) + max(0 - s, 0)
-                if heading_value is not None:
-                    # utils.wrap_to_pi; Python's float % matches NumPy's floor-mod bit for bit.
-                    angle = abs(((heading_value - lane_heading + math.pi) % _TWO_PI) - math.pi)
-                    distance = distance + 1.0 * angle
+                distance = abs(coordinates[lat_axis] - lat_start) + excess + shortfall
+                if angle is not None:
+                    distance = distance + angle
             if distance != distance:
                 return index  # np.argmin returns the first NaN
             if best_distance is None or distance < best_distance:

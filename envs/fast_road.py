@@ -74,7 +74,11 @@ class _SceneSnapshot:
 
         Like the stock loop, an item is placed on the first searched lane that contains it.
         """
-        key = tuple((id(lane), offset) for lane, offset in searched_lanes)
+        key = (
+            id(searched_lanes[0][0])
+            if len(searched_lanes) == 1
+            else tuple((id(lane), offset) for lane, offset in searched_lanes)
+        )
         entries = self.neighbour_entries.get(key)
         if entries is None:
             per_lane = [(self.coordinates_on(lane), offset) for lane, offset in searched_lanes]

@@ -10,8 +10,11 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Iterable
 
-Replacement = tuple[type, str, Callable]
-"""(stock class that defines the method, method name, faster function with the same contract)."""
+Replacement = tuple
+"""(stock class that defines the method, method name, faster function with the same contract[, predicate]).
+
+The optional predicate ``(cls) -> bool`` states further conditions, e.g. that a helper it relies on is stock too.
+"""
 
 _derived: dict[type, type] = {}
 _derived_names: set[str] = set()
@@ -42,8 +45,8 @@ def derive_fast_subclass(
     if cls in _derived:
         return _derived[cls]
     namespace: dict[str, object] = dict(helpers or {})
-    for stock_owner, name, fast_function in replacements:
-        if getattr(cls, name, None) is getattr(stock_owner, name):
+    for stock_owner, name, fast_function, *predicate in replacements:
+        if getattr(cls, name, None) is getattr(stock_owner, name) and all(check(cls) for check in predicate):
             namespace[name] = fast_function
     name = _unique_name(f"Fast{cls.__name__}")
     namespace.update(
@@ -65,3 +68,12 @@ def _unique_name(name: str) -> str:
         candidate, suffix = f"{name}{suffix}", suffix + 1
     _derived_names.add(candidate)
     return candidate
+
+
+def inherited_after(cls: type, owner: type, name: str):
+    """What ``super(owner, self).<name>`` finds for instances of ``cls`` (None if nothing)."""
+    mro = cls.__mro__
+    for base in mro[mro.index(owner) + 1 :]:
+        if name in base.__dict__:
+            return base.__dict__[name]
+    return None

@@ -1,10 +1,17 @@
-"""``fast_class``: vehicle subclasses whose pure helpers avoid scalar ``np.clip``, with bit-identical results.
+"""``fast_class``: vehicle subclasses whose pure helpers skip NumPy overhead, with bit-identical results.
 
-``np.clip`` on one number costs microseconds of ufunc dispatch. :func:`clip_scalar` returns the very same value
-and type. The replaced methods (``ControlledVehicle.steering_control``, ``IDMVehicle.act``,
-``IDMVehicle.acceleration``) restate the stock code operation for operation, differing only in that call; they
-are installed only on classes that still inherit the stock method, and they call everything else through
-``self`` so user overrides (``desired_gap``, ``change_lane_policy``, ...) still apply.
+Scalar ``np.clip`` and tiny temporary arrays cost microseconds each. The replacements restate the stock code
+operation for operation, differing only where the result provably cannot change:
+
+* :func:`clip_scalar` for ``np.clip`` (same value, NaN, signed zero and type) in ``steering_control``,
+  ``IDMVehicle.act`` and ``IDMVehicle.acceleration``;
+* ``direction``/``velocity`` memoised on the identity of the (immutable) heading/speed objects;
+* ``Vehicle.step``/``IDMVehicle.step`` integrating the position per component (the same float64 products
+  and sums the array expression performs, in the same order).
+
+Transcendental functions stay NumPy ufunc calls (SIMD builds may round differently from ``math``). A
+replacement is installed only where the class still inherits the stock method, and everything else is called
+through ``self``, so user overrides (``desired_gap``, ``change_lane_policy``, ``on_state_update``...) apply.
 """
 
 from __future__ import annotations
@@ -16,10 +23,11 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import RoadObject
 
-from focalad_rl.envs.fast_subclass import derive_fast_subclass
+from focalad_rl.envs.fast_subclass import derive_fast_subclass, inherited_after
 
 _FLOAT_TYPES = (float, np.float64)
 _BOUND_TYPES = (int, float, np.float64)
+_NUMBER_TYPES = (int, float, np.float64)
 
 
 def clip_scalar(value, lower, upper):
@@ -95,10 +103,79 @@ def _idm_acceleration(self, ego_vehicle, front_vehicle=None, rear_vehicle=None) 
     return acceleration
 
 
+def _direction(self) -> np.ndarray:
+    """RoadObject.direction, memoised on the heading object: floats are immutable, so same object, same bits."""
+    heading = self.heading
+    memo = self.__dict__.get("_direction_memo")
+    if memo is not None and memo[0] is heading:
+        return memo[1].copy()
+    direction = np.array([np.cos(heading), np.sin(heading)])
+    if type(heading) in _FLOAT_TYPES:
+        self._direction_memo = (heading, direction.copy())  # a copy: callers may mutate what we return
+    return direction
+
+
+def _velocity(self) -> np.ndarray:
+    """Vehicle.velocity, memoised on the speed and heading objects (installed only with the stock direction)."""
+    speed, heading = self.speed, self.heading
+    memo = self.__dict__.get("_velocity_memo")
+    if memo is not None and memo[0] is speed and memo[1] is heading:
+        return memo[2].copy()
+    velocity = speed * self.direction
+    if type(speed) in _FLOAT_TYPES and type(heading) in _FLOAT_TYPES:
+        self._velocity_memo = (speed, heading, velocity.copy())
+    return velocity
+
+
+def _kinematic_step(self, dt: float) -> None:
+    """Vehicle.step; ``position += speed * [cos, sin] * dt`` is evaluated per component, same ops and order."""
+    position = self.position
+    if not (
+        type(position) is np.ndarray
+        and position.dtype == np.float64
+        and position.shape == (2,)
+        and type(self.speed) in _NUMBER_TYPES
+        and type(dt) in _NUMBER_TYPES
+    ):
+        return Vehicle.step(self, dt)
+    self.clip_actions()
+    delta_f = self.action["steering"]
+    beta = np.arctan(1 / 2 * np.tan(delta_f))
+    course = self.heading + beta
+    speed = self.speed
+    position[0] += speed * np.cos(course) * dt
+    position[1] += speed * np.sin(course) * dt
+    if self.impact is not None:
+        self.position += self.impact
+        self.crashed = True
+        self.impact = None
+    self.heading += self.speed * np.sin(beta) / (self.LENGTH / 2) * dt
+    self.speed += self.action["acceleration"] * dt
+    self.on_state_update()
+
+
+def _idm_step(self, dt: float) -> None:
+    """IDMVehicle.step (advance the lane-change timer, then the kinematics) with the fast kinematic step."""
+    self.timer += dt
+    _kinematic_step(self, dt)
+
+
+def _stock_direction(cls: type) -> bool:
+    return cls.direction is RoadObject.direction
+
+
+def _idm_step_reaches_vehicle_step(cls: type) -> bool:
+    return inherited_after(cls, IDMVehicle, "step") is Vehicle.step
+
+
 _VEHICLE_REPLACEMENTS = [
     (ControlledVehicle, "steering_control", _steering_control),
     (IDMVehicle, "act", _idm_act),
     (IDMVehicle, "acceleration", _idm_acceleration),
+    (RoadObject, "direction", property(_direction, doc=RoadObject.direction.__doc__)),
+    (Vehicle, "velocity", property(_velocity, doc=Vehicle.velocity.__doc__), _stock_direction),
+    (Vehicle, "step", _kinematic_step),
+    (IDMVehicle, "step", _idm_step, _idm_step_reaches_vehicle_step),
 ]
 
 
