@@ -1,0 +1,109 @@
+"""``CollectConfig``: what ``focalad-rl collect`` rolls out and how it stores it.
+
+Three splits, each a fixed list of episodes ``seed_offset + i`` for ``i < episodes``, so a dataset is a pure
+function of its config. Episode ``i`` of a split plays ``scenarios[i % len(scenarios)]``. Seed ranges of the
+splits must not overlap (checked by :func:`check_collect_config`).
+
+Defaults (sized to finish in well under 15 minutes on 2 cores, see the data section of the README):
+
+==================  ========  ===========  =========================  ==============================================
+split               episodes  seeds        scenarios                  kept
+==================  ========  ===========  =========================  ==============================================
+nominal-train       320       0..          nominal                    episodes the expert survived (the paper trains
+                                                                      on nominal driving only)
+nominal-val         40        100000..     nominal                    episodes the expert survived
+adversarial-val     60        200000..     the 5 adversarial types    episodes the expert survived (Challenger keeps
+                                                                      only solvable scenes)
+==================  ========  ===========  =========================  ==============================================
+
+Each split is its own dataclass type (same fields, different defaults) so that a YAML file or ``--set`` that
+gives one field keeps that split's other defaults.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field, fields
+
+from focalad_rl import scene as S
+from focalad_rl.config import ConfigError, param
+
+ADVERSARIAL_SCENARIOS = [s for s in S.SCENARIOS if s != "nominal"]
+FUTURE_HORIZON = S.MOTION_STEPS * S.POLICY_DT  # s of agent future every sample needs (6 s)
+
+
+@dataclass
+class SplitConfig:
+    """One split: how many episodes, from which seeds, in which scenarios."""
+
+    episodes: int = param(0, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
+    seed_offset: int = param(0, low=0, doc="episode i uses seed seed_offset + i")
+    scenarios: list[str] = param(default_factory=lambda: ["nominal"], choices=S.SCENARIOS,  # noqa: RUF009
+                                 doc="episode i plays scenarios[i % len]")
+    difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty (ignored by nominal)")
+    survived_only: bool = param(True, doc="keep only episodes the expert finished without a crash")
+
+
+@dataclass
+class NominalTrainSplit(SplitConfig):
+    episodes: int = param(320, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
+    seed_offset: int = param(0, low=0, doc="episode i uses seed seed_offset + i")
+
+
+@dataclass
+class NominalValSplit(SplitConfig):
+    episodes: int = param(40, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
+    seed_offset: int = param(100_000, low=0, doc="episode i uses seed seed_offset + i")
+
+
+@dataclass
+class AdversarialValSplit(SplitConfig):
+    episodes: int = param(60, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
+    seed_offset: int = param(200_000, low=0, doc="episode i uses seed seed_offset + i")
+    scenarios: list[str] = param(default_factory=lambda: list(ADVERSARIAL_SCENARIOS),  # noqa: RUF009
+                                 choices=S.SCENARIOS,
+                                 doc="episode i plays scenarios[i % len]")
+
+
+@dataclass
+class CollectConfig:
+    """``focalad-rl collect``: splits, episode length, parallelism and shard size."""
+
+    nominal_train: NominalTrainSplit = field(default_factory=NominalTrainSplit)
+    nominal_val: NominalValSplit = field(default_factory=NominalValSplit)
+    adversarial_val: AdversarialValSplit = field(default_factory=AdversarialValSplit)
+    episode_duration: float = param(21.0, low=FUTURE_HORIZON + S.POLICY_DT, high=300.0,
+                                    doc="s per episode; samples come from t <= duration - 6 s so each has its "
+                                        "full 6 s future")
+    workers: int = param(2, low=1, high=64, doc="rollout processes (1 = in this process)")
+    shard_size: int = param(4096, low=1, doc="samples per shard (a shard closes at the episode that fills it)")
+    progress: bool = param(True, doc="show a tqdm progress bar on stderr")
+
+
+def split_configs(config: CollectConfig) -> dict[str, SplitConfig]:
+    """Split name (``nominal-train``, ...) → its config, in collection order."""
+    return {f.name.replace("_", "-"): getattr(config, f.name) for f in fields(config)
+            if isinstance(getattr(config, f.name), SplitConfig)}
+
+
+SPLITS = ("nominal-train", "nominal-val", "adversarial-val")
+
+
+def sample_steps(duration: float) -> int:
+    """Decision steps per episode that get a sample: t = 0, 0.5, ..., duration - 6 s."""
+    return round((duration - FUTURE_HORIZON) / S.POLICY_DT) + 1
+
+
+def check_collect_config(config: CollectConfig) -> None:
+    """Refuse overlapping seed ranges and empty scenario lists (one-line :class:`ConfigError`)."""
+    ranges = []
+    for name, split in split_configs(config).items():
+        if not split.scenarios:
+            raise ConfigError(f"collect config: key '{name.replace('-', '_')}.scenarios' must not be empty")
+        if split.episodes:
+            ranges.append((split.seed_offset, split.seed_offset + split.episodes, name))
+    ranges.sort()
+    for (lo_a, hi_a, a), (lo_b, hi_b, b) in itertools.pairwise(ranges):
+        if lo_b < hi_a:
+            raise ConfigError(f"collect config: seeds of '{a}' [{lo_a}, {hi_a}) and '{b}' [{lo_b}, {hi_b}) "
+                              "overlap; change a seed_offset")
