@@ -67,6 +67,11 @@ def load_config(schema: type[T], path: str | Path | None = None, overrides: list
     return config
 
 
+def load_config_dict(schema: type[T], data: dict[str, Any], source: str = "dict") -> T:
+    """Build a ``schema`` instance from an already-parsed mapping (e.g. a checkpoint's JSON config)."""
+    return _build(schema, data, prefix="", source=source)
+
+
 def apply_override(config: T, item: str) -> T:
     """Return a copy of ``config`` with one ``dotted.key=value`` override (value parsed as YAML) applied."""
     if "=" not in item:

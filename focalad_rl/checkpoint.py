@@ -1,0 +1,111 @@
+"""Checkpoints that load without executing code: safetensors weights + JSON config, written atomically.
+
+A model directory (``pretrained/focalad-highway/``, ``runs/pretrain/x/checkpoints/last/``) holds::
+
+    model.safetensors   the FocalAD weights (and any extra named modules, prefixed ``<name>.``)
+    config.json         {"format": 1, "kind": "focalad", "model": <ModelConfig as dict>, "meta": {...}}
+
+Directories are written to a temp name, fsynced and renamed, and the previous one is kept as ``<name>.prev``
+until the new one is complete, so a crash never leaves only a half checkpoint. Loading checks the format, the
+architecture (every key and shape) and refuses anything else with one line naming the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+from focalad_rl.config import ConfigError, load_config_dict
+from focalad_rl.model import FocalAD, ModelConfig
+
+FORMAT_VERSION = 1
+WEIGHTS = "model.safetensors"
+CONFIG = "config.json"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be loaded; the message names the file and the problem."""
+
+
+def save_checkpoint(directory: str | Path, model: FocalAD, meta: dict[str, Any] | None = None,
+                    extra_modules: dict[str, torch.nn.Module] | None = None) -> Path:
+    """Write ``model`` (+ named extra modules such as a value head) to ``directory`` atomically."""
+    directory = Path(directory)
+    tmp = directory.with_name(f".{directory.name}.tmp{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    for name, module in (extra_modules or {}).items():
+        tensors.update({f"{name}.{k}": v.detach().cpu().contiguous() for k, v in module.state_dict().items()})
+    save_file(tensors, str(tmp / WEIGHTS))
+    info = {"format": FORMAT_VERSION, "kind": "focalad", "model": asdict(model.config), "meta": meta or {},
+            "extra_modules": sorted(extra_modules or {})}
+    (tmp / CONFIG).write_text(json.dumps(info, indent=2, sort_keys=True, default=str) + "\n")
+    for path in (tmp / WEIGHTS, tmp / CONFIG):
+        with open(path, "rb") as fh:
+            os.fsync(fh.fileno())
+    previous = directory.with_name(directory.name + ".prev")
+    if directory.exists():
+        shutil.rmtree(previous, ignore_errors=True)
+        os.replace(directory, previous)
+    os.replace(tmp, directory)
+    shutil.rmtree(previous, ignore_errors=True)
+    return directory
+
+
+def read_checkpoint_info(directory: str | Path) -> dict[str, Any]:
+    """The parsed ``config.json`` of a checkpoint, checked for format and kind."""
+    path = Path(directory) / CONFIG
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint config not found")
+    try:
+        info = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise CheckpointError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+    if not isinstance(info, dict) or info.get("format") != FORMAT_VERSION or info.get("kind") != "focalad":
+        raise CheckpointError(f"{path}: not a focalad checkpoint of format {FORMAT_VERSION} "
+                              f"(format={info.get('format') if isinstance(info, dict) else None!r})")
+    return info
+
+
+def load_checkpoint(directory: str | Path, map_location: str | torch.device = "cpu"
+                    ) -> tuple[FocalAD, dict[str, Any], dict[str, torch.Tensor]]:
+    """Load a FocalAD checkpoint: (model in eval mode, info dict, extra tensors keyed ``<module>.<param>``)."""
+    directory = Path(directory)
+    info = read_checkpoint_info(directory)
+    try:
+        config = load_config_dict(ModelConfig, info["model"], source=str(directory / CONFIG) + " model")
+    except ConfigError as err:
+        raise CheckpointError(str(err)) from None
+    weights_path = directory / WEIGHTS
+    if not weights_path.is_file():
+        raise CheckpointError(f"{weights_path}: weights not found")
+    try:
+        tensors = load_file(str(weights_path), device=str(map_location))
+    except (SafetensorError, OSError, ValueError) as err:
+        raise CheckpointError(f"{weights_path}: unreadable safetensors file ({err})") from None
+    model = FocalAD(config)
+    extras = set(info.get("extra_modules", []))
+    own = {k: v for k, v in tensors.items() if k.split(".", 1)[0] not in extras}
+    extra = {k: v for k, v in tensors.items() if k.split(".", 1)[0] in extras}
+    expected = model.state_dict()
+    missing = sorted(set(expected) - set(own))
+    unexpected = sorted(set(own) - set(expected))
+    if missing or unexpected:
+        what = f"missing '{missing[0]}'" if missing else f"unexpected '{unexpected[0]}'"
+        raise CheckpointError(f"{weights_path}: weights do not match the architecture in {CONFIG} ({what})")
+    for key, value in own.items():
+        if value.shape != expected[key].shape:
+            raise CheckpointError(f"{weights_path}: '{key}' has shape {list(value.shape)}, the architecture "
+                                  f"expects {list(expected[key].shape)}")
+    model.load_state_dict(own)
+    model.to(map_location).eval()
+    return model, info, extra
