@@ -12,6 +12,8 @@ Identity with the stock ``Road`` rests on three rules:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from highway_env.road.lane import AbstractLane
 from highway_env.road.road import LaneIndex, Road
@@ -22,6 +24,7 @@ from focalad_rl.envs.fast_subclass import derive_fast_subclass, is_fast_subclass
 
 _NEIGHBOUR_MARGIN = 1  # margin of the stock on_lane test in Road.neighbour_vehicles [m]
 _PREFILTER_TOLERANCE = 1e-6  # relative slack of the collision prefilter; float error is ~1e-15 [-]
+_SAT_MARGIN = 1e-6  # gap the separating-axis prefilter demands before skipping a pair [m]
 
 
 class _SceneSnapshot:
@@ -198,7 +201,11 @@ class FastRoad(Road):
         candidate = custom[:, None] | ~(far | inert)
         candidate &= np.arange(k)[None, :] > np.arange(n)[:, None]  # j > i, objects after all vehicles
         rows, columns = np.nonzero(candidate)  # row-major: the stock double-loop order
-        return [(vehicles[i], bodies[j]) for i, j in zip(rows.tolist(), columns.tolist())]
+        return [
+            (vehicles[i], bodies[j])
+            for i, j in zip(rows.tolist(), columns.tolist())
+            if custom[i] or not _clearly_apart(vehicles[i], bodies[j], dt)
+        ]
 
     def neighbour_vehicles(self, vehicle, lane_index: LaneIndex = None):
         """Same preceding/following vehicles as ``Road.neighbour_vehicles``, from the cached lane coordinates."""
@@ -230,7 +237,41 @@ def _has_custom_collisions(vehicle_cls: type) -> bool:
     return (
         vehicle_cls.handle_collisions is not RoadObject.handle_collisions
         or vehicle_cls._is_colliding is not RoadObject._is_colliding
+        or vehicle_cls.polygon is not RoadObject.polygon
     )
+
+
+def _clearly_apart(first: RoadObject, second: RoadObject, dt: float) -> bool:
+    """Whether the stock separating-axis test surely finds a gap, even with ``first``'s relative sweep.
+
+    Mirrors ``utils.are_polygons_intersecting`` on the same four rectangle axes with a 1e-6 m margin: when it
+    holds, the stock test returns (False, False, None) and ``handle_collisions`` changes nothing.
+    """
+    if type(second).polygon is not RoadObject.polygon:
+        return False
+    sweep = first.velocity * dt - second.velocity * dt
+    sweep_x, sweep_y = float(sweep[0]), float(sweep[1])
+    centre_x = float(second.position[0]) - float(first.position[0])
+    centre_y = float(second.position[1]) - float(first.position[1])
+    bodies = []
+    for body in (first, second):
+        c, s = math.cos(body.heading), math.sin(body.heading)
+        bodies.append((c, s, body.LENGTH / 2, body.WIDTH / 2))
+    for c, s, _, _ in bodies:
+        for axis_x, axis_y in ((c, s), (-s, c)):
+            half_extents = [
+                half_length * abs(axis_x * bc + axis_y * bs) + half_width * abs(axis_y * bc - axis_x * bs)
+                for bc, bs, half_length, half_width in bodies
+            ]
+            offset = axis_x * centre_x + axis_y * centre_y  # second's centre, first's at 0
+            low_a, high_a = -half_extents[0], half_extents[0]
+            swept = axis_x * sweep_x + axis_y * sweep_y
+            low_a, high_a = (low_a + swept, high_a) if swept < 0 else (low_a, high_a + swept)
+            low_b, high_b = offset - half_extents[1], offset + half_extents[1]
+            gap = low_b - high_a if low_a < low_b else low_a - high_b
+            if gap > _SAT_MARGIN:
+                return True
+    return False
 
 
 _ROAD_REPLACEMENTS = [

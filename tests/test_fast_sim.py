@@ -161,6 +161,24 @@ def test_neighbours_match_stock_on_random_multi_segment_scenes(connected: bool) 
                 assert fast_road.neighbour_vehicles(vehicle, lane_index) == expected
 
 
+def test_separating_axis_prefilter_only_skips_pairs_the_stock_test_ignores() -> None:
+    from focalad_rl.envs.fast_road import _clearly_apart
+
+    road = Road(RoadNetwork.straight_road_network(3))
+    rng = np.random.default_rng(11)
+    skipped = 0
+    for _ in range(3000):
+        first = IDMVehicle(road, rng.uniform([0, -2], [12, 10]), rng.normal(0, 0.6), rng.uniform(0, 35))
+        second = (Obstacle if rng.random() < 0.1 else IDMVehicle)(
+            road, rng.uniform([0, -2], [12, 10]), rng.normal(0, 0.6), rng.uniform(0, 35)
+        )
+        if _clearly_apart(first, second, 0.1):
+            skipped += 1
+            intersecting, will_intersect, _ = first._is_colliding(second, 0.1)
+            assert not intersecting and not will_intersect
+    assert skipped > 500  # the filter does skip a useful share of close pairs
+
+
 def test_clip_scalar_matches_np_clip_value_and_type() -> None:
     values = np.random.default_rng(0).normal(0, 2, 2000).tolist()
     values += [0.0, -0.0, 1.0, -1.0, float("nan"), float("inf"), -float("inf")]
