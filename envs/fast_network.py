@@ -11,11 +11,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from focalad_rl.envs.fast_subclass import derive_fast_subclass
 from highway_env.road.lane import AbstractLane, SineLane, StraightLane
 from highway_env.road.road import LaneIndex, RoadNetwork
 from highway_env.utils import get_class_path
-
-from focalad_rl.envs.fast_subclass import derive_fast_subclass
 
 _TWO_PI = 2 * math.pi
 
@@ -168,7 +167,7 @@ class FastRoadNetwork(RoadNetwork):
                 distance = abs(coordinates[lat_axis] - lat_start) + excess + shortfall
                 if angle is not None:
                     distance = distance + angle
-            if distance != distance:
+            if math.isnan(distance):
                 return index  # np.argmin returns the first NaN
             if best_distance is None or distance < best_distance:
                 best_index, best_distance = index, distance

@@ -15,12 +15,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from focalad_rl.envs.fast_network import AxisAlignedStraightLane, accelerate_network
+from focalad_rl.envs.fast_subclass import derive_fast_subclass, is_fast_subclass
 from highway_env.road.lane import AbstractLane
 from highway_env.road.road import LaneIndex, Road
 from highway_env.vehicle.objects import Landmark, RoadObject
-
-from focalad_rl.envs.fast_network import AxisAlignedStraightLane, accelerate_network
-from focalad_rl.envs.fast_subclass import derive_fast_subclass, is_fast_subclass
 
 _NEIGHBOUR_MARGIN = 1  # margin of the stock on_lane test in Road.neighbour_vehicles [m]
 _PREFILTER_TOLERANCE = 1e-6  # relative slack of the collision prefilter; float error is ~1e-15 [-]
@@ -145,7 +144,7 @@ class FastRoad(Road):
             elif next_lanes:
                 searched.append((next_lanes[0], lane.length))
         for to_dict in graph.values():
-            if _from in to_dict and to_dict[_from]:
+            if to_dict.get(_from):
                 previous_lanes = to_dict[_from]
                 previous = previous_lanes[_id] if _id < len(previous_lanes) else previous_lanes[0]
                 searched.append((previous, -previous.length))

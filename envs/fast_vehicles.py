@@ -17,13 +17,12 @@ through ``self``, so user overrides (``desired_gap``, ``change_lane_policy``, ``
 from __future__ import annotations
 
 import numpy as np
+from focalad_rl.envs.fast_subclass import derive_fast_subclass, inherited_after
 from highway_env import utils
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import RoadObject
-
-from focalad_rl.envs.fast_subclass import derive_fast_subclass, inherited_after
 
 _FLOAT_TYPES = (float, np.float64)
 _BOUND_TYPES = (int, float, np.float64)
@@ -36,9 +35,9 @@ def clip_scalar(value, lower, upper):
     Anything else (ints, arrays, float32 bounds: their result dtype differs) goes to ``np.clip`` itself.
     """
     if type(value) in _FLOAT_TYPES and type(lower) in _BOUND_TYPES and type(upper) in _BOUND_TYPES:
-        # NumPy keeps `value` on ties (so -0.0 survives a 0 bound) and propagates NaN; so do these comparisons.
-        clipped = lower if value < lower else value
-        return np.float64(upper if clipped > upper else clipped)
+        # NumPy keeps `value` on ties (so -0.0 survives a 0 bound) and propagates NaN; so do max/min with it first.
+        clipped = max(value, lower)
+        return np.float64(min(clipped, upper))
     return np.clip(value, lower, upper)
 
 
