@@ -4,6 +4,7 @@ A model directory (``pretrained/focalad-highway/``, ``runs/pretrain/x/checkpoint
 
     model.safetensors   the FocalAD weights (and any extra named modules, prefixed ``<name>.``)
     config.json         {"format": 1, "kind": "focalad", "model": <ModelConfig as dict>, "meta": {...}}
+    training_state.pt   (run checkpoints only) optimizer/scheduler/counters, read with weights_only=True
 
 Directories are written to a temp name, fsynced and renamed, and the previous one is kept as ``<name>.prev``
 until the new one is complete, so a crash never leaves only a half checkpoint. Loading checks the format, the
@@ -29,6 +30,7 @@ from focalad_rl.model import FocalAD, ModelConfig
 FORMAT_VERSION = 1
 WEIGHTS = "model.safetensors"
 CONFIG = "config.json"
+TRAINING_STATE = "training_state.pt"
 
 
 class CheckpointError(ValueError):
@@ -36,8 +38,10 @@ class CheckpointError(ValueError):
 
 
 def save_checkpoint(directory: str | Path, model: FocalAD, meta: dict[str, Any] | None = None,
-                    extra_modules: dict[str, torch.nn.Module] | None = None) -> Path:
-    """Write ``model`` (+ named extra modules such as a value head) to ``directory`` atomically."""
+                    extra_modules: dict[str, torch.nn.Module] | None = None,
+                    training_state: dict[str, Any] | None = None) -> Path:
+    """Write ``model`` (+ named extra modules such as a value head, + the training state needed to resume)
+    to ``directory`` atomically."""
     directory = Path(directory)
     tmp = directory.with_name(f".{directory.name}.tmp{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
@@ -49,7 +53,9 @@ def save_checkpoint(directory: str | Path, model: FocalAD, meta: dict[str, Any] 
     info = {"format": FORMAT_VERSION, "kind": "focalad", "model": asdict(model.config), "meta": meta or {},
             "extra_modules": sorted(extra_modules or {})}
     (tmp / CONFIG).write_text(json.dumps(info, indent=2, sort_keys=True, default=str) + "\n")
-    for path in (tmp / WEIGHTS, tmp / CONFIG):
+    if training_state is not None:
+        torch.save(training_state, tmp / TRAINING_STATE)
+    for path in tmp.iterdir():
         with open(path, "rb") as fh:
             os.fsync(fh.fileno())
     previous = directory.with_name(directory.name + ".prev")
@@ -109,3 +115,15 @@ def load_checkpoint(directory: str | Path, map_location: str | torch.device = "c
     model.load_state_dict(own)
     model.to(map_location).eval()
     return model, info, extra
+
+
+def load_training_state(directory: str | Path) -> dict[str, Any]:
+    """The optimizer/scheduler/counter state saved beside a run checkpoint (tensors and plain data only)."""
+    path = Path(directory) / TRAINING_STATE
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no training state to resume from")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)  # refuses pickled code
+    except Exception as err:  # torch raises several types for damaged or hostile files
+        raise CheckpointError(f"{path}: unreadable training state ({type(err).__name__}: "
+                              f"{str(err).splitlines()[0][:200]})") from None

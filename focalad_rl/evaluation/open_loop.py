@@ -1,0 +1,58 @@
+"""Open-loop evaluation: run a FocalAD model over a dataset split and aggregate the paper's metrics exactly.
+
+Planning (SparseDrive protocol, both conventions), motion (minADE/minFDE/MR/EPA) and ELAI's top-k recall of
+critical agents are accumulated as sums and counts over the whole split, never as means of batch means.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+
+from focalad_rl.losses.score import topk_hits
+from focalad_rl.metrics import planning_errors, planning_sums, scene_motion_sums
+from focalad_rl.model import FocalAD
+
+CRITICAL_THRESHOLD = 0.5  # critical label at or above which an agent counts as critical for top-k recall
+
+
+@torch.inference_mode()
+def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str | torch.device = "cpu"
+                       ) -> dict[str, float]:
+    """Metrics of ``model`` on ``data`` (a contract TensorDict [S] or a ``ShardedSplit``).
+
+    Returns a flat dict: ``planning.stp3.*`` and ``planning.uniad.*`` (l2_1s … collision_avg; L2 in m,
+    collision as a fraction), ``motion.*`` (min_ade, min_fde m; miss_rate, epa), ``topk_recall`` and
+    ``samples``.
+    """
+    model.eval()
+    count = len(data) if not isinstance(data, TensorDict) else int(data.batch_size[0])
+    plan_total = motion_total = None
+    hits = critical = 0.0
+    for start in range(0, count, batch_size):
+        index = torch.arange(start, min(start + batch_size, count))
+        batch: TensorDict = data[index].to(device)
+        out = model(batch).to("cpu")
+        batch = batch.to("cpu")
+        errors = planning_errors(out["plan_traj"][torch.arange(len(index)), out["plan_logits"].argmax(-1)],
+                                 batch["ego_future"], batch["ego_future_valid"], batch["agents_future"],
+                                 batch["agents_future_valid"])
+        plan = planning_sums(errors)
+        plan_total = plan if plan_total is None else plan_total + plan
+        motion = scene_motion_sums(out["motion_traj"], batch["agents"], batch["agents_valid"],
+                                   batch["agents_future"], batch["agents_future_valid"],
+                                   confidence=out["motion_logits"].softmax(-1).amax(-1))
+        motion_total = motion if motion_total is None else motion_total + motion
+        h, c = topk_hits(out["topk_index"], out["topk_valid"], batch["critical"], CRITICAL_THRESHOLD)
+        hits, critical = hits + float(h), critical + float(c)
+    if plan_total is None:
+        raise ValueError("open-loop evaluation got an empty dataset")
+    result: dict[str, float] = {"samples": float(count)}
+    for convention in ("stp3", "uniad"):
+        for key, value in plan_total.metrics(convention).items():
+            result[f"planning.{convention}.{key}"] = float(value)
+    for key, value in motion_total.metrics().items():
+        result[f"motion.{key}"] = float(value)
+    result["topk_recall"] = hits / critical if critical > 0 else float("nan")
+    result["critical_agents"] = critical
+    return result
