@@ -167,9 +167,10 @@ def test_elai_module_refines_only_topk_rows_by_gamma_alpha_h():
     assert torch.allclose(out.h_ego_prime, elai.ego_mlp(torch.cat([out.h_ego, out.topk_aggregate], -1)))
 
 
-def test_no_agents_no_lanes_gives_finite_outputs_and_gradients():
+@pytest.mark.parametrize("decoder_layers", [0, 1])
+def test_no_agents_no_lanes_gives_finite_outputs_and_gradients(decoder_layers):
     torch.manual_seed(0)
-    model = make_model()
+    model = make_model(ModelConfig(decoder_layers=decoder_layers))
     scene = make_scene(present=(), lanes=0)
     out = model(scene)
     for key in OUTPUT_KEYS:
@@ -183,9 +184,10 @@ def test_no_agents_no_lanes_gives_finite_outputs_and_gradients():
     assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
 
 
-def test_absent_agents_and_lanes_do_not_influence_the_plan():
+@pytest.mark.parametrize("decoder_layers", [0, 1])
+def test_absent_agents_and_lanes_do_not_influence_the_plan(decoder_layers):
     torch.manual_seed(0)
-    model = make_model().eval()
+    model = make_model(ModelConfig(decoder_layers=decoder_layers)).eval()
     scene = make_scene(present=(0, 5), lanes=2)
     other = scene.clone()
     other["agents"][:, 1:5] = torch.randn_like(other["agents"][:, 1:5]) * 30  # absent slots: garbage

@@ -19,7 +19,10 @@ class ModelConfig:
     hidden_dim: int = param(64, low=8, high=1024, doc="feature width D of every token and query")
     heads: int = param(4, low=1, high=32, doc="attention heads; must divide hidden_dim")
     encoder_layers: int = param(2, low=0, high=8, doc="scene transformer layers (agent self-attn + map cross-attn)")
-    decoder_layers: int = param(1, low=0, high=8, doc="motion-planner layers (mode queries cross-attend the scene)")
+    # 0 by default: one layer costs ~0.4 ms at batch 1 and the default must stay under 3 ms (model_speed.py);
+    # the ego and agent tokens have already attended the scene in the encoder
+    decoder_layers: int = param(0, low=0, high=8,
+                                doc="motion-planner layers (plan-mode and agent queries cross-attend the scene)")
     ffn_mult: int = param(2, low=1, high=8, doc="feed-forward width as a multiple of hidden_dim")
     dropout: float = param(0.1, low=0.0, high=0.9, doc="dropout on residual branches (off in eval mode)")
     use_elai: bool = param(True, doc="Ego-Local-Agents Interactor on; false gives the no-ELAI baseline")

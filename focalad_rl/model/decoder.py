@@ -21,6 +21,7 @@ from torch import nn
 
 from focalad_rl.model.attention import CrossAttentionBlock, key_mask
 from focalad_rl.model.config import ModelConfig
+from focalad_rl.model.encoder import SceneEncoding
 from focalad_rl.model.inputs import STEP_RESIDUAL_SCALE
 from focalad_rl.model.mlp import MLP
 from focalad_rl.scene import MOTION_STEPS, PLAN_STEPS, POLICY_DT
@@ -71,7 +72,8 @@ class MotionPlanner(nn.Module):
         self.plan_modes = nn.Parameter(torch.randn(config.plan_modes, dim))
         self.layers = nn.ModuleList(CrossAttentionBlock(dim, config.heads, config.ffn_mult, config.dropout)
                                     for _ in range(config.decoder_layers))
-        self.norm = nn.LayerNorm(dim)
+        # the pre-norm layers' output norm; without layers the queries are already normalised tokens + refinements
+        self.norm = nn.LayerNorm(dim) if config.decoder_layers else nn.Identity()
         self.motion_head = trajectory_head(dim, MOTION_STEPS)
         self.plan_head = trajectory_head(dim, PLAN_STEPS)
         self.register_buffer("motion_times", torch.arange(1, MOTION_STEPS + 1) * POLICY_DT, persistent=False)
@@ -82,21 +84,23 @@ class MotionPlanner(nn.Module):
         """agent_features [B, N, D], ego_feature [B, D] → Q_motion [B, N, D] (per agent), Q_plan [B, Kp, D]."""
         return agent_features, ego_feature.unsqueeze(1) + self.plan_modes
 
-    def forward(self, q_motion: torch.Tensor, q_plan: torch.Tensor, memory: torch.Tensor,
-                memory_valid: torch.Tensor, agents_now: torch.Tensor, ego_now: torch.Tensor) -> Trajectories:
+    def forward(self, q_motion: torch.Tensor, q_plan: torch.Tensor, scene: SceneEncoding, agents_now: torch.Tensor,
+                ego_now: torch.Tensor) -> Trajectories:
         """Decode.
 
         Args:
-            q_motion: [B, N, D]. q_plan: [B, Kp, D]. memory: [B, S, D] scene tokens, memory_valid [B, S] bool
-            (the ego token is always valid, so no row is empty).
+            q_motion: [B, N, D]. q_plan: [B, Kp, D]. scene: the encoder output the layers attend (ego, agent and
+            lane tokens; the ego is always valid, so no row is empty).
             agents_now: [B, N, 8] and ego_now: [B, 8] current frames (contract units) anchor the rollouts.
         """
         kp = q_plan.shape[1]
         x = torch.cat([q_plan, q_motion], dim=1)
-        mask = key_mask(memory_valid, may_be_empty=False)
-        for layer in self.layers:
-            x = layer(x, memory, mask)
-        x = self.norm(x)
+        if self.layers:
+            memory = torch.cat([scene.tokens, scene.lanes], dim=1)
+            mask = key_mask(torch.cat([scene.token_valid, scene.lane_valid], dim=1), may_be_empty=False)
+            for layer in self.layers:
+                x = layer(x, memory, mask)
+            x = self.norm(x)
         plan = self.plan_head(x[:, :kp])
         # mode query = agent + mode embedding; the head's first layer is linear, so project the N agents and the
         # Km embeddings apart and add (N + Km rows instead of N·Km)

@@ -17,18 +17,24 @@ from focalad_rl.scene import AGENT_FEATURES, EGO_STATUS_FEATURES, HISTORY_FRAMES
 class SceneEncoding(NamedTuple):
     """Encoder output, all features D wide.
 
-    ego: [B, D] the ego token. agents: [B, N, D]. agent_valid: [B, N] bool, seen in any history frame.
-    lanes: [B, M, D]. lane_valid: [B, M] bool, any point present. memory: [B, 1 + N + M, D] the three
-    concatenated (ego first) for the decoder, memory_valid: [B, 1 + N + M] bool.
+    tokens: [B, 1 + N, D] the ego token then the agents; token_valid: [B, 1 + N] bool (the ego always true,
+    an agent when seen in any history frame). lanes: [B, M, D]; lane_valid: [B, M] bool, any point present.
     """
 
-    ego: torch.Tensor
-    agents: torch.Tensor
-    agent_valid: torch.Tensor
+    tokens: torch.Tensor
+    token_valid: torch.Tensor
     lanes: torch.Tensor
     lane_valid: torch.Tensor
-    memory: torch.Tensor
-    memory_valid: torch.Tensor
+
+    @property
+    def ego(self) -> torch.Tensor:
+        """[B, D] the ego token."""
+        return self.tokens[:, 0]
+
+    @property
+    def agents(self) -> torch.Tensor:
+        """[B, N, D] the agent tokens."""
+        return self.tokens[:, 1:]
 
 
 class AgentHistoryEncoder(nn.Module):
@@ -131,9 +137,4 @@ class SceneEncoder(nn.Module):
         token_mask, lane_mask = key_mask(token_valid, may_be_empty=False), key_mask(lane_valid)
         for layer in self.layers:
             tokens = layer(tokens, token_mask, lane_tokens, lane_mask)
-        tokens = self.norm(tokens)
-        return SceneEncoding(
-            ego=tokens[:, 0], agents=tokens[:, 1:], agent_valid=agent_valid, lanes=lane_tokens,
-            lane_valid=lane_valid, memory=torch.cat([tokens, lane_tokens], dim=1),
-            memory_valid=torch.cat([token_valid, lane_valid], dim=1),
-        )
+        return SceneEncoding(self.norm(tokens), token_valid, lane_tokens, lane_valid)
