@@ -4,7 +4,7 @@
 
 Forward: default model, eval mode, torch.inference_mode, batch 1, median over --runs calls after --warmup, with
 1 and with 2 intra-op threads. Training: forward + full imitation loss + backward + Adam step at batch 64 with 2
-threads, median step time → samples/s. Targets: forward ≤ 3 ms (judged at 1 thread, the env-worker setting),
+threads (and, for reference, 1), median step time → samples/s. Targets: forward ≤ 3 ms (judged at 1 thread, the env-worker setting),
 training ≥ 600 samples/s. The scene is full (every agent and lane present), the model's worst case. The load
 average is printed too: on a shared machine other processes inflate both numbers.
 """
@@ -60,7 +60,8 @@ def full_scene(batch: int, seed: int = 0):
     return s
 
 
-def forward_latency_ms(config: ModelConfig, threads: int, runs: int, warmup: int) -> float:
+def forward_latency_ms(config: ModelConfig, threads: int, runs: int, warmup: int) -> tuple[float, float]:
+    """(median, fastest) wall time of one batch-1 forward, ms."""
     torch.set_num_threads(threads)
     model = make_model(config).eval()
     scene = full_scene(1)
@@ -71,7 +72,7 @@ def forward_latency_ms(config: ModelConfig, threads: int, runs: int, warmup: int
             model(scene)
             if i >= warmup:
                 times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e3
+    return statistics.median(times) * 1e3, min(times) * 1e3
 
 
 def train_samples_per_s(config: ModelConfig, threads: int, batch: int, steps: int, warmup: int) -> float:
@@ -103,13 +104,17 @@ def main() -> None:
 
     torch.manual_seed(0)
     config = ModelConfig()
-    forward_1 = forward_latency_ms(config, 1, args.runs, args.warmup)
-    forward_2 = forward_latency_ms(config, 2, args.runs, args.warmup)
+    forward_1, fastest_1 = forward_latency_ms(config, 1, args.runs, args.warmup)
+    forward_2, _ = forward_latency_ms(config, 2, args.runs, args.warmup)
     train = train_samples_per_s(config, 2, args.batch, args.train_steps, warmup=3)
+    # one thread too: two OpenMP threads collapse when another process holds a core
+    train_1 = train_samples_per_s(config, 1, args.batch, args.train_steps, warmup=3)
     result = {
         "forward_ms_1thread": round(forward_1, 3),
+        "forward_ms_1thread_fastest": round(fastest_1, 3),
         "forward_ms_2threads": round(forward_2, 3),
         "train_samples_per_s_2threads": round(train, 1),
+        "train_samples_per_s_1thread": round(train_1, 1),
         "train_batch": args.batch,
         "forward_target_ms": FORWARD_TARGET_MS,
         "train_target_samples_per_s": TRAIN_TARGET_SAMPLES_PER_S,
@@ -126,10 +131,10 @@ def main() -> None:
         print(json.dumps(result))
         return
     ok = {True: "met", False: "NOT met"}
-    print(f"forward, batch 1: {forward_1:.3f} ms (1 thread), {forward_2:.3f} ms (2 threads); "
+    print(f"forward, batch 1: {forward_1:.3f} ms (1 thread; fastest {fastest_1:.3f}), {forward_2:.3f} ms (2 threads); "
           f"target <= {FORWARD_TARGET_MS} ms {ok[result['forward_target_met']]}")
-    print(f"training, batch {args.batch}, 2 threads: {train:.0f} samples/s; "
-          f"target >= {TRAIN_TARGET_SAMPLES_PER_S:.0f} {ok[result['train_target_met']]}")
+    print(f"training, batch {args.batch}: {train:.0f} samples/s (2 threads), {train_1:.0f} (1 thread); "
+          f"target >= {TRAIN_TARGET_SAMPLES_PER_S:.0f} at 2 threads {ok[result['train_target_met']]}")
     print(f"{result['parameters']} parameters; load average {result['loadavg_1min']} on {os.cpu_count()} CPUs")
 
 
