@@ -43,6 +43,7 @@ class FocalADEnv(AbstractEnv):
             "observation": {"type": "Scene"},
             "action": {"type": "Trajectory"},
             "adversary": {},
+            "curriculum": None,
             "screen_width": 800,
             "screen_height": 240,
             "scaling": 4.0,

@@ -89,7 +89,7 @@ NESTED_SPECS = {"reward": REWARD_SPECS, "detection_noise": NOISE_SPECS}
 PASSTHROUGH = {"observation", "action", "screen_width", "screen_height", "centering_position", "scaling",
                "show_trajectories", "render_agent", "offscreen_rendering", "manual_control",
                "real_time_rendering", "other_vehicles_type", "neighbour_vehicles_connected_lanes",
-               "scenario_weights", "adversary"}
+               "scenario_weights", "adversary", "curriculum"}
 
 
 def default_env_config() -> dict[str, Any]:

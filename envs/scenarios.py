@@ -162,13 +162,20 @@ class MergeEnv(FocalADEnv):
 
 class AdversarialMixtureEnv(FocalADEnv):
     """Draws the scenario per episode: adversarial with ``adversarial_probability`` (types weighted by
-    ``scenario_weights``, equal by default), nominal otherwise. A curriculum raises the probability over time
-    through ``env.unwrapped.configure({"adversarial_probability": p})`` or ``reset(options={"config": ...})``."""
+    ``scenario_weights``, equal by default), nominal otherwise.
+
+    A training curriculum sets ``curriculum = {"start": p0, "end": p1, "ramp_frames": F, "frames_done": f0}``:
+    the probability then rises linearly from p0 to p1 over the first F decision steps *this env instance* takes
+    (counted across episodes, starting at f0 so a resumed run continues), replacing ``adversarial_probability``.
+    Counting per instance keeps the schedule exact in any collector backend, with no message to the workers.
+    """
 
     SCENARIO = "nominal"
 
     def configure(self, config: dict | None) -> None:
         super().configure(config)
+        self._curriculum = _check_curriculum(self.config.get("curriculum"))
+        self._frames = self._curriculum["frames_done"] if self._curriculum else 0
         weights = self.config.get("scenario_weights") or {name: 1.0 for name in ADVERSARIAL}
         for name, weight in weights.items():
             if name not in ADVERSARIAL:
@@ -180,12 +187,40 @@ class AdversarialMixtureEnv(FocalADEnv):
             raise ValueError("env config 'scenario_weights' must have a positive total")
         self._weights = weights
 
+    def step(self, action):
+        result = super().step(action)
+        self._frames += 1
+        return result
+
+    def adversarial_probability(self) -> float:
+        """The adversarial share now (the curriculum's, when one is set)."""
+        c = self._curriculum
+        if not c:
+            return self.config["adversarial_probability"]
+        ramp = min(self._frames / c["ramp_frames"], 1.0) if c["ramp_frames"] > 0 else 1.0
+        return c["start"] + ramp * (c["end"] - c["start"])
+
     def _draw_scenario(self, rng: np.random.Generator) -> str:
-        adversarial = rng.random() < self.config["adversarial_probability"]
+        adversarial = rng.random() < self.adversarial_probability()
         names = list(self._weights)
         probs = np.array([self._weights[n] for n in names], dtype=np.float64)
         choice = names[int(rng.choice(len(names), p=probs / probs.sum()))]  # always drawn: stable RNG stream
         return choice if adversarial else "nominal"
+
+
+def _check_curriculum(curriculum) -> dict | None:
+    if curriculum is None:
+        return None
+    if not isinstance(curriculum, dict) or set(curriculum) != {"start", "end", "ramp_frames", "frames_done"}:
+        raise ValueError("env config 'curriculum' must be a dict with start, end, ramp_frames, frames_done; "
+                         f"got {curriculum!r}")
+    for key in ("start", "end"):
+        if not isinstance(curriculum[key], (int, float)) or not 0.0 <= curriculum[key] <= 1.0:
+            raise ValueError(f"env config 'curriculum.{key}' = {curriculum[key]!r} is out of range [0, 1]")
+    for key in ("ramp_frames", "frames_done"):
+        if not isinstance(curriculum[key], int) or curriculum[key] < 0:
+            raise ValueError(f"env config 'curriculum.{key}' = {curriculum[key]!r} must be an integer >= 0")
+    return dict(curriculum)
 
 
 ENV_CLASSES = {

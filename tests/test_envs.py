@@ -123,3 +123,22 @@ def test_mixture_respects_adversarial_probability():
     env = gym.make("focalad/adversarial-v0", config={**SHORT, "adversarial_probability": 1.0,
                                                      "scenario_weights": {"merge": 1.0}})
     assert {env.reset(seed=s)[1]["scenario"] for s in range(4)} == {"merge"}
+
+
+def test_curriculum_raises_the_adversarial_share_with_frames():
+    env = gym.make("focalad/adversarial-v0", config={"duration": 1.0, "curriculum": {
+        "start": 0.0, "end": 1.0, "ramp_frames": 40, "frames_done": 0}})
+    scenarios = []
+    for s in range(30):
+        env.reset(seed=s)
+        scenarios.append(env.unwrapped.scenario)
+        env.step(np.tile([10.0, 0.0], 6))
+        env.step(np.tile([10.0, 0.0], 6))
+    assert env.unwrapped.adversarial_probability() == 1.0
+    assert scenarios[0] == "nominal" and all(s != "nominal" for s in scenarios[21:])
+    resumed = gym.make("focalad/adversarial-v0", config={"duration": 1.0, "curriculum": {
+        "start": 0.0, "end": 1.0, "ramp_frames": 40, "frames_done": 20}})
+    assert resumed.unwrapped.adversarial_probability() == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="curriculum.end"):
+        gym.make("focalad/adversarial-v0", config={"curriculum": {"start": 0.0, "end": 2.0, "ramp_frames": 1,
+                                                                  "frames_done": 0}})
