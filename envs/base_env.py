@@ -220,6 +220,7 @@ class FocalADEnv(AbstractEnv):
         ego = self.vehicle
         nearby = [v.speed for v in self.road.vehicles if v is not ego and abs(v.position[0] - ego.position[0]) < 60]
         info.update({
+            "crashed": np.bool_(ego.crashed),  # a numpy scalar, so torchrl's info reader can store it
             "scenario": self.scenario,
             "scenario_index": S.SCENARIOS.index(self.scenario),
             "adversary": {"id": self.ground_truth.adversary_id, **self.ground_truth.adversary_params},

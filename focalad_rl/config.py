@@ -61,10 +61,10 @@ def load_config(schema: type[T], path: str | Path | None = None, overrides: list
         if not isinstance(loaded, dict):
             raise ConfigError(f"{path}: top level must be a mapping, got {type(loaded).__name__}")
         data = loaded
-    config = _build(schema, data, prefix="", source=source)
-    for item in overrides:
-        config = apply_override(config, item)
-    return config
+    for item in overrides:  # merged into the raw data first, so cross-field checks see the final values
+        key, value = _parse_override(item)
+        _merge_override(schema, data, key.split("."), value, full_key=key)
+    return _build(schema, data, prefix="", source=source if not overrides else f"{source} + --set")
 
 
 def load_config_dict(schema: type[T], data: dict[str, Any], source: str = "dict") -> T:
@@ -74,35 +74,43 @@ def load_config_dict(schema: type[T], data: dict[str, Any], source: str = "dict"
 
 def apply_override(config: T, item: str) -> T:
     """Return a copy of ``config`` with one ``dotted.key=value`` override (value parsed as YAML) applied."""
+    key, value = _parse_override(item)
+    data = dataclasses.asdict(config)
+    _merge_override(type(config), data, key.split("."), value, full_key=key)
+    return _build(type(config), data, prefix="", source="--set")
+
+
+def _parse_override(item: str) -> tuple[str, Any]:
     if "=" not in item:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. ppo.lr=1e-5")
     key, raw = item.split("=", 1)
-    key = key.strip()
     try:
         value = yaml.safe_load(raw) if raw.strip() else ""
     except yaml.YAMLError:
         value = raw
-    parts = key.split(".")
-    return _replace_path(config, parts, value, full_key=key, source="--set")
+    return key.strip(), value
 
 
-def _replace_path(obj: Any, parts: list[str], value: Any, full_key: str, source: str) -> Any:
-    fields = {f.name: f for f in dataclasses.fields(obj)}
+def _merge_override(schema: type, data: dict, parts: list[str], value: Any, full_key: str) -> None:
+    """Check ``parts`` names a field of ``schema`` and its value's type and range, then write it into ``data``."""
+    fields = {f.name: f for f in dataclasses.fields(schema)}
     head = parts[0]
     done = full_key[: len(full_key) - len(".".join(parts))].rstrip(".")
     here = f"{done}.{head}" if done else head
     if head not in fields:
-        raise ConfigError(f"{source}: unknown key '{here}' (known: {', '.join(sorted(fields))})")
-    field = fields[head]
-    hint = _hints(type(obj))[head]
+        raise ConfigError(f"--set: unknown key '{here}' (known: {', '.join(sorted(fields))})")
+    hint = _hints(schema)[head]
     if len(parts) == 1:
-        new = _coerce(hint, value, field, key=here, source=source)
-    else:
-        current = getattr(obj, head)
-        if not dataclasses.is_dataclass(current):
-            raise ConfigError(f"{source}: key '{here}' is a value, not a section, so '{full_key}' does not exist")
-        new = _replace_path(current, parts[1:], value, full_key, source)
-    return dataclasses.replace(obj, **{head: new})
+        data[head] = _coerce(hint, value, fields[head], key=here, source="--set")
+        if dataclasses.is_dataclass(data[head]):
+            data[head] = dataclasses.asdict(data[head])
+        return
+    if not dataclasses.is_dataclass(hint):
+        raise ConfigError(f"--set: key '{here}' is a value, not a section, so '{full_key}' does not exist")
+    section = data.setdefault(head, {})
+    if not isinstance(section, dict):
+        raise ConfigError(f"--set: key '{here}' must be a mapping, got {section!r}")
+    _merge_override(hint, section, parts[1:], value, full_key)
 
 
 def _hints(cls: type) -> dict[str, Any]:

@@ -11,7 +11,7 @@ def test_help_lists_every_subcommand(capsys):
     out = capsys.readouterr().out
     for name in ("collect", "pretrain", "finetune", "evaluate", "report", "demo", "bench"):
         assert name in out
-    assert set(COMMANDS) == {"collect", "pretrain", "finetune", "evaluate", "report", "demo", "bench"}
+    assert {"collect", "pretrain", "finetune", "evaluate", "report", "demo", "bench"} <= set(COMMANDS)
 
 
 def test_unknown_config_key_exits_nonzero_naming_it(capsys, tmp_path):

@@ -82,3 +82,20 @@ def test_saved_config_round_trips(tmp_path):
 def test_describe_lists_every_leaf():
     keys = [row[0] for row in describe(Root)]
     assert keys == ["seed", "ppo.lr", "ppo.epochs", "ppo.mode", "scenarios"]
+
+
+@dataclass
+class Batch:
+    total: int = param(100, low=1)
+    per_batch: int = param(10, low=1)
+
+    def __post_init__(self):
+        if self.per_batch > self.total:
+            raise ConfigError(f"per_batch={self.per_batch} exceeds total={self.total}")
+
+
+def test_cross_field_checks_see_all_overrides_at_once():
+    cfg = load_config(Batch, None, ["total=8", "per_batch=4"])  # total=8 alone would break per_batch=10
+    assert (cfg.total, cfg.per_batch) == (8, 4)
+    with pytest.raises(ConfigError, match="per_batch=9 exceeds total=8"):
+        load_config(Batch, None, ["total=8", "per_batch=9"])

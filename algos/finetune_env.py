@@ -1,0 +1,61 @@
+"""The fine-tuning environment: the suite's mixture env as torchrl sees it during PPO.
+
+``GymWrapper`` (reading ``crashed`` from info) → ``PlanModeAction`` (the 13-entry action: waypoints + plan mode;
+only the waypoints reach the simulator) → ``RewardSum`` (episode return in ``episode_reward``). Batched over
+``num_envs`` copies with ``SerialEnv`` (in-process) or ``ParallelEnv`` (spawned workers). Each copy gets its
+share of the curriculum: the adversarial probability ramps over ``ramp_frames / num_envs`` of its own steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(eq=False)  # hashable by identity: torchrl puts the factories in a set
+class FinetuneEnvFactory:
+    """Picklable factory of one transformed env (spawned workers import everything inside ``__call__``)."""
+
+    env_id: str
+    config: dict[str, Any] = field(default_factory=dict)
+    plan_modes: int = 6
+
+    def __call__(self):
+        import gymnasium as gym
+        import highway_env  # noqa: F401  (spawned workers start with an empty registry)
+        from torchrl.envs import GymWrapper, RewardSum, TransformedEnv
+        from torchrl.envs.gym_like import default_info_dict_reader
+
+        import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
+        from focalad_rl.algos.action_transform import PlanModeAction
+
+        base = GymWrapper(gym.make(self.env_id, config=dict(self.config)))
+        base.set_info_dict_reader(default_info_dict_reader(["crashed"]))
+        return TransformedEnv(base, PlanModeAction(self.plan_modes)).append_transform(RewardSum())
+
+
+def make_batched_env(env_id: str, env_config: dict, num_envs: int, plan_modes: int, parallel: bool,
+                     curriculum: dict | None, frames_done: int, total_frames: int, seed: int):
+    """``num_envs`` fine-tuning envs, each with its own slice of the curriculum, seeded from ``seed``.
+
+    Args:
+        curriculum: {"start", "end", "ramp_fraction"} of the whole run, or None for a fixed mixture.
+        frames_done: frames already collected (a resumed run continues the schedule).
+    """
+    from torchrl.envs import ParallelEnv, SerialEnv
+
+    factories = []
+    for _ in range(num_envs):
+        config = dict(env_config)
+        if curriculum is not None:
+            config["curriculum"] = {
+                "start": float(curriculum["start"]), "end": float(curriculum["end"]),
+                "ramp_frames": int(curriculum["ramp_fraction"] * total_frames) // num_envs,
+                "frames_done": frames_done // num_envs}
+        factories.append(FinetuneEnvFactory(env_id, config, plan_modes))
+    if parallel:
+        env = ParallelEnv(num_envs, factories, mp_start_method="spawn")
+    else:
+        env = SerialEnv(num_envs, factories)
+    env.set_seed(seed)
+    return env
