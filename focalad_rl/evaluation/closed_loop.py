@@ -1,0 +1,214 @@
+"""Closed-loop evaluation: drive each policy through the scenario suite on the same held-out episodes.
+
+Protocol. A suite is a list of scenario types ("nominal" → focalad/nominal-v0; "adversarial" → each of the five
+adversarial scenario ids separately). Episode i of every scenario uses seed ``seed_base + i`` (default 500_000:
+disjoint from training 0 … 99_999, dataset validation 100_000 … 299_999 and the scenario benchmark 900_000+),
+and every compared policy plays exactly those (scenario, seed) pairs, so differences are paired.
+
+Per episode an :class:`~focalad_rl.metrics.closed_loop.EpisodeRecord`:
+
+* collided: the ego crashed; off_road: it left the road; completed: ran to ``duration`` (truncated, not
+  terminated);
+* progress_m: ego x at the end minus ego x at the first decision (t = 0), m, from the ground-truth log (the env's
+  ``info["distance"]`` also counts the 1.5 s warm-up);
+* route_m: ``speed_limit × duration`` — the distance a car at the limit covers in the episode's time. Chosen over
+  "the expert's distance on the same seed" because it needs no extra roll-outs, is the same for every policy and
+  does not shrink when the expert itself stops or crashes; route completion therefore reads "fraction of the
+  distance at the speed limit" and even a good driver in slower traffic scores below 1;
+* mean_speed / traffic_speed: means over decision steps of ``info["speed"]`` and ``info["traffic_speed"]``
+  (mean speed of vehicles within 60 m), m/s;
+* comfort_fraction: :func:`~focalad_rl.metrics.comfort.comfort_fraction` of the ego's 2 Hz ground-truth trajectory
+  (x, y, heading of snapshot row 0 for t >= 0), dt = 0.5 s.
+
+Aggregates come from :func:`~focalad_rl.metrics.closed_loop.closed_loop_table`: per scenario the collision and
+success rates with 95 % Wilson intervals, route completion, progress, efficiency, comfort, driving score; the
+pooled adversarial group, per-scenario abilities and the adversarial/nominal collision increase factor.
+
+``workers > 1`` runs episodes in a spawn-context pool; every worker imports highway-env and the suite itself,
+keeps one env per (scenario, config) and receives the policies once (they load their weights lazily).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from focalad_rl.config import param
+from focalad_rl.evaluation.policies import EvaluablePolicy
+from focalad_rl.metrics.closed_loop import EpisodeRecord, closed_loop_table
+
+SUITES: dict[str, tuple[str, ...]] = {
+    "nominal": ("nominal",),
+    "adversarial": ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge"),
+}
+HELD_OUT_SEED_BASE = 500_000
+#: seed ranges other parts of the project use; held-out evaluation seeds must avoid all of them
+RESERVED_SEEDS = {"training": (0, 100_000), "dataset validation": (100_000, 300_000),
+                  "scenario benchmark": (900_000, 10**12)}
+ROUTE = "speed_limit x duration"
+
+
+@dataclass
+class ClosedLoopConfig:
+    """The protocol's knobs (``focalad-rl evaluate`` section ``closed_loop``)."""
+
+    episodes_per_scenario: int = param(20, low=1, high=100_000, doc="episodes per scenario type")
+    seed_base: int = param(HELD_OUT_SEED_BASE, low=0, doc="episode i uses seed seed_base + i")
+    difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty")
+    duration: float = param(15.0, low=1.0, high=300.0, doc="s per episode")
+    workers: int = param(1, low=1, high=64, doc="processes (spawn pool over episodes)")
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    """One episode: which policy (index into the pool's list), scenario, seed, episode index, protocol."""
+
+    policy: int
+    scenario: str
+    seed: int
+    episode: int
+    difficulty: float
+    duration: float
+
+
+def suite_scenarios(suites: Sequence[str]) -> list[str]:
+    """Scenario names of the given suites ("nominal", "adversarial", or one scenario name such as
+    "sudden-brake"), in the order given, without repeats."""
+    from focalad_rl.scene import SCENARIOS
+
+    out: list[str] = []
+    for suite in suites:
+        if suite not in SUITES and suite not in SCENARIOS:
+            raise ValueError(f"unknown closed-loop suite '{suite}' (known: {', '.join(SUITES)}, or one scenario "
+                             f"of {', '.join(SCENARIOS)})")
+        out += [s for s in SUITES.get(suite, (suite,)) if s not in out]
+    return out
+
+
+def held_out_seeds(episodes_per_scenario: int, seed_base: int = HELD_OUT_SEED_BASE) -> list[int]:
+    """``[seed_base, …, seed_base + n - 1]``; raises if the range touches a reserved (training …) range."""
+    low, high = seed_base, seed_base + episodes_per_scenario
+    for what, (a, b) in RESERVED_SEEDS.items():
+        if low < b and a < high:
+            raise ValueError(f"closed-loop seeds {low} … {high - 1} overlap the {what} seeds {a} … {b - 1}")
+    return list(range(low, high))
+
+
+def compare_closed_loop(policies: Sequence[EvaluablePolicy], suites: Sequence[str] = ("nominal", "adversarial"),
+                        episodes_per_scenario: int = 20, seed_base: int = HELD_OUT_SEED_BASE,
+                        difficulty: float = 0.5, duration: float = 15.0, workers: int = 1) -> dict[str, Any]:
+    """Run every policy on the same held-out episodes.
+
+    Returns (JSON-able):
+        ``{"protocol": {suites, scenarios, episodes_per_scenario, seed_base, seeds: {scenario: [seed, …]},
+        difficulty, duration, route}, "policies": {name: {"env_config", "table": closed_loop_table,
+        "records": [EpisodeRecord as dict, …], "wall_s"}}}``.
+    """
+    names = [p.name for p in policies]
+    if len(set(names)) != len(names):
+        raise ValueError(f"policy names must be unique, got {names}")
+    scenarios = suite_scenarios(suites)
+    seeds = held_out_seeds(episodes_per_scenario, seed_base)
+    jobs = [EpisodeJob(k, scenario, seed, i, float(difficulty), float(duration))
+            for k in range(len(policies)) for scenario in scenarios for i, seed in enumerate(seeds)]
+    records = _run_jobs(list(policies), jobs, workers)
+    result = {"protocol": {"suites": list(suites), "scenarios": scenarios,
+                           "episodes_per_scenario": int(episodes_per_scenario), "seed_base": int(seed_base),
+                           "seeds": {s: list(seeds) for s in scenarios}, "difficulty": float(difficulty),
+                           "duration": float(duration), "route": ROUTE},
+              "policies": {}}
+    for k, policy in enumerate(policies):
+        mine = [r for job, r in zip(jobs, records) if job.policy == k]
+        result["policies"][policy.name] = {
+            "env_config": dict(policy.env_config),
+            "table": closed_loop_table(mine),
+            "records": [_record_dict(r) for r in mine],
+            "wall_s": round(float(sum(r.extra["wall_s"] for r in mine)), 3),
+        }
+    return result
+
+
+def evaluate_closed_loop(policy: EvaluablePolicy, suites: Sequence[str] = ("nominal", "adversarial"),
+                         episodes_per_scenario: int = 20, seed_base: int = HELD_OUT_SEED_BASE,
+                         difficulty: float = 0.5, duration: float = 15.0, workers: int = 1) -> dict[str, Any]:
+    """One policy through the protocol: ``{"policy", "protocol", "env_config", "table", "records", "wall_s"}``
+    (see :func:`compare_closed_loop`; the same arguments give the same episodes)."""
+    both = compare_closed_loop([policy], suites, episodes_per_scenario, seed_base, difficulty, duration, workers)
+    return {"policy": policy.name, "protocol": both["protocol"], **both["policies"][policy.name]}
+
+
+def _run_jobs(policies: list[EvaluablePolicy], jobs: list[EpisodeJob], workers: int) -> list[EpisodeRecord]:
+    if workers <= 1:
+        _init_worker(policies)
+        return [run_episode(job) for job in jobs]
+    chunk = max(1, len(jobs) // (4 * workers))  # a few chunks per worker keep both cores busy to the end
+    with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(policies,)) as pool:
+        return pool.map(run_episode, jobs, chunksize=chunk)
+
+
+_POLICIES: list[EvaluablePolicy] = []  # per-process: the pool initializer sets them once
+_ENVS: dict[tuple, Any] = {}  # per-process env cache: building the road network is not free
+
+
+def _init_worker(policies: list[EvaluablePolicy]) -> None:
+    _POLICIES[:] = policies
+
+
+def _env(scenario: str, config: dict[str, Any]):
+    import json
+
+    import gymnasium as gym
+    import highway_env  # noqa: F401  (a spawned worker starts with an empty registry)
+
+    import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
+
+    key = (scenario, json.dumps(config, sort_keys=True))
+    if key not in _ENVS:
+        _ENVS[key] = gym.make(f"focalad/{scenario}-v0", config=config)
+    return _ENVS[key]
+
+
+def run_episode(job: EpisodeJob) -> EpisodeRecord:
+    """Play one episode with ``_POLICIES[job.policy]`` and measure it (the pool's worker function)."""
+    from focalad_rl.envs.ground_truth import HEADING, X, Y
+    from focalad_rl.metrics.comfort import comfort_fraction
+    from focalad_rl.scene import POLICY_DT
+
+    policy = _POLICIES[job.policy]
+    config = {**policy.env_config, "difficulty": job.difficulty, "duration": job.duration}
+    env = _env(job.scenario, config)
+    start = time.perf_counter()
+    obs, info = env.reset(seed=job.seed)
+    speeds, traffic = [], []
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, _, terminated, truncated, info = env.step(policy.act(obs))
+        speeds.append(float(info["speed"]))
+        traffic.append(float(info["traffic_speed"]))
+    base = env.unwrapped
+    log = base.ground_truth
+    if log.scenario != job.scenario:
+        raise RuntimeError(f"focalad/{job.scenario}-v0 played scenario '{log.scenario}'")
+    ego = np.array([s.states[0, [X, Y, HEADING]] for s in log.snapshots if s.time >= -1e-9])  # [T, 3] world
+    return EpisodeRecord(
+        scenario=job.scenario, seed=job.seed, episode=job.episode,
+        collided=bool(info["crashed"]), off_road=not bool(info["on_road"]),
+        completed=bool(truncated and not terminated),
+        progress_m=float(ego[-1, 0] - ego[0, 0]),
+        route_m=float(base.config["speed_limit"] * job.duration),
+        mean_speed=float(np.mean(speeds)), traffic_speed=float(np.mean(traffic)),
+        comfort_fraction=float(comfort_fraction(ego, POLICY_DT)),
+        extra={"steps": len(speeds), "time_s": float(info["time"]), "wall_s": time.perf_counter() - start},
+    )
+
+
+def _record_dict(record: EpisodeRecord) -> dict[str, Any]:
+    out = asdict(record)
+    out["infractions"] = dict(record.infractions)
+    out["extra"] = {k: round(v, 4) if isinstance(v, float) else v for k, v in record.extra.items()}
+    return out
