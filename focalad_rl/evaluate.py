@@ -1,17 +1,23 @@
-"""``focalad-rl evaluate``: score a checkpoint open loop on dataset splits (and, once built, in closed loop).
+"""``focalad-rl evaluate``: score a checkpoint open loop on dataset splits and closed loop in the scenario suite.
 
     focalad-rl evaluate --checkpoint pretrained/focalad-highway --data data/highway \
         --open-loop nominal-val adversarial-val --out runs/evaluate/focalad
+    focalad-rl evaluate --checkpoint pretrained/focalad-highway --closed-loop nominal adversarial \
+        --episodes 20 --baselines expert constant-velocity runs/sb3/x/model.zip --workers 2
 
-Writes ``metrics.json`` ({"checkpoint", "open_loop": {split: flat metrics}}) and prints tables shaped like the
-paper's (planning L2 / collision at 1/2/3 s in both conventions, motion minADE/minFDE/MR/EPA, top-k recall).
+Writes ``metrics.json`` ({"checkpoint", "open_loop": {split: flat metrics}, "closed_loop": the result of
+:func:`focalad_rl.evaluation.closed_loop.compare_closed_loop` — {"protocol", "policies": {name: {"env_config",
+"table", "records", "wall_s"}}}}; each part only when asked for) and prints tables shaped like the paper's
+(planning L2 / collision at 1/2/3 s in both conventions, motion minADE/minFDE/MR/EPA, top-k recall; closed loop
+per scenario with 95 % intervals). The checkpoint and every ``--baselines`` entry play the same held-out episodes.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from focalad_rl.config import ConfigError, param
+from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
 
 
 @dataclass
@@ -20,6 +26,7 @@ class EvaluateConfig:
     device: str = param("auto", choices=("auto", "cpu", "cuda"), doc="auto = cuda when available")
     threads: int = param(2, low=1, high=256, doc="torch CPU threads")
     verify_data: bool = param(True, doc="check shard checksums when opening the dataset")
+    closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
 
 
 CONFIG = EvaluateConfig
@@ -30,7 +37,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--data", default="data/highway", help="dataset root for --open-loop")
     parser.add_argument("--open-loop", nargs="*", default=[], metavar="SPLIT", help="dataset splits to score")
     parser.add_argument("--closed-loop", nargs="*", default=[], metavar="SUITE",
-                        help="closed-loop suites (nominal, adversarial): built in issue 5")
+                        help="closed-loop suites (nominal, adversarial)")
+    parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
+    parser.add_argument("--baselines", nargs="*", default=[], metavar="POLICY",
+                        help="also run: expert, constant-velocity, a checkpoint directory or an SB3 .zip")
+    parser.add_argument("--workers", type=int, help="closed-loop worker processes (overrides config)")
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), help="override config device")
 
 
@@ -61,16 +72,50 @@ def print_tables(name: str, results: dict) -> None:
         print(f"\ntop-k recall of critical agents: {m['topk_recall']:.3f} ({int(m['critical_agents'])} critical)")
 
 
+def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: list[str],
+                                config: ClosedLoopConfig) -> dict:
+    """The checkpoint and the baselines on the same held-out closed-loop episodes (``compare_closed_loop``)."""
+    from focalad_rl.checkpoint import read_checkpoint_info
+    from focalad_rl.evaluation.closed_loop import compare_closed_loop, held_out_seeds, suite_scenarios
+    from focalad_rl.evaluation.policies import FocalADPolicy, policy_from_spec
+
+    try:  # bad words on the command line: one line, not a traceback; errors while driving stay tracebacks
+        if config.episodes_per_scenario < 1 or config.workers < 1:
+            raise ValueError("--episodes and --workers must be at least 1")
+        suite_scenarios(suites)
+        held_out_seeds(config.episodes_per_scenario, config.seed_base)
+        read_checkpoint_info(checkpoint)  # the policy loads lazily; a wrong path should fail before any episode
+        policies = [FocalADPolicy(checkpoint)] + [policy_from_spec(spec) for spec in baselines]
+    except ValueError as err:
+        raise ConfigError(f"evaluate: {err}") from None
+    return compare_closed_loop(policies, suites, config.episodes_per_scenario, config.seed_base,
+                               config.difficulty, config.duration, config.workers)
+
+
 def run(args, config: EvaluateConfig, run_dir) -> int:
     if args.device:
         config.device = args.device
+    if args.episodes is not None:
+        config.closed_loop.episodes_per_scenario = args.episodes
+    if args.workers is not None:
+        config.closed_loop.workers = args.workers
+    if not args.open_loop and not args.closed_loop:
+        raise ConfigError("evaluate: give --open-loop SPLIT [SPLIT ...] and/or --closed-loop SUITE [SUITE ...]")
+    metrics: dict = {"checkpoint": args.checkpoint}
+    if args.open_loop:
+        results = evaluate_checkpoint(args.checkpoint, args.data, args.open_loop, config)
+        metrics.update({"data": args.data, "open_loop": results})
+        print_tables(args.checkpoint, results)
     if args.closed_loop:
-        print("focalad-rl evaluate: --closed-loop is not implemented yet (tracked in issue 5)")
-        return 2
-    if not args.open_loop:
-        raise ConfigError("evaluate: give --open-loop SPLIT [SPLIT ...]")
-    results = evaluate_checkpoint(args.checkpoint, args.data, args.open_loop, config)
-    run_dir.write_metrics({"checkpoint": args.checkpoint, "data": args.data, "open_loop": results})
-    print_tables(args.checkpoint, results)
+        from focalad_rl.metrics.table import format_closed_loop_table
+
+        closed = evaluate_closed_loop_suites(args.checkpoint, args.closed_loop, args.baselines, config.closed_loop)
+        metrics["closed_loop"] = closed
+        p = closed["protocol"]
+        for name, result in closed["policies"].items():
+            print(f"\n## {name} closed loop ({p['episodes_per_scenario']} episodes per scenario, seeds "
+                  f"{p['seed_base']}+, difficulty {p['difficulty']}, {p['duration']} s)\n")
+            print(format_closed_loop_table(result["table"]))
+    run_dir.write_metrics(metrics)
     print(f"\nmetrics: {run_dir.metrics_path}")
     return 0
