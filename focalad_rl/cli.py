@@ -31,6 +31,7 @@ COMMANDS: dict[str, Command] = {
     "report": Command("focalad_rl.report.build", "before-and-after robustness report", 6),
     "demo": Command("focalad_rl.demo", "the main job on the shipped defaults (what `make demo` runs)", 6),
     "bench": Command("focalad_rl.bench", "run the speed benchmarks under benchmarks/", 3),
+    "baseline-sb3": Command("focalad_rl.algos.sb3_baseline", "stable-baselines3 PPO baseline from scratch", 5),
 }
 
 

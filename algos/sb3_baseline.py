@@ -1,0 +1,193 @@
+"""``focalad-rl baseline-sb3``: stable-baselines3 PPO from scratch on the adversarial mixture (the RL baseline).
+
+    focalad-rl baseline-sb3 --config configs/sb3_baseline.yaml --set variant=discrete --out runs/sb3/discrete
+
+Two variants, both ``MlpPolicy`` on the flattened scene (:class:`focalad_rl.envs.wrappers.FlattenScene`):
+
+* "trajectory": the 12-float waypoint action, normalised to [-1, 1] by :class:`NormalisedTrajectory` so SB3's
+  unit Gaussian explores around a plausible plan (straight ahead at 20 m/s) instead of the env's whole box;
+* "discrete": highway-env's ``DiscreteMetaAction`` (5 meta-actions: lane left, idle, lane right, faster, slower).
+
+Writes into the run directory ``model.zip`` (``PPO.save``), ``logs/progress.csv`` (SB3's logger) and
+``metrics.json`` (``{"baseline", "variant", "env_id", "timesteps", "wall_s", "steps_per_s", "train": {...},
+"model", "closed_loop": compare_closed_loop(...) or absent}``). The saved model is scored by the closed-loop
+protocol through :class:`focalad_rl.evaluation.policies.SB3Policy`. Training seeds: the vectorised envs are
+seeded ``seed … seed + n_envs - 1`` (inside the training range 0 … 99_999); later episodes continue each env's
+random stream.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from focalad_rl.envs import SUITE_IDS
+from focalad_rl.envs.actions import ACTION_SHAPE, X_RANGE, Y_RANGE
+
+from focalad_rl import scene as S
+from focalad_rl.config import ConfigError, param
+from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
+
+VARIANTS = ("trajectory", "discrete")
+MODEL_FILE = "model.zip"
+TRAINING_SEEDS = (0, 100_000)  # the project's training seed range, [low, high)
+
+#: the normalised action box: waypoint k (t_k = 0.5 k s) spans x in [0, 2 V_REF t_k], y in ±Y_SPAN t_k / 3 s
+V_REF = 20.0  # m/s: the zero action drives straight ahead at this speed
+Y_SPAN = 8.0  # m at 3 s: two lanes either side
+_T = S.POLICY_DT * np.arange(1, S.PLAN_STEPS + 1)  # [6] s
+_LOW = np.stack([np.zeros_like(_T), -Y_SPAN * _T / _T[-1]], axis=1).reshape(-1)
+_HIGH = np.stack([2 * V_REF * _T, Y_SPAN * _T / _T[-1]], axis=1).reshape(-1)
+assert _LOW[0::2].min() >= X_RANGE[0] and _HIGH[0::2].max() <= X_RANGE[1]  # inside the env's box
+assert _LOW[1::2].min() >= Y_RANGE[0] and _HIGH[1::2].max() <= Y_RANGE[1]
+
+
+def normalised_to_waypoints(action: Any) -> np.ndarray:
+    """[12] normalised action in [-1, 1] (clipped) → [12] ego-frame waypoints x0, y0, …, x5, y5 (m), float32."""
+    a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACTION_SHAPE), -1.0, 1.0)
+    return (_LOW + (a + 1.0) * 0.5 * (_HIGH - _LOW)).astype(np.float32)
+
+
+class NormalisedTrajectory(gym.ActionWrapper):
+    """The trajectory action as a [-1, 1]^12 ``Box`` (see :func:`normalised_to_waypoints` for the mapping)."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=ACTION_SHAPE, dtype=np.float32)
+
+    def action(self, action):
+        return normalised_to_waypoints(action)
+
+
+@dataclass
+class SB3BaselineConfig:
+    """Settings of the SB3 PPO baseline (defaults: configs/sb3_baseline.yaml)."""
+
+    variant: str = param("trajectory", choices=VARIANTS, doc="trajectory (12 floats) or discrete (meta-actions)")
+    env_id: str = param("focalad/adversarial-v0", choices=SUITE_IDS, doc="training scenario (mixture by default)")
+    difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty while training")
+    duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
+    total_steps: int = param(100_000, low=1, doc="env steps (decisions, 0.5 s each) summed over envs")
+    n_envs: int = param(4, low=1, high=64, doc="vectorised envs")
+    vec_env: str = param("dummy", choices=("dummy", "subproc"), doc="DummyVecEnv (fine on 2 cores) or SubprocVecEnv")
+    seed: int = param(0, low=0, high=99_999, doc="first training seed; envs get seed … seed + n_envs - 1")
+    n_steps: int = param(256, low=1, doc="PPO rollout length per env")
+    batch_size: int = param(64, low=1, doc="PPO minibatch size")
+    n_epochs: int = param(10, low=1, high=100, doc="PPO epochs per rollout")
+    learning_rate: float = param(3e-4, low=0.0, high=1.0, doc="Adam learning rate")
+    gamma: float = param(0.99, low=0.0, high=1.0, doc="discount per 0.5 s decision")
+    gae_lambda: float = param(0.95, low=0.0, high=1.0, doc="GAE lambda")
+    clip_range: float = param(0.2, low=0.0, high=1.0, doc="PPO ratio clip")
+    ent_coef: float = param(0.0, low=0.0, high=1.0, doc="entropy bonus")
+    threads: int = param(1, low=1, high=256, doc="torch CPU threads")
+    evaluate: bool = param(True, doc="score the trained model with the closed-loop protocol at the end")
+    eval: ClosedLoopConfig = field(default_factory=lambda: ClosedLoopConfig(episodes_per_scenario=10))
+
+
+CONFIG = SB3BaselineConfig
+
+
+@dataclass
+class EnvMaker:
+    """Picklable env factory (SubprocVecEnv spawns): the suite env, flattened, with the variant's action."""
+
+    env_id: str
+    variant: str
+    difficulty: float
+    duration: float
+
+    def __call__(self) -> gym.Env:
+        import focalad_rl.envs as suite
+        import highway_env  # noqa: F401  (a spawned worker starts with an empty registry)
+        from focalad_rl.envs.wrappers import FlattenScene
+        from stable_baselines3.common.monitor import Monitor
+
+        config: dict[str, Any] = {"difficulty": self.difficulty, "duration": self.duration}
+        if self.variant == "discrete":
+            config["action"] = {"type": "DiscreteMetaAction"}
+        env = FlattenScene(suite.make(self.env_id, config=config))
+        if self.variant == "trajectory":
+            env = NormalisedTrajectory(env)
+        return Monitor(env)  # episode returns/lengths for the training summary
+
+
+def make_vec_env(config: SB3BaselineConfig):
+    """The vectorised training envs, seeded ``config.seed + i``."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    makers = [EnvMaker(config.env_id, config.variant, config.difficulty, config.duration)
+              for _ in range(config.n_envs)]
+    vec = DummyVecEnv(makers) if config.vec_env == "dummy" else SubprocVecEnv(makers, start_method="spawn")
+    vec.seed(config.seed)
+    return vec
+
+
+def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[str, Any]:
+    """Train PPO from scratch, save ``out_dir/model.zip``, optionally score it closed loop; returns the metrics."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+
+    if config.seed + config.n_envs > TRAINING_SEEDS[1]:
+        raise ConfigError(f"sb3 baseline: seeds {config.seed} … {config.seed + config.n_envs - 1} leave the "
+                          f"training range {TRAINING_SEEDS[0]} … {TRAINING_SEEDS[1] - 1}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(config.threads)
+    vec = make_vec_env(config)
+    try:
+        model = PPO("MlpPolicy", vec, n_steps=config.n_steps, batch_size=min(config.batch_size,
+                                                                             config.n_steps * config.n_envs),
+                    n_epochs=config.n_epochs, learning_rate=config.learning_rate, gamma=config.gamma,
+                    gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
+                    seed=config.seed, device="cpu", verbose=0)
+        model.set_logger(configure(str(out_dir / "logs"), ["csv"]))
+        start = time.perf_counter()
+        model.learn(total_timesteps=config.total_steps)
+        wall = time.perf_counter() - start
+        episodes = list(model.ep_info_buffer)  # SB3 keeps the last 100 Monitor episodes
+        model_path = out_dir / MODEL_FILE
+        model.save(model_path)
+    finally:
+        vec.close()
+    metrics: dict[str, Any] = {
+        "baseline": "sb3-ppo", "variant": config.variant, "env_id": config.env_id,
+        "timesteps": int(model.num_timesteps), "wall_s": round(wall, 2),
+        "steps_per_s": round(model.num_timesteps / wall, 1) if wall > 0 else None,
+        "train": {"episodes_in_buffer": len(episodes),
+                  "mean_return": _mean([e["r"] for e in episodes]),
+                  "mean_length": _mean([e["l"] for e in episodes])},
+        "model": str(model_path), "config": asdict(config),
+    }
+    if config.evaluate:
+        from focalad_rl.evaluation.closed_loop import compare_closed_loop
+        from focalad_rl.evaluation.policies import SB3Policy
+
+        e = config.eval
+        metrics["closed_loop"] = compare_closed_loop(
+            [SB3Policy(model_path, config.variant)], episodes_per_scenario=e.episodes_per_scenario,
+            seed_base=e.seed_base, difficulty=e.difficulty, duration=e.duration, workers=e.workers)
+    return metrics
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None  # None, not nan: metrics.json stays strict JSON
+
+
+def run(args, config: SB3BaselineConfig, run_dir) -> int:
+    metrics = train_sb3_baseline(config, run_dir.root)
+    run_dir.write_metrics(metrics)
+    print(f"sb3 PPO ({config.variant}) on {config.env_id}: {metrics['timesteps']} steps in {metrics['wall_s']} s; "
+          f"mean training return {metrics['train']['mean_return']}")
+    if "closed_loop" in metrics:
+        from focalad_rl.metrics.table import format_closed_loop_table
+
+        for name, result in metrics["closed_loop"]["policies"].items():
+            print(f"\n## {name} closed loop\n")
+            print(format_closed_loop_table(result["table"]))
+    print(f"\nmodel: {metrics['model']}\nmetrics: {run_dir.metrics_path}")
+    return 0

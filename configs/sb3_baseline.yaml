@@ -1,0 +1,29 @@
+# focalad-rl baseline-sb3 --config configs/sb3_baseline.yaml --out runs/sb3/trajectory
+# focalad-rl baseline-sb3 --config configs/sb3_baseline.yaml --set variant=discrete --out runs/sb3/discrete
+# stable-baselines3 PPO from scratch on the adversarial mixture (schema: algos/sb3_baseline.py).
+# Measured on the shared 2-core box: ~33 env steps/s (trajectory) and ~49 (discrete) including PPO updates,
+# so the 100k steps below take roughly 35-50 minutes, plus ~1 minute for the closed-loop scoring.
+variant: trajectory          # trajectory: 12 waypoints normalised to [-1, 1]; discrete: DiscreteMetaAction
+env_id: focalad/adversarial-v0
+difficulty: 0.5
+duration: 15.0               # s per training episode (30 decisions)
+total_steps: 100000          # decisions summed over envs
+n_envs: 4
+vec_env: dummy               # DummyVecEnv: on 2 cores subprocesses only add pickling
+seed: 0                      # envs seeded 0..3, inside the training seed range 0..99_999
+n_steps: 256                 # per env: 1024 decisions per PPO update
+batch_size: 64
+n_epochs: 10
+learning_rate: 0.0003
+gamma: 0.99
+gae_lambda: 0.95
+clip_range: 0.2
+ent_coef: 0.0
+threads: 1
+evaluate: true               # score model.zip with the closed-loop protocol at the end
+eval:
+  episodes_per_scenario: 10  # nominal + 5 adversarial scenarios, held-out seeds 500000..500009
+  seed_base: 500000
+  difficulty: 0.5
+  duration: 15.0
+  workers: 1
