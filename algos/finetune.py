@@ -177,11 +177,11 @@ def _update(flat, loss_module, optimizer, ppo: PPOConfig, prior, policy, model, 
             out = loss_module(minibatch)
             loss = out["loss_critic"]
             kl = kl_to_prior(policy, prior, minibatch).mean()
-            terms = {"loss_critic": float(out["loss_critic"]), "kl_prior": float(kl),
-                     "clip_fraction": float(out["clip_fraction"]), "kl_approx": float(out["kl_approx"])}
+            terms = {"loss_critic": out["loss_critic"].item(), "kl_prior": kl.item(),
+                     "clip_fraction": out["clip_fraction"].item(), "kl_approx": out["kl_approx"].item()}
             if not warming_up:  # a fresh critic's advantages are noise: train it alone first
                 loss = loss + out["loss_objective"] + out.get("loss_entropy", 0.0) + ppo.kl_coeff * kl
-                terms["loss_objective"] = float(out["loss_objective"])
+                terms["loss_objective"] = out["loss_objective"].item()
                 if expert is not None:
                     index = torch.randint(len(expert), (imitation_batch,), generator=generator)
                     imitation = auxiliary_imitation_loss(model, expert[index], ppo.imitation_coeff)
