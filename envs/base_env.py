@@ -169,6 +169,7 @@ class FocalADEnv(AbstractEnv):
         if isinstance(ego, EgoVehicle):
             ego.driver, ego.enable_lane_change = driver, True
             ego.reference = None
+        self._start_x = float(ego.position[0])  # progress counts from the first decision, not the warm-up
 
     # --- stepping -----------------------------------------------------------------------------------------
     def step(self, action):
@@ -225,7 +226,7 @@ class FocalADEnv(AbstractEnv):
             "scenario_index": S.SCENARIOS.index(self.scenario),
             "adversary": {"id": self.ground_truth.adversary_id, **self.ground_truth.adversary_params},
             "time": float(self.time),
-            "distance": float(ego.position[0] - self.ground_truth.snapshots[0].states[0, 0]),
+            "distance": float(ego.position[0] - self._start_x),  # m along the road since the first decision
             "traffic_speed": float(np.mean(nearby)) if nearby else float(ego.speed),
             "on_road": bool(ego.on_road),
             "seed": self._episode_seed if self._episode_seed is not None else -1,
