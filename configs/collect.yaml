@@ -1,17 +1,17 @@
 # focalad-rl collect --config configs/collect.yaml --out data/expert
-# The shipped defaults (focalad_rl/data/config.py); sized to finish in well under 15 minutes on 2 cores.
+# The shipped defaults (focalad_rl/data/config.py): 676 episodes, 5.8 min measured on 2 shared cores.
 nominal_train:            # the paper trains on nominal driving only
-  episodes: 320
-  seed_offset: 0          # seeds 0..319
+  episodes: 512
+  seed_offset: 0          # seeds 0..511
   scenarios: [nominal]
   survived_only: true     # imitate only episodes the expert finished without a crash
 nominal_val:
-  episodes: 40
+  episodes: 64
   seed_offset: 100000
   scenarios: [nominal]
   survived_only: true
 adversarial_val:          # Challenger-style: only scenes the expert solved are kept
-  episodes: 60
+  episodes: 100           # 20 per adversarial type
   seed_offset: 200000
   scenarios: [cut-in, sudden-brake, tailgate, blind-spot, merge]
   difficulty: 0.5

@@ -4,15 +4,17 @@ Three splits, each a fixed list of episodes ``seed_offset + i`` for ``i < episod
 function of its config. Episode ``i`` of a split plays ``scenarios[i % len(scenarios)]``. Seed ranges of the
 splits must not overlap (checked by :func:`check_collect_config`).
 
-Defaults (sized to finish in well under 15 minutes on 2 cores, see the data section of the README):
+Defaults, sized to finish within 15 minutes on 2 cores with fast simulation (the suite's default): 348 episodes
+of 21 s took 216 s with 2 workers on a shared 2-core machine at load ~6 (0.62 s/episode); the 676 below took
+342 s (5.8 min wall with start-up) there at load 3-6:
 
 ==================  ========  ===========  =========================  ==============================================
 split               episodes  seeds        scenarios                  kept
 ==================  ========  ===========  =========================  ==============================================
-nominal-train       320       0..          nominal                    episodes the expert survived (the paper trains
+nominal-train       512       0..          nominal                    episodes the expert survived (the paper trains
                                                                       on nominal driving only)
-nominal-val         40        100000..     nominal                    episodes the expert survived
-adversarial-val     60        200000..     the 5 adversarial types    episodes the expert survived (Challenger keeps
+nominal-val         64        100000..     nominal                    episodes the expert survived
+adversarial-val     100       200000..     the 5 adversarial types    episodes the expert survived (Challenger keeps
                                                                       only solvable scenes)
 ==================  ========  ===========  =========================  ==============================================
 
@@ -46,19 +48,19 @@ class SplitConfig:
 
 @dataclass
 class NominalTrainSplit(SplitConfig):
-    episodes: int = param(320, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
+    episodes: int = param(512, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
     seed_offset: int = param(0, low=0, doc="episode i uses seed seed_offset + i")
 
 
 @dataclass
 class NominalValSplit(SplitConfig):
-    episodes: int = param(40, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
+    episodes: int = param(64, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
     seed_offset: int = param(100_000, low=0, doc="episode i uses seed seed_offset + i")
 
 
 @dataclass
 class AdversarialValSplit(SplitConfig):
-    episodes: int = param(60, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
+    episodes: int = param(100, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
     seed_offset: int = param(200_000, low=0, doc="episode i uses seed seed_offset + i")
     scenarios: list[str] = param(default_factory=lambda: list(ADVERSARIAL_SCENARIOS),  # noqa: RUF009
                                  choices=S.SCENARIOS,
