@@ -247,6 +247,9 @@ def test_interrupted_write_leaves_no_half_shard(dataset, tmp_path, monkeypatch):
     with pytest.raises(DatasetError, match="no manifest"):
         load_split(root, "nominal-val")
     assert len(remove_stale_temp(root)) == 1 and not any((root / "nominal-val").iterdir())
+    (root / "nominal-val" / "shard-00000").mkdir()  # a whole shard left by a run killed before its manifest
+    with pytest.raises(DatasetError, match="unfinished collection"):
+        collect(tiny_config(), root)
 
 
 def test_reader_ignores_temp_dirs_and_collect_refuses_a_finished_dataset(dataset, tmp_path):

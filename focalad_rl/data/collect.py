@@ -55,13 +55,17 @@ def collect(config: CollectConfig, root: str | Path) -> dict:
     """Collect every split of ``config`` into ``root``; return the manifest's ``splits`` plus wall times.
 
     Raises:
-        DatasetError: ``root`` already holds a finished dataset (collect into a new directory).
+        DatasetError: ``root`` already holds a dataset, or shards of an interrupted collection.
     """
     root = Path(root)
     if (root / MANIFEST).exists():
         raise DatasetError(f"{root / MANIFEST}: a dataset already exists here; collect into a new directory")
     remove_stale_temp(root)
     jobs = plan_jobs(config)
+    leftovers = sorted(p for name in split_configs(config) for p in (root / name).glob("shard-*"))
+    if leftovers:
+        raise DatasetError(f"{leftovers[0]}: shard of an unfinished collection (no manifest); delete "
+                           f"{root} or collect into a new directory")
     splits = {name: {"num_samples": 0, "num_episodes": 0, "seeds": [], "scenarios": list(split.scenarios),
                      "difficulty": split.difficulty, "survived_only": split.survived_only, "episodes": [],
                      "shards": []}
