@@ -45,8 +45,8 @@ def scenario_ids(force_stock: bool) -> tuple[tuple[str, ...], str]:
 
 def make_env(env_id: str, source: str, fast: bool) -> tuple[gym.Env, Callable[[gym.Env], None]]:
     """An env and the hook to run after each reset (stock envs are converted then; reset rebuilds the road)."""
-    if source == "suite":
-        return gym.make(env_id, config={"fast_simulation": fast}), lambda env: None
+    if source == "suite":  # the privileged expert drives: whole-length episodes in realistic traffic
+        return gym.make(env_id, config={"fast_simulation": fast, "ego_driver": "expert"}), lambda env: None
     hook = (lambda env: enable_fast_simulation(env.unwrapped.road)) if fast else (lambda env: None)
     return gym.make(env_id), hook
 
