@@ -54,6 +54,7 @@ class PretrainConfig:
     device: str = param("auto", choices=("auto", "cpu", "cuda"), doc="auto = cuda when available")
     threads: int = param(2, low=1, high=256, doc="torch CPU threads")
     eval_batch_size: int = param(256, low=1, doc="batch size of the open-loop evaluation")
+    max_train_samples: int = param(0, low=0, doc="use only the first N train samples (whole episodes first); 0 = all")
     verify_data: bool = param(True, doc="check shard checksums when opening the dataset")
     progress: bool = param(True, doc="show a progress bar")
 
@@ -86,6 +87,8 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     vals = {name: open_split(config.data, name, verify=config.verify_data) for name in config.val_splits}
     if len(train) == 0:
         raise ConfigError(f"{config.data}: split '{config.train_split}' is empty")
+    if 0 < config.max_train_samples < len(train):
+        train = train[torch.arange(config.max_train_samples)]  # a deterministic prefix, gathered into memory
 
     model = FocalAD(config.model).to(device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.optim.lr, weight_decay=config.optim.weight_decay)
@@ -109,6 +112,7 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
         for batch in bar:
             batch = batch.to(device)
             losses = imitation_loss(model(batch), batch, config.loss)
+            losses = {k: v if k == "total" else v.detach() for k, v in losses.items()}
             if not torch.isfinite(losses["total"]):
                 bad_in_a_row += 1  # skip the step: a NaN must never reach the weights
                 if bad_in_a_row >= config.optim.max_bad_steps:
