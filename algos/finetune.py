@@ -9,23 +9,31 @@ The story, top to bottom (torchrl's sota PPO layout):
    clipped Adam step (the first ``critic_warmup_iters`` batches train only the critic);
 5. log return, collision rate, KL to the prior, clip fraction, explained variance, frames/s; checkpoint.
 
+A minibatch whose loss or gradient is not finite is skipped and counted (``skipped_steps``); ``max_bad_steps``
+of them in a row abort the run, the last checkpoint untouched. SIGINT/SIGTERM finish the batch in hand, write a
+checkpoint and exit 130/143 with the resume command. A resumed run continues weights, optimizer, frame count and
+curriculum, but not the simulators' mid-episode state, so it is not bit-identical (docs/reliability.md).
+
     focalad-rl finetune --config configs/finetune.yaml --init pretrained/focalad-highway --out runs/finetune/x
 """
 
 from __future__ import annotations
 
+import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
-from tqdm import tqdm
-
 from focalad_rl.algos.finetune_env import make_batched_env
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import ImitationPrior, auxiliary_imitation_loss, kl_to_prior
+from tqdm import tqdm
+
 from focalad_rl.config import ConfigError, param
 from focalad_rl.runtime import resolve_device, seed_everything
+from focalad_rl.signals import GracefulStop, resume_command, stop_message
 
 
 @dataclass
@@ -40,6 +48,7 @@ class FinetuneConfig:
     imitation_split: str = param("nominal-train", doc="split the imitation batches come from")
     imitation_batch_size: int = param(32, low=1, doc="expert samples per imitation step")
     checkpoint_every: int = param(5, low=1, doc="batches between checkpoints")
+    max_bad_steps: int = param(20, low=1, doc="abort after this many non-finite losses or gradients in a row")
     device: str = param("auto", choices=("auto", "cpu", "cuda"), doc="auto = cuda when available")
     threads: int = param(2, low=1, high=256, doc="torch CPU threads")
     progress: bool = param(True, doc="show a progress bar")
@@ -57,7 +66,16 @@ def add_arguments(parser) -> None:
 def run(args, config: FinetuneConfig, run_dir) -> int:
     if args.device:
         config.device = args.device
-    metrics = finetune(config, run_dir, init=args.init, resume=args.resume)
+    try:
+        metrics = finetune(config, run_dir, init=args.init, resume=args.resume)
+    except FloatingPointError as err:  # the run gave up on NaNs; the message names the intact checkpoint
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    if metrics.get("stopped"):
+        print(stop_message("finetune", metrics["stopped"], run_dir.checkpoints / "last",
+                           f"iteration {metrics['iterations']} ({metrics['frames']} frames)",
+                           resume_command("finetune", run_dir.root, "--init", str(args.init))), file=sys.stderr)
+        return metrics["exit_code"]
     print(f"finetune: {metrics['frames']} frames in {metrics['wall_s']:.0f} s "
           f"({metrics['frames_per_s']:.1f} frames/s); checkpoint {run_dir.checkpoints / 'last'}")
     return 0
@@ -65,17 +83,20 @@ def run(args, config: FinetuneConfig, run_dir) -> int:
 
 def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -> dict:
     """Run PPO and return the final metrics (also written to ``run_dir/metrics.json``)."""
+    from focalad_rl.algos.actor import make_actor_critic
     from torchrl.collectors import Collector
     from torchrl.objectives import ClipPPOLoss
     from torchrl.objectives.value import GAE
 
-    from focalad_rl.algos.actor import make_actor_critic
     from focalad_rl.checkpoint import load_checkpoint, load_training_state
 
     ppo = config.ppo
     seed_everything(ppo.seed, config.threads)
     device = resolve_device(config.device)
     last = run_dir.checkpoints / "last"
+    previous = last.with_name(last.name + ".prev")
+    if resume and not last.exists() and previous.exists():  # a kill hit between the renames of a checkpoint swap
+        last = previous
     start_from = last if resume else Path(init)
     if resume and not last.exists():
         raise ConfigError(f"--resume: no checkpoint at {last}")
@@ -125,51 +146,71 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
 
     # 4. collect → advantage → epochs of minibatch updates
     started, frames_at_start = time.perf_counter(), frames_done
+    faults = {"in_a_row": 0, "total": sum(int(h.get("skipped_steps", 0)) for h in history)}
     bar = tqdm(total=ppo.total_frames, initial=frames_done, desc="finetune", unit="frame",
                disable=not config.progress)
-    for batch in collector:
-        progress = frames_done / ppo.total_frames
-        for group in optimizer.param_groups:
-            group["lr"] = ppo.learning_rate(progress)
-        warming_up = iteration < ppo.critic_warmup_iters
-        with torch.no_grad():
-            advantage(batch)
-        flat = batch.reshape(-1)
-        stats = _update(flat, loss_module, optimizer, ppo, prior, policy, model, expert, imitation_gen,
-                        config.imitation_batch_size, warming_up)
-        frames_done += flat.numel()
-        iteration += 1
-        bar.update(flat.numel())
+    last = run_dir.checkpoints / "last"  # saves always go to `last`, also after resuming from `last.prev`
+    with GracefulStop() as stop:
+        try:
+            for batch in collector:
+                progress = frames_done / ppo.total_frames
+                for group in optimizer.param_groups:
+                    group["lr"] = ppo.learning_rate(progress)
+                warming_up = iteration < ppo.critic_warmup_iters
+                with torch.no_grad():
+                    advantage(batch)
+                flat = batch.reshape(-1)
+                stats = _update(flat, loss_module, optimizer, ppo, prior, policy, model, expert, imitation_gen,
+                                config.imitation_batch_size, warming_up, faults, config.max_bad_steps, last)
+                frames_done += flat.numel()
+                iteration += 1
+                bar.update(flat.numel())
 
-        # 5. log and checkpoint
-        record = {"iteration": iteration, "frames": frames_done, "warmup": warming_up,
-                  "adversarial_share": ppo.curriculum.adversarial_share(progress),
-                  "frames_per_s": (frames_done - frames_at_start) / max(time.perf_counter() - started, 1e-9),
-                  "batch": flat.numel(),
-                  **_episode_stats(flat), **stats, "explained_variance": _explained_variance(flat)}
-        history.append(record)
-        for key, value in record.items():
-            if isinstance(value, (int, float)) and key not in ("iteration", "frames"):
-                logger.log_scalar(f"train/{key}", float(value), step=frames_done)
-        bar.set_postfix(ret=f"{record['episode_return']:.2f}", col=f"{record['collision_rate']:.2f}",
-                        kl=f"{record['kl_prior']:.3f}")
-        if iteration % config.checkpoint_every == 0 or frames_done >= ppo.total_frames:
+                # 5. log and checkpoint
+                record = {"iteration": iteration, "frames": frames_done, "warmup": warming_up,
+                          "adversarial_share": ppo.curriculum.adversarial_share(progress),
+                          "frames_per_s": (frames_done - frames_at_start)
+                          / max(time.perf_counter() - started, 1e-9),
+                          "batch": flat.numel(),
+                          **_episode_stats(flat), **stats, "explained_variance": _explained_variance(flat)}
+                history.append(record)
+                for key, value in record.items():
+                    if isinstance(value, (int, float)) and key not in ("iteration", "frames"):
+                        logger.log_scalar(f"train/{key}", float(value), step=frames_done)
+                bar.set_postfix(ret=f"{record['episode_return']:.2f}", col=f"{record['collision_rate']:.2f}",
+                                kl=f"{record['kl_prior']:.3f}")
+                if iteration % config.checkpoint_every == 0 or frames_done >= ppo.total_frames or stop.requested:
+                    _save(last, model, actor_critic, optimizer, frames_done, iteration, history, meta)
+                if stop.requested:
+                    break
+        except RuntimeError:
+            # Ctrl-C also reaches spawned env workers, which die; the weights are those of the last whole update
+            if not stop.requested:
+                raise
             _save(last, model, actor_critic, optimizer, frames_done, iteration, history, meta)
-    bar.close()
-    collector.shutdown()
+        finally:
+            bar.close()
+            collector.shutdown()
     wall = time.perf_counter() - started
     metrics = {"command": "finetune", "frames": frames_done, "iterations": iteration, "wall_s": wall,
                "frames_per_s": record["frames_per_s"] if history else 0.0, "history": history,
-               "init": str(init), "config": asdict(config)}
+               "init": str(init), "config": asdict(config), "skipped_steps": faults["total"]}
+    if stop.requested:  # not finished: no metrics.json, the caller prints how to resume
+        return {**metrics, "stopped": stop.signal_name, "exit_code": stop.exit_code}
     run_dir.write_metrics(metrics)
     return metrics
 
 
 def _update(flat, loss_module, optimizer, ppo: PPOConfig, prior, policy, model, expert, generator,
-            imitation_batch: int, warming_up: bool) -> dict:
-    """``ppo.epochs`` passes of shuffled minibatches; returns the batch's mean loss statistics."""
+            imitation_batch: int, warming_up: bool, faults: dict, max_bad_steps: int, last: Path) -> dict:
+    """``ppo.epochs`` passes of shuffled minibatches; returns the batch's mean loss statistics.
+
+    ``faults`` ({"in_a_row", "total"}) counts skipped non-finite steps across batches; ``max_bad_steps`` in a
+    row raise ``FloatingPointError``.
+    """
     sums: dict[str, float] = {}
     steps = 0
+    clip = ppo.max_grad_norm if ppo.max_grad_norm > 0 else math.inf  # inf: measure the norm, never clip
     for _ in range(ppo.epochs):
         order = torch.randperm(flat.numel())
         for start in range(0, flat.numel() - ppo.minibatch_size + 1, ppo.minibatch_size):
@@ -187,19 +228,33 @@ def _update(flat, loss_module, optimizer, ppo: PPOConfig, prior, policy, model, 
                     imitation = auxiliary_imitation_loss(model, expert[index], ppo.imitation_coeff)
                     loss = loss + imitation["loss_imitation"]
                     terms["imitation"] = float(imitation["imitation_total"])
+            fault = None
             if not torch.isfinite(loss):
-                sums["skipped_steps"] = sums.get("skipped_steps", 0.0) + 1  # never let a NaN reach the weights
+                fault = "skipped_loss"  # never let a NaN reach the weights
+            else:
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if not torch.isfinite(torch.nn.utils.clip_grad_norm_(loss_module.parameters(), clip)):
+                    fault = "skipped_grad"  # a finite loss can still back-propagate inf * 0 = NaN
+                    optimizer.zero_grad(set_to_none=True)
+            if fault is not None:
+                sums["skipped_steps"] = sums.get("skipped_steps", 0.0) + 1
+                sums[fault] = sums.get(fault, 0.0) + 1
+                faults["in_a_row"] += 1
+                faults["total"] += 1
+                if faults["in_a_row"] >= max_bad_steps:
+                    raise FloatingPointError(
+                        f"finetune: {faults['in_a_row']} non-finite losses/gradients in a row ({faults['total']} "
+                        f"skipped in all); last good checkpoint: {last if last.exists() else 'none yet'}")
                 continue
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if ppo.max_grad_norm > 0:
-                torch.nn.utils.clip_grad_norm_(loss_module.parameters(), ppo.max_grad_norm)
+            faults["in_a_row"] = 0
             optimizer.step()
             steps += 1
             for key, value in terms.items():
                 sums[key] = sums.get(key, 0.0) + value
-    means = {k: v / max(steps, 1) for k, v in sums.items() if k != "skipped_steps"}
-    means["skipped_steps"] = sums.get("skipped_steps", 0.0)
+    counts = ("skipped_steps", "skipped_loss", "skipped_grad")
+    means = {k: v / max(steps, 1) for k, v in sums.items() if k not in counts}
+    means.update({k: sums.get(k, 0.0) for k in counts})
     means.setdefault("kl_prior", 0.0)
     return means
 
