@@ -176,7 +176,7 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
                         for key in ("total", "motion", "fla", "plan", "plan_min_ade"):
                             logger.log_scalar(f"train/{key}", float(losses[key].detach()), step=step)
                         logger.log_scalar("train/skipped_steps", float(sum(skipped.values())), step=step)
-                        bar.set_postfix(loss=f"{float(losses['total']):.3f}")
+                        bar.set_postfix(loss=f"{float(losses['total'].detach()):.3f}")
                     if config.checkpoint_every_steps and step % config.checkpoint_every_steps == 0:
                         save(epoch, batch_in_epoch)
                 if stop.requested:
