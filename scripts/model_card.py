@@ -1,0 +1,62 @@
+"""Write a pretrained checkpoint's model card from committed result files (no number is typed by hand).
+
+    .venv/bin/python scripts/model_card.py pretrained/focalad-highway \
+        --title "FocalAD (ELAI + FLA), highway" --train docs/results/pretrain_focalad-highway.json \
+        --eval docs/results/open_loop_focalad-highway.json --train-command "..." --data-command "..."
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+ROWS = (("planning.stp3.l2_1s", "L2 1 s (m)", 1), ("planning.stp3.l2_2s", "L2 2 s (m)", 1),
+        ("planning.stp3.l2_3s", "L2 3 s (m)", 1), ("planning.stp3.l2_avg", "L2 avg (m)", 1),
+        ("planning.stp3.collision_avg", "collision avg (%)", 100),
+        ("planning.uniad.l2_avg", "L2 avg, UniAD convention (m)", 1),
+        ("planning.uniad.collision_avg", "collision avg, UniAD convention (%)", 100),
+        ("motion.min_ade", "minADE (m)", 1), ("motion.min_fde", "minFDE (m)", 1), ("motion.miss_rate", "MR", 1),
+        ("motion.epa", "EPA", 1), ("topk_recall", "top-k recall of critical agents", 1))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--title", required=True)
+    parser.add_argument("--train", type=Path, required=True, help="the training run's metrics.json (copied)")
+    parser.add_argument("--eval", type=Path, required=True, help="`focalad-rl evaluate` metrics.json (copied)")
+    parser.add_argument("--train-command", required=True)
+    parser.add_argument("--data-command", required=True)
+    parser.add_argument("--notes", default="")
+    args = parser.parse_args()
+    train = json.loads(args.train.read_text())
+    scored = json.loads(args.eval.read_text())["open_loop"]
+    size = (args.checkpoint / "model.safetensors").stat().st_size
+    splits = list(scored)
+    lines = [f"# {args.title}", "",
+             f"Weights: `model.safetensors` ({size / 1e6:.2f} MB, safetensors; loading never unpickles). "
+             "Architecture: `config.json` (`model` = `focalad_rl.model.ModelConfig`).", "",
+             "## How it was made", "",
+             f"- data: `{args.data_command}` (deterministic from the seeds in the manifest: nominal-train seeds "
+             "0.., nominal-val 100000.., adversarial-val 200000.., expert-survived episodes only)",
+             f"- training: `{args.train_command}`",
+             f"- seed {train['seed']}, {train['epochs']} epochs, {train['steps']} steps, "
+             f"{train['train_samples']} train samples, wall time {train['wall_s']:.0f} s on the shared 2-core CPU "
+             f"({train['samples_per_s']:.0f} samples/s)",
+             "", "## Open-loop metrics", "",
+             f"Reproduce: `focalad-rl evaluate --checkpoint {args.checkpoint} --data data/highway --open-loop "
+             f"{' '.join(splits)}`. Raw output: `{args.eval}`.", "",
+             "| metric | " + " | ".join(splits) + " |", "|---|" + "---:|" * len(splits)]
+    for key, label, scale in ROWS:
+        lines.append(f"| {label} | " + " | ".join(f"{scale * scored[s][key]:.3f}" for s in splits) + " |")
+    lines += ["", f"Samples: " + ", ".join(f"{s} {int(scored[s]['samples'])}" for s in splits) + ". One training "
+              "seed: see `docs/results/ablation.md` for the spread over seeds.", ""]
+    if args.notes:
+        lines += ["## Notes", "", args.notes, ""]
+    (args.checkpoint / "README.md").write_text("\n".join(lines))
+    print(args.checkpoint / "README.md")
+
+
+if __name__ == "__main__":
+    main()
