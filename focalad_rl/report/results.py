@@ -1,0 +1,134 @@
+"""Evaluation of every policy the report compares, through the cache.
+
+A report compares *roles*: "before" (the pretrained checkpoint), "after" (the fine-tuned one), any number of
+named baselines (FocalAD checkpoints or SB3 .zip files) and the references (the privileged expert and constant
+velocity, which bound the range: the expert should rarely crash, constant velocity shows the adversaries' bite).
+Open loop scores the FocalAD checkpoints on dataset splits; closed loop drives every policy through the same
+held-out episodes (:func:`focalad_rl.evaluation.closed_loop.compare_closed_loop`), and only the policies the
+cache does not already hold are run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import focalad_rl
+from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
+from focalad_rl.report.cache import EvaluationCache, checkpoint_fingerprint, dataset_fingerprint, file_sha256
+
+ROLES = ("before", "after", "baseline", "reference")
+REFERENCES = ("expert", "constant-velocity")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """One compared policy.
+
+    Attributes:
+        name: row label in every table and key in metrics.json.
+        role: one of :data:`ROLES`.
+        kind: "focalad" (checkpoint directory), "sb3" (.zip) or "reference" (expert / constant-velocity).
+        source: the checkpoint directory, the .zip path, or the reference's name.
+    """
+
+    name: str
+    role: str
+    kind: str
+    source: str
+
+    @classmethod
+    def from_source(cls, name: str, role: str, source: str) -> PolicySpec:
+        """Infer the kind from ``source``; raises ValueError naming what is missing."""
+        if role not in ROLES:
+            raise ValueError(f"role {role!r} is not one of {ROLES}")
+        if source in REFERENCES:
+            return cls(name, role, "reference", source)
+        path = Path(source)
+        if path.suffix == ".zip" and path.is_file():
+            return cls(name, role, "sb3", str(path))
+        if (path / "config.json").is_file():
+            return cls(name, role, "focalad", str(path))
+        raise ValueError(f"{name}: {source} is neither a checkpoint directory (with config.json), an SB3 .zip "
+                         f"nor one of {list(REFERENCES)}")
+
+    def fingerprint(self) -> dict[str, str]:
+        """What the policy's behaviour is a function of (see :mod:`focalad_rl.report.cache`)."""
+        if self.kind == "focalad":
+            return {"kind": "focalad", **checkpoint_fingerprint(self.source)}
+        if self.kind == "sb3":
+            return {"kind": "sb3", "zip_sha256": file_sha256(self.source)}
+        return {"kind": "reference", "policy": self.source, "version": focalad_rl.__version__}
+
+    def evaluable(self):
+        """The closed-loop adapter (:mod:`focalad_rl.evaluation.policies`), named ``self.name``."""
+        from focalad_rl.evaluation.policies import ConstantVelocity, ExpertPolicy, FocalADPolicy, SB3Policy
+
+        if self.kind == "focalad":
+            return FocalADPolicy(self.source, name=self.name)
+        if self.kind == "sb3":
+            return SB3Policy(self.source, name=self.name)
+        policy = ExpertPolicy() if self.source == "expert" else ConstantVelocity()
+        policy.name = self.name  # the references keep their own names unless the report renames them
+        return policy
+
+
+def open_loop_results(specs: list[PolicySpec], data: str, splits: list[str], evaluate_config,
+                      cache: EvaluationCache) -> dict[str, dict[str, dict[str, float]]]:
+    """``{policy name: {split: flat open-loop metrics}}`` for the FocalAD checkpoints among ``specs``.
+
+    Args:
+        evaluate_config: a :class:`focalad_rl.evaluate.EvaluateConfig` (batch size, device, threads, checks).
+    """
+    from focalad_rl.evaluate import evaluate_checkpoint
+
+    data_sha = dataset_fingerprint(data)
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for spec in specs:
+        if spec.kind != "focalad":
+            continue
+        fingerprint = spec.fingerprint()
+        parts = {split: {"policy": fingerprint, "dataset_sha256": data_sha, "split": split} for split in splits}
+        results = {split: cache.load("open_loop", parts[split]) for split in splits}
+        missing = [split for split, value in results.items() if value is None]
+        if missing:
+            fresh = evaluate_checkpoint(spec.source, data, missing, evaluate_config)
+            for split, value in fresh.items():
+                cache.store("open_loop", parts[split], value)
+                results[split] = value
+        out[spec.name] = results
+    return out
+
+
+def closed_loop_results(specs: list[PolicySpec], suites: list[str], config: ClosedLoopConfig,
+                        cache: EvaluationCache) -> dict[str, Any]:
+    """Every policy on the same held-out episodes, reusing cached policies.
+
+    Returns:
+        ``{"protocol": compare_closed_loop's protocol, "policies": {name: {"env_config", "table", "records",
+        "wall_s"}}}`` in the order of ``specs``.
+    """
+    from focalad_rl.evaluation.closed_loop import compare_closed_loop, held_out_seeds, suite_scenarios
+
+    protocol_key = {"suites": list(suites), "scenarios": suite_scenarios(suites),
+                    "seeds": held_out_seeds(config.episodes_per_scenario, config.seed_base),
+                    "difficulty": float(config.difficulty), "duration": float(config.duration)}
+    parts = {spec.name: {"policy": spec.fingerprint(), "protocol": protocol_key} for spec in specs}
+    cached = {spec.name: cache.load("closed_loop", parts[spec.name]) for spec in specs}
+    todo = [spec for spec in specs if cached[spec.name] is None]
+    protocol = next((v["protocol"] for v in cached.values() if v is not None), None)
+    if todo:
+        fresh = compare_closed_loop([spec.evaluable() for spec in todo], suites, config.episodes_per_scenario,
+                                    config.seed_base, config.difficulty, config.duration, config.workers)
+        protocol = fresh["protocol"]
+        for spec in todo:
+            value = {"protocol": protocol, **fresh["policies"][spec.name]}
+            cache.store("closed_loop", parts[spec.name], value)
+            cached[spec.name] = value
+    policies = {}
+    for spec in specs:
+        value = dict(cached[spec.name])
+        value.pop("protocol")
+        policies[spec.name] = value
+    return {"protocol": protocol, "policies": policies}
