@@ -1,0 +1,285 @@
+"""``focalad-rl report``: the before-and-after robustness report of a fine-tuning.
+
+    focalad-rl report --before pretrained/focalad-highway --after runs/finetune/x/checkpoints/last \
+        --baseline no-elai=runs/pretrain/no-elai/checkpoints/last --data data/highway \
+        --run runs/finetune/x --out reports/x
+
+1. evaluate (or reuse from the cache, :mod:`focalad_rl.report.cache`): open loop on the dataset splits for every
+   FocalAD checkpoint; closed loop for every policy plus the expert and constant-velocity references on the same
+   held-out episodes;
+2. compare before and after (:mod:`focalad_rl.report.findings`), read the training curves of ``--run``, replay
+   the episodes where the two part ways (:mod:`focalad_rl.report.qualitative`), draw the figures;
+3. write ``metrics.json`` (everything the report shows), then build ``report.md`` and a self-contained
+   ``index.html`` from the metrics.json just written, so every printed number is read from it.
+
+metrics.json::
+
+    {"format": 1, "title", "command", "order": [policy names in report order],
+     "policies": {name: {"role", "kind", "source", "fingerprint"}},   # before, after, baselines, references
+     "data": {"root", "manifest_sha256", "splits"} | null,
+     "open_loop": {name: {split: flat metrics (planning.stp3.*, planning.uniad.*, motion.*, topk_recall, ...)}},
+     "closed_loop": {"protocol", "policies": {name: {"env_config", "table", "records", "wall_s"}}},
+     "findings": [finding, ...],                                      # see focalad_rl.report.findings
+     "increase_rate": {"closed_loop" | "open_loop": {name: {"nominal", "adversarial", "factor"}}},
+     "training": {"run", "source", "curves": {name: [[frames, value], ...]}} | null,
+     "qualitative": [case with "files", "replay_collided", "replay_matches"], "qualitative_note",
+     "figures": {"increase_rate": path, "training_curves": path}, "cache": {...}, "timing_s": {...}}
+
+Strict JSON (no NaN): undefined values are ``null``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shlex
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from focalad_rl.config import ConfigError, param
+from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
+from focalad_rl.report.qualitative import QualitativeConfig
+from focalad_rl.report.results import REFERENCES, PolicySpec
+
+FORMAT_VERSION = 1
+RESERVED_NAMES = ("before", "after", *REFERENCES)
+NOMINAL_SPLIT, ADVERSARIAL_SPLIT = "nominal-val", "adversarial-val"
+
+
+@dataclass
+class ReportConfig:
+    """``focalad-rl report``: what to evaluate and how."""
+
+    title: str = param("FocalAD robustness report: before vs after fine-tuning", doc="report heading")
+    open_loop_splits: list[str] = param(default_factory=lambda: [NOMINAL_SPLIT, ADVERSARIAL_SPLIT],  # noqa: RUF009
+                                        doc="dataset splits scored open loop (with --data)")
+    suites: list[str] = param(default_factory=lambda: ["nominal", "adversarial"],  # noqa: RUF009
+                              doc="closed-loop suites")
+    references: list[str] = param(default_factory=lambda: list(REFERENCES), choices=REFERENCES,  # noqa: RUF009
+                                  doc="reference policies driven on the same episodes")
+    closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
+    batch_size: int = param(256, low=1, doc="open-loop batch size")
+    device: str = param("cpu", choices=("auto", "cpu", "cuda"), doc="open-loop device")
+    threads: int = param(2, low=1, high=256, doc="torch CPU threads for open loop")
+    verify_data: bool = param(True, doc="check shard checksums when opening the dataset")
+    cache: bool = param(True, doc="reuse cached evaluations (false = evaluate everything afresh)")
+    cache_dir: str = param("reports/.cache", doc="where cached evaluations live")
+    qualitative: QualitativeConfig = field(default_factory=QualitativeConfig)
+
+
+CONFIG = ReportConfig
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--before", required=True, help="checkpoint before fine-tuning (e.g. the pretrained one)")
+    parser.add_argument("--after", required=True, help="checkpoint after fine-tuning")
+    parser.add_argument("--baseline", action="append", default=[], metavar="NAME=CKPT",
+                        help="also compare NAME: a checkpoint directory or an SB3 .zip (repeatable)")
+    parser.add_argument("--data", help="dataset root for the open-loop tables (omitted: closed loop only)")
+    parser.add_argument("--run", help="fine-tuning run directory, for the training curves")
+    parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
+    parser.add_argument("--workers", type=int, help="closed-loop worker processes (overrides config)")
+    parser.add_argument("--no-cache", action="store_true", help="evaluate everything afresh")
+
+
+def run(args, config: ReportConfig, run_dir) -> int:
+    if args.episodes is not None:
+        config.closed_loop.episodes_per_scenario = args.episodes
+    if args.workers is not None:
+        config.closed_loop.workers = args.workers
+    if args.no_cache:
+        config.cache = False
+    baselines = {}
+    for item in args.baseline:
+        name, sep, source = item.partition("=")
+        if not sep or not name or not source:
+            raise ConfigError(f"report: --baseline expects NAME=CKPT, got {item!r}")
+        baselines[name] = source
+    for empty in (run_dir.logs, run_dir.checkpoints):  # the CLI makes them for every command; a report has none
+        if empty.is_dir() and not any(empty.iterdir()):
+            empty.rmdir()
+    command = shlex.join(["focalad-rl", "report", "--before", args.before, "--after", args.after,
+                          *[f"--baseline={b}" for b in args.baseline], *(["--data", args.data] if args.data else []),
+                          *(["--run", args.run] if args.run else []), "--out", str(run_dir.root),
+                          *(["--config", args.config] if args.config else []),
+                          *[f"--set={o}" for o in args.overrides]])
+    metrics = build_report(args.before, args.after, baselines, args.data, args.run, run_dir.root, config, command)
+    for finding in metrics["findings"][:4]:
+        print(f"  {finding['text']}")
+    print(f"report: {run_dir.root / 'index.html'} (also report.md, metrics.json)")
+    return 0
+
+
+def policy_specs(before: str, after: str, baselines: dict[str, str], references: list[str]) -> list[PolicySpec]:
+    """The compared policies in report order; one-line ConfigError for a bad name or path."""
+    try:
+        specs = [PolicySpec.from_source("before", "before", before), PolicySpec.from_source("after", "after", after)]
+        for name, source in baselines.items():
+            if name in RESERVED_NAMES:
+                raise ValueError(f"--baseline name {name!r} is reserved ({', '.join(RESERVED_NAMES)})")
+            specs.append(PolicySpec.from_source(name, "baseline", source))
+        specs += [PolicySpec.from_source(name, "reference", name) for name in references]
+    except ValueError as err:
+        raise ConfigError(f"report: {err}") from None
+    for spec in specs[:2]:
+        if spec.kind != "focalad":
+            raise ConfigError(f"report: --{spec.name} must be a FocalAD checkpoint directory, got {spec.source}")
+    return specs
+
+
+def build_report(before: str, after: str, baselines: dict[str, str], data: str | None, run: str | None,
+                 out: str | Path, config: ReportConfig, command: str = "") -> dict[str, Any]:
+    """Evaluate, write metrics.json, figures, report.md and index.html under ``out``; return the metrics as read
+    back from metrics.json."""
+    from focalad_rl.evaluate import EvaluateConfig
+    from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
+    from focalad_rl.report.findings import closed_loop_findings, open_loop_findings
+    from focalad_rl.report.results import closed_loop_results, open_loop_results
+    from focalad_rl.runs import write_json_atomic
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    specs = policy_specs(before, after, baselines, config.references)
+    cache = EvaluationCache(config.cache_dir, enabled=config.cache)
+    timing: dict[str, float] = {}
+    started = time.perf_counter()
+    metrics: dict[str, Any] = {
+        "format": FORMAT_VERSION, "title": config.title, "command": command or "build_report(...)",
+        "order": [s.name for s in specs],  # metrics.json sorts its keys; this keeps the report's row order
+        "policies": {s.name: {"role": s.role, "kind": s.kind, "source": s.source, "fingerprint": s.fingerprint()}
+                     for s in specs},
+        "data": None, "open_loop": {}, "training": None, "figures": {}}
+
+    if data:
+        _stage("open loop", data)
+        metrics["data"] = {"root": str(data), "manifest_sha256": dataset_fingerprint(data),
+                           "splits": list(config.open_loop_splits)}
+        evaluate = EvaluateConfig(batch_size=config.batch_size, device=config.device, threads=config.threads,
+                                  verify_data=config.verify_data)
+        t = time.perf_counter()
+        metrics["open_loop"] = open_loop_results(specs, str(data), list(config.open_loop_splits), evaluate, cache)
+        timing["open_loop"] = time.perf_counter() - t
+
+    _stage("closed loop", f"{len(specs)} policies, {config.closed_loop.episodes_per_scenario} episodes per "
+                          "scenario")
+    t = time.perf_counter()
+    closed = closed_loop_results(specs, list(config.suites), config.closed_loop, cache)
+    timing["closed_loop"] = time.perf_counter() - t
+    metrics["closed_loop"] = closed
+    tables = {name: p["table"] for name, p in closed["policies"].items()}
+
+    findings = closed_loop_findings(tables["before"], tables["after"])
+    if metrics["open_loop"]:
+        findings += open_loop_findings(metrics["open_loop"]["before"], metrics["open_loop"]["after"])
+    metrics["findings"] = findings
+    metrics["increase_rate"] = increase_rates(tables, metrics["open_loop"])
+
+    figures = out / "figures"
+    if metrics["increase_rate"]:
+        from focalad_rl.report.figures import increase_rate_figure
+
+        increase_rate_figure(metrics["increase_rate"], figures / "increase_rate.png")
+        metrics["figures"]["increase_rate"] = "figures/increase_rate.png"
+    if run:
+        from focalad_rl.report.curves import read_training_curves
+        from focalad_rl.report.figures import training_curves_figure
+
+        metrics["training"] = read_training_curves(run)
+        training_curves_figure(metrics["training"], figures / "training_curves.png")
+        metrics["figures"]["training_curves"] = "figures/training_curves.png"
+
+    t = time.perf_counter()
+    metrics["qualitative"], metrics["qualitative_note"] = _qualitative(closed, specs, config, out)
+    timing["qualitative"] = time.perf_counter() - t
+    metrics["cache"] = cache.summary()
+    timing["total"] = time.perf_counter() - started
+    metrics["timing_s"] = {k: round(v, 2) for k, v in timing.items()}
+
+    path = write_json_atomic(out / "metrics.json", strict_json(metrics))
+    return write_documents(path)
+
+
+def write_documents(metrics_path: str | Path) -> dict[str, Any]:
+    """(Re)build report.md and index.html beside ``metrics_path`` from that file alone; return its dict."""
+    from focalad_rl.report.document import build_document
+    from focalad_rl.report.html import render_html
+    from focalad_rl.report.markdown import render_markdown
+
+    metrics_path = Path(metrics_path)
+    metrics = json.loads(metrics_path.read_text())
+    sections = build_document(metrics)
+    root = metrics_path.parent
+    (root / "report.md").write_text(render_markdown(metrics["title"], sections))
+    (root / "index.html").write_text(render_html(metrics["title"], sections, root))
+    return metrics
+
+
+def increase_rates(tables: dict[str, dict], open_loop: dict[str, dict]) -> dict[str, dict[str, dict]]:
+    """Nominal vs adversarial collision rates and their ratio per policy (the paper's Fig. IncreaseRate).
+
+    Closed loop: the nominal scenario vs the pooled adversarial episodes; open loop: the stp3 planning collision
+    average on nominal-val vs adversarial-val. Panels without both halves are left out.
+    """
+    from focalad_rl.metrics.closed_loop import collision_increase_factor
+
+    out: dict[str, dict[str, dict]] = {}
+    closed = {name: {"nominal": t["scenarios"]["nominal"]["collision"]["rate"],
+                     "adversarial": t["adversarial"]["collision"]["rate"],
+                     "factor": t["collision_increase_factor"]}
+              for name, t in tables.items() if "nominal" in t["scenarios"] and t["adversarial"]["n"]}
+    if closed:
+        out["closed_loop"] = closed
+    key = "planning.stp3.collision_avg"
+    opened = {name: {"nominal": r[NOMINAL_SPLIT][key], "adversarial": r[ADVERSARIAL_SPLIT][key],
+                     "factor": collision_increase_factor(r[ADVERSARIAL_SPLIT][key], r[NOMINAL_SPLIT][key])}
+              for name, r in open_loop.items() if NOMINAL_SPLIT in r and ADVERSARIAL_SPLIT in r}
+    if opened:
+        out["open_loop"] = strict_json(opened)
+    return out
+
+
+def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: ReportConfig, out: Path
+                 ) -> tuple[list[dict[str, Any]], str]:
+    from focalad_rl.report.qualitative import contrasting_episodes, write_evidence
+
+    q = config.qualitative
+    records = {name: p["records"] for name, p in closed["policies"].items()}
+    cases = contrasting_episodes(records["before"], records["after"], q.max_per_kind, q.fallback_example)
+    target = out / "figures" / "qualitative"
+    shutil.rmtree(target, ignore_errors=True)  # files of an earlier build in this folder would be stale
+    if not cases:
+        why = ("qualitative.max_per_kind is 0" if q.max_per_kind == 0 else
+               "no episode differs between before and after in collision outcome (fallback_example is off)")
+        return [], f"No qualitative episodes: {why}."
+    _stage("qualitative", f"replaying {len(cases)} episode(s)")
+    sources = {s.name: s.source for s in specs[:2]}
+    protocol = closed["protocol"]
+    written = [write_evidence(case, sources, protocol["difficulty"], protocol["duration"], target, q, out)
+               for case in cases]
+    kinds = {c["kind"] for c in cases}
+    if kinds == {"example"}:
+        note = ("No episode differs between before and after in collision outcome; one example episode is shown "
+                "so the plan, motions and ELAI links can still be inspected.")
+    else:
+        note = (f"{sum(c['kind'] == 'fixed' for c in cases)} episode(s) where before collided and after did not, "
+                f"{sum(c['kind'] == 'regressed' for c in cases)} where after collided and before did not "
+                f"(at most {q.max_per_kind} of each shown).")
+    return written, note
+
+
+def strict_json(value: Any) -> Any:
+    """``value`` with nan/inf floats replaced by ``None`` (browsers' JSON.parse rejects NaN)."""
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _stage(name: str, detail: str) -> None:
+    print(f"report: {name} ({detail})", flush=True)
