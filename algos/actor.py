@@ -52,10 +52,12 @@ class SceneBackbone(nn.Module):
     or bool) returns the FocalAD outputs named by ``out_keys``, in that order.
     """
 
-    def __init__(self, model: FocalAD, out_keys: tuple[str, ...] = BACKBONE_KEYS):
+    def __init__(self, model: FocalAD, out_keys: tuple[str, ...] = BACKBONE_KEYS,
+                 detached: tuple[str, ...] = ()):
         super().__init__()
         self.model = model
         self.out_keys = tuple(out_keys)
+        self.detached = frozenset(detached)  # outputs the value head reads without training the backbone
 
     def forward(self, *scene_tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
         fields = dict(zip(SCENE_KEYS, scene_tensors, strict=True))
@@ -64,7 +66,7 @@ class SceneBackbone(nn.Module):
                 fields[key] = fields[key].bool()  # the env's int8 0/1 masks → the model's bool masks
         batch = fields["agents"].shape[:-3]
         output = self.model(TensorDict(fields, batch_size=batch))
-        return tuple(output.get(key) for key in self.out_keys)
+        return tuple(output.get(key).detach() if key in self.detached else output.get(key) for key in self.out_keys)
 
 
 class PlanHead(nn.Module):
@@ -90,10 +92,17 @@ def action_spec(plan_modes: int) -> Bounded:
                    shape=(ACTION_DIM,), dtype=torch.float32)
 
 
-def make_backbone(model: FocalAD, rescore_collisions: bool = False) -> TensorDictModule:
-    """The common operator: scene keys → :data:`BACKBONE_KEYS` (+ :data:`MOTION_KEYS` if rescoring)."""
+def make_backbone(model: FocalAD, rescore_collisions: bool = False, critic_trains_backbone: bool = False
+                  ) -> TensorDictModule:
+    """The common operator: scene keys → :data:`BACKBONE_KEYS` (+ :data:`MOTION_KEYS` if rescoring).
+
+    Unless ``critic_trains_backbone``, the features only the value head reads are detached: a fresh critic's
+    gradients would otherwise rewrite the pretrained backbone (and so the actor) even while the actor is frozen.
+    """
     out_keys = BACKBONE_KEYS + (MOTION_KEYS if rescore_collisions else ())
-    return TensorDictModule(SceneBackbone(model, out_keys), in_keys=list(SCENE_KEYS), out_keys=list(out_keys))
+    detached = () if critic_trains_backbone else ("h_ego_prime", "c_ego", "topk_aggregate", "ego_feature")
+    return TensorDictModule(SceneBackbone(model, out_keys, detached), in_keys=list(SCENE_KEYS),
+                            out_keys=list(out_keys))
 
 
 def make_policy_head(plan_modes: int, init_log_std: float = math.log(0.3), rescore_collisions: bool = False
@@ -117,7 +126,8 @@ def make_policy_head(plan_modes: int, init_log_std: float = math.log(0.3), resco
 
 
 def make_actor_critic(model: FocalAD, init_log_std: float = math.log(0.3), value_hidden_dim: int = 128,
-                      rescore_collisions: bool = False) -> ActorValueOperator:
+                      rescore_collisions: bool = False, critic_trains_backbone: bool = False
+                      ) -> ActorValueOperator:
     """FocalAD + PlanDistribution head + ELAI value head sharing the backbone.
 
     Args:
@@ -130,7 +140,7 @@ def make_actor_critic(model: FocalAD, init_log_std: float = math.log(0.3), value
         ``ActorValueOperator``; ``.get_policy_operator()`` writes action [.., 13] and action_log_prob [..],
         ``.get_value_operator()`` writes state_value [.., 1].
     """
-    backbone = make_backbone(model, rescore_collisions)
+    backbone = make_backbone(model, rescore_collisions, critic_trains_backbone)
     policy_head = make_policy_head(model.config.plan_modes, init_log_std, rescore_collisions)
     value_head = make_value_operator(model.feature_dim, use_elai=model.config.use_elai,
                                      hidden_dim=value_hidden_dim)

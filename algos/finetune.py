@@ -103,7 +103,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
 
     # 1. the pretrained network as an actor-critic
     model, info, extra = load_checkpoint(start_from, map_location=device)
-    actor_critic = make_actor_critic(model, init_log_std=ppo.init_log_std).to(device)
+    actor_critic = make_actor_critic(model, init_log_std=ppo.init_log_std,
+                                     critic_trains_backbone=ppo.critic_trains_backbone).to(device)
     policy, critic = actor_critic.get_policy_operator(), actor_critic.get_value_operator()
     if extra:  # a fine-tuning checkpoint also carries σ and the value head
         actor_critic.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items()}, strict=False)

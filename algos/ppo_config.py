@@ -64,6 +64,9 @@ class PPOConfig:
     max_grad_norm: float = param(0.5, low=0.0, high=1e6, doc="gradient clipping, the sota PPO value")
     critic_warmup_iters: int = param(5, low=0, high=1_000_000,
                                      doc="first batches train only the value head: a fresh critic's GAE is noise")
+    critic_trains_backbone: bool = param(False,
+                                         doc="off: value gradients stop at the ELAI features, so the critic "
+                                             "cannot drag the pretrained actor around")
     init_log_std: float = param(math.log(0.3), low=-5.0, high=2.0,
                                 doc="log m; 0.3 m waypoint noise, a tenth of a lane, explores without leaving it")
     num_envs: int = param(2, low=1, high=256, doc="parallel envs, one per CPU core")

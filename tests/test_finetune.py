@@ -40,3 +40,16 @@ def test_tiny_finetune_runs_and_resumes(pretrained, tmp_path):
     step_counts = [float(s["step"]) for s in state["optimizer"]["state"].values()]
     before = [float(s["step"]) for s in steps_before.values()]
     assert max(step_counts) > max(before), "the optimizer continued from its saved state"
+
+
+def test_critic_warmup_leaves_the_actor_untouched(pretrained, tmp_path):
+    from safetensors.torch import load_file
+
+    run = tmp_path / "warm"
+    assert main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, "--set", "ppo.total_frames=16",
+                 "--set", "ppo.critic_warmup_iters=1"]) == 0
+    before = load_file(str(pretrained / "model.safetensors"))
+    after = load_file(str(run / "checkpoints" / "last" / "model.safetensors"))
+    assert all(torch.equal(before[k], after[k]) for k in before), "the critic's warm-up moved the backbone"
+    heads = {k for k in after if k.startswith("actor_critic.module.2")}
+    assert heads, "the value head was saved"
