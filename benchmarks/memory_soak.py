@@ -59,7 +59,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", help="run directory (default: a temp dir, removed afterwards)")
     args = parser.parse_args(argv)
 
-
     from focalad_rl.algos.finetune import FinetuneConfig, finetune
 
     from focalad_rl.checkpoint import save_checkpoint
