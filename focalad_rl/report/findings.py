@@ -10,7 +10,8 @@ A finding is a JSON-able dict (it is stored in metrics.json and the report print
      (−12 pp, −50%)."}
 
 Values are fractions for rates (printed in percent), metres for L2 / minADE, a plain ratio for the increase
-factor. ``conclusive`` is false when the two 95 % Wilson intervals overlap (the change may be noise), ``None`` when
+factor. ``conclusive`` is false when the two 95 % Wilson intervals overlap (the sentence says so: the change may be
+noise; overlap is a conservative reading, not a test), ``None`` when
 the metric has no interval (open loop, means). A regression's text starts with "Regression:".
 """
 
@@ -119,7 +120,7 @@ def _sentence(f: dict[str, Any], digits: int) -> str:
         changes.append(f"{_signed(100 * f['relative'], 0)}%")
     text = f"{f['subject']} {verb} from {before} to {after} ({', '.join(changes)})"
     if f["conclusive"] is False:
-        text += "; the 95% intervals overlap, so this is not conclusive"
+        text += "; the 95% intervals overlap"  # stated as a fact: overlap does not prove "no effect"
     text += "."
     return ("Regression: " + text) if f["change"] == "regression" else text
 
