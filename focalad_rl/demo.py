@@ -1,54 +1,227 @@
-"""``focalad-rl demo``: the main job on the shipped defaults.
+"""``focalad-rl demo`` (what ``make demo`` runs): the whole job, small, on the shipped checkpoint.
 
-It runs each pipeline stage that exists (collect → pretrain → finetune → evaluate → report) and says plainly
-which stages are not built yet; it never prints a number it did not compute.
+1. check that the shipped pretrained checkpoint exists (``pretrained/focalad-highway``); if not, say so, say how
+   to make it, and stop with a non-zero exit: the demo never stands in a checkpoint it did not get;
+2. collect a small expert dataset (``nominal-train`` for the imitation term, held-out ``nominal-val`` and
+   ``adversarial-val`` for open loop);
+3. fine-tune briefly with PPO in the adversarial mixture (a tiny frame budget: a smoke run, not a result);
+4. evaluate before and after (open loop, closed loop on held-out seeds with the expert and constant-velocity
+   references, plus the shipped fine-tuned checkpoint ``pretrained/focalad-highway-ppo`` when it exists) and
+   write the report; print where it is.
+
+Budgets live in :class:`DemoConfig` (``configs/demo.yaml``): ``budgets.full`` is sized for at most 10 minutes on
+2 CPU cores, ``budgets.quick`` (``--quick``) for at most 3. Outputs go under the run directory
+(``runs/demo/<timestamp>/`` or ``--out``): ``data/``, ``finetune/``, ``report/``.
 """
 
 from __future__ import annotations
 
-import importlib
-from dataclasses import dataclass
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
 
 from focalad_rl.config import param
 
-STAGES = (
-    ("collect", "focalad_rl.data.collect"),
-    ("pretrain", "focalad_rl.algos.pretrain"),
-    ("finetune", "focalad_rl.algos.finetune"),
-    ("evaluate", "focalad_rl.evaluate"),
-    ("report", "focalad_rl.report.build"),
-)
+MISSING_CHECKPOINT = """\
+focalad-rl demo: the shipped checkpoint {path} is missing ({why}).
+The demo fine-tunes that checkpoint and will not make one up, so nothing was run. To create it:
+    focalad-rl collect --out data/highway
+    focalad-rl pretrain --set data=data/highway --out runs/pretrain/focalad
+    cp -r runs/pretrain/focalad/checkpoints/last {path}
+or point the demo at another checkpoint: focalad-rl demo --set pretrained=DIR"""
+
+
+@dataclass
+class Budget:
+    """How much work one demo does. Defaults are :class:`FullBudget`'s / :class:`QuickBudget`'s."""
+
+    minutes: float = param(10.0, low=0.5, high=600.0, doc="the time promised up front (2 CPU cores)")
+    train_episodes: int = param(24, low=1, high=10_000, doc="nominal-train expert episodes (imitation term)")
+    val_episodes: int = param(6, low=1, high=10_000, doc="held-out nominal-val episodes (open loop)")
+    adversarial_val_episodes: int = param(10, low=1, high=10_000, doc="held-out adversarial-val episodes")
+    episode_duration: float = param(12.0, low=6.5, high=300.0, doc="s per collected episode")
+    finetune_frames: int = param(1024, low=1, high=10_000_000, doc="PPO decisions in total")
+    frames_per_batch: int = param(256, low=1, high=1_000_000, doc="PPO decisions per batch")
+    minibatch_size: int = param(64, low=1, high=1_000_000, doc="frames per gradient step")
+    epochs: int = param(2, low=1, high=100, doc="passes over each batch")
+    critic_warmup_iters: int = param(1, low=0, high=1000, doc="first batches that train only the critic")
+    finetune_duration: float = param(10.0, low=1.0, high=300.0, doc="s per training episode")
+    closed_loop_episodes: int = param(6, low=1, high=10_000, doc="held-out episodes per scenario")
+    closed_loop_duration: float = param(15.0, low=1.0, high=300.0, doc="s per closed-loop episode")
+
+
+@dataclass
+class FullBudget(Budget):
+    """``focalad-rl demo``: at most 10 minutes."""
+
+
+@dataclass
+class QuickBudget(Budget):
+    """``focalad-rl demo --quick``: at most 3 minutes."""
+
+    minutes: float = param(3.0, low=0.5, high=600.0, doc="the time promised up front (2 CPU cores)")
+    train_episodes: int = param(6, low=1, high=10_000, doc="nominal-train expert episodes (imitation term)")
+    val_episodes: int = param(2, low=1, high=10_000, doc="held-out nominal-val episodes (open loop)")
+    adversarial_val_episodes: int = param(5, low=1, high=10_000, doc="held-out adversarial-val episodes")
+    episode_duration: float = param(8.0, low=6.5, high=300.0, doc="s per collected episode")
+    finetune_frames: int = param(128, low=1, high=10_000_000, doc="PPO decisions in total")
+    frames_per_batch: int = param(64, low=1, high=1_000_000, doc="PPO decisions per batch")
+    minibatch_size: int = param(32, low=1, high=1_000_000, doc="frames per gradient step")
+    epochs: int = param(1, low=1, high=100, doc="passes over each batch")
+    finetune_duration: float = param(8.0, low=1.0, high=300.0, doc="s per training episode")
+    closed_loop_episodes: int = param(2, low=1, high=10_000, doc="held-out episodes per scenario")
+    closed_loop_duration: float = param(10.0, low=1.0, high=300.0, doc="s per closed-loop episode")
+
+
+@dataclass
+class Budgets:
+    full: FullBudget = field(default_factory=FullBudget)
+    quick: QuickBudget = field(default_factory=QuickBudget)
 
 
 @dataclass
 class DemoConfig:
-    quick: bool = param(False, doc="the ≤3 minute variant")
-    seed: int = param(0, low=0, doc="seed of the held-out demo episodes")
+    """``focalad-rl demo``: which shipped checkpoints, and the two budgets."""
+
+    quick: bool = param(False, doc="use budgets.quick (the ≤3 minute variant)")
+    seed: int = param(0, low=0, high=99_999, doc="PPO seed; closed-loop episodes use seeds 500000 + seed ..")
+    pretrained: str = param("pretrained/focalad-highway", doc="the shipped checkpoint to fine-tune (required)")
+    baselines: dict[str, str] = param(  # noqa: RUF009
+        default_factory=lambda: {"focalad-highway-ppo": "pretrained/focalad-highway-ppo"},
+        doc="shipped checkpoints shown beside the brief run when they exist (name: directory)")
+    workers: int = param(2, low=1, high=64, doc="processes for collection and closed loop")
+    threads: int = param(2, low=1, high=256, doc="torch CPU threads for fine-tuning and open loop")
+    num_envs: int = param(2, low=1, high=64, doc="parallel fine-tuning envs")
+    cache_dir: str = param("reports/.cache", doc="report evaluation cache (a rerun reuses 'before')")
+    progress: bool = param(True, doc="progress bars for collection and fine-tuning")
+    budgets: Budgets = field(default_factory=Budgets)
 
 
 CONFIG = DemoConfig
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--quick", action="store_true", help="the short variant (same as --set quick=true)")
-
-
-def _available(module: str) -> bool:
-    try:
-        importlib.import_module(module)
-        return True
-    except ModuleNotFoundError as err:
-        if err.name is not None and module.startswith(err.name):
-            return False
-        raise
+    parser.add_argument("--quick", action="store_true", help="the ≤3 minute variant (same as --set quick=true)")
 
 
 def run(args, config: DemoConfig, run_dir) -> int:
-    missing = [name for name, module in STAGES if not _available(module)]
-    if missing:
-        print("focalad-rl demo: the pipeline is not complete yet; stages still to be built: "
-              + ", ".join(missing))
-        print("Nothing was trained or evaluated, so this demo reports no results.")
-        print(f"(run directory: {run_dir.root})")
-        return 0
-    raise NotImplementedError("all stages exist but the demo job is not wired yet (issue 6)")
+    if getattr(args, "quick", False):
+        config.quick = True
+    budget = config.budgets.quick if config.quick else config.budgets.full
+    print(f"focalad-rl demo{' --quick' if config.quick else ''}: collect → fine-tune → evaluate → report, "
+          f"about {budget.minutes:g} minutes at most on 2 CPU cores. Outputs: {run_dir.root}", flush=True)
+    problem = missing_checkpoint(config.pretrained)
+    if problem:
+        print(MISSING_CHECKPOINT.format(path=config.pretrained, why=problem), file=sys.stderr)
+        return 2
+    baselines = {name: path for name, path in config.baselines.items() if not missing_checkpoint(path)}
+    for name, path in config.baselines.items():
+        if name not in baselines:
+            print(f"  (not shown: {name}, no checkpoint at {path})", flush=True)
+    progress = StageProgress(4, budget.minutes)
+    root = Path(run_dir.root)
+    with progress.stage("collect", f"{budget.train_episodes + budget.val_episodes + budget.adversarial_val_episodes}"
+                                   " expert episodes"):
+        data = collect_data(config, budget, root / "data")
+    with progress.stage("fine-tune", f"{budget.finetune_frames} PPO decisions from {config.pretrained}"):
+        finetuned = finetune_briefly(config, budget, data, root / "finetune")
+    with progress.stage("evaluate + report", f"open loop, closed loop ({budget.closed_loop_episodes} episodes "
+                                             "per scenario), figures"):
+        metrics = write_report(config, budget, data, finetuned, baselines, root / "report")
+    with progress.stage("summary", "headline findings"):
+        for finding in metrics["findings"][:3]:
+            print(f"  {finding['text']}")
+        print(f"  (a {budget.finetune_frames}-decision fine-tune is a smoke run of the pipeline, not a result)")
+    print(f"report: {root / 'report' / 'index.html'} (also report.md and metrics.json beside it)")
+    progress.finish()
+    return 0
+
+
+def missing_checkpoint(path: str | Path) -> str | None:
+    """Why ``path`` is not a usable checkpoint directory, or ``None`` when it is."""
+    from focalad_rl.checkpoint import WEIGHTS, CheckpointError, read_checkpoint_info
+
+    path = Path(path)
+    if not path.is_dir():
+        return "no such directory"
+    try:
+        read_checkpoint_info(path)
+    except CheckpointError as err:
+        return str(err)
+    return None if (path / WEIGHTS).is_file() else f"no {WEIGHTS} in it"
+
+
+def collect_data(config: DemoConfig, budget: Budget, root: Path) -> Path:
+    """The small expert dataset: the usual split seeds, so validation stays disjoint from training."""
+    from focalad_rl.data.collect import collect
+    from focalad_rl.data.config import CollectConfig
+
+    collect_config = CollectConfig(episode_duration=budget.episode_duration, workers=config.workers,
+                                   progress=config.progress)
+    collect_config.nominal_train.episodes = budget.train_episodes
+    collect_config.nominal_val.episodes = budget.val_episodes
+    collect_config.adversarial_val.episodes = budget.adversarial_val_episodes
+    collect(collect_config, root)
+    return root
+
+
+def finetune_briefly(config: DemoConfig, budget: Budget, data: Path, out: Path) -> Path:
+    """PPO from ``config.pretrained`` for ``budget.finetune_frames``; returns the fine-tuned checkpoint."""
+    from focalad_rl.algos.finetune import FinetuneConfig, finetune
+    from focalad_rl.algos.ppo_config import PPOConfig
+    from focalad_rl.runs import make_run_dir
+
+    per_batch = min(budget.frames_per_batch, budget.finetune_frames)  # PPOConfig refuses a batch over the total
+    ppo = PPOConfig(total_frames=budget.finetune_frames, frames_per_batch=per_batch,
+                    minibatch_size=min(budget.minibatch_size, per_batch), epochs=budget.epochs,
+                    critic_warmup_iters=budget.critic_warmup_iters, num_envs=config.num_envs, seed=config.seed)
+    finetune_config = FinetuneConfig(duration=budget.finetune_duration, ppo=ppo, data=str(data),
+                                     checkpoint_every=10**6, threads=config.threads, progress=config.progress)
+    run_dir = make_run_dir("finetune", out=out)
+    run_dir.save_config(finetune_config)
+    finetune(finetune_config, run_dir, init=config.pretrained)
+    return run_dir.checkpoints / "last"
+
+
+def write_report(config: DemoConfig, budget: Budget, data: Path, finetuned: Path, baselines: dict[str, str],
+                 out: Path) -> dict:
+    """``focalad-rl report`` on before = the shipped checkpoint, after = the brief run."""
+    from focalad_rl.report.build import ReportConfig, build_report
+
+    report = ReportConfig(title="focalad-rl demo: before vs after a brief PPO fine-tune", threads=config.threads,
+                          cache_dir=config.cache_dir)
+    report.closed_loop.episodes_per_scenario = budget.closed_loop_episodes
+    report.closed_loop.duration = budget.closed_loop_duration
+    report.closed_loop.workers = config.workers
+    report.closed_loop.seed_base += config.seed
+    command = f"focalad-rl demo{' --quick' if config.quick else ''} (report stage)"
+    return build_report(config.pretrained, str(finetuned), baselines, str(data), str(finetuned.parent.parent),
+                        out, report, command)
+
+
+class StageProgress:
+    """Numbered stage lines with elapsed time against the promised budget ("[2/4] fine-tune … done in 41 s")."""
+
+    def __init__(self, stages: int, minutes: float):
+        self.stages, self.minutes = stages, minutes
+        self.index = 0
+        self.started = time.perf_counter()
+
+    @contextmanager
+    def stage(self, name: str, detail: str):
+        self.index += 1
+        print(f"[{self.index}/{self.stages}] {name}: {detail} (elapsed {self._clock()})", flush=True)
+        start = time.perf_counter()
+        yield
+        print(f"[{self.index}/{self.stages}] {name}: done in {time.perf_counter() - start:.0f} s", flush=True)
+
+    def finish(self) -> None:
+        spent = time.perf_counter() - self.started
+        over = "" if spent <= 60 * self.minutes else f" (over the {self.minutes:g}-minute budget: a busy machine?)"
+        print(f"demo finished in {self._clock()}{over}", flush=True)
+
+    def _clock(self) -> str:
+        seconds = int(time.perf_counter() - self.started)
+        return f"{seconds // 60}:{seconds % 60:02d}"
