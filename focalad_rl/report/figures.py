@@ -44,9 +44,10 @@ def increase_rate_figure(increase_rate: dict[str, dict[str, dict[str, Any]]], pa
         top = max(nominal + adversarial + [1.0])
         ax.set_ylim(0, top * 1.25)
         factor_axis = ax.twinx()
-        points = [(v, rows[n]["factor"]) for v, n in zip(x, names) if rows[n]["factor"] is not None]
-        if points:
-            factor_axis.plot([p[0] for p in points], [p[1] for p in points], "o-", color=FACTOR_COLOR,
+        factors = [rows[n]["factor"] for n in names]
+        points = [(v, f) for v, f in zip(x, factors) if f is not None]
+        if points:  # nan breaks the line, so it never bridges a policy without a factor
+            factor_axis.plot(x, [float("nan") if f is None else f for f in factors], "o-", color=FACTOR_COLOR,
                              label="increase factor")
             for v, f in points:
                 factor_axis.annotate(f"{f:.1f}x", (v, f), textcoords="offset points", xytext=(0, 6),

@@ -106,6 +106,11 @@ def _sentence(f: dict[str, Any], digits: int) -> str:
     if f["change"] == "undefined":
         return (f"{f['subject']} cannot be compared (before {_value(f['before'], unit, digits)}, after "
                 f"{_value(f['after'], unit, digits)}): without a nominal collision the ratio has no finite value.")
+    if f["change"] != "unchanged":  # enough decimals that the two values (and so the change) visibly differ
+        for _ in range(3):
+            if _value(f["before"], unit, digits) != _value(f["after"], unit, digits):
+                break
+            digits += 1
     before = _value(f["before"], unit, digits) + _interval(f["before_ci"], digits)
     after = _value(f["after"], unit, digits) + _interval(f["after_ci"], digits)
     if f["change"] == "unchanged":
@@ -117,7 +122,8 @@ def _sentence(f: dict[str, Any], digits: int) -> str:
     elif unit == "m":
         changes.append(f"{_signed(f['delta'], digits)} m")
     if f["relative"] is not None:
-        changes.append(f"{_signed(100 * f['relative'], 0)}%")
+        relative = 100 * f["relative"]
+        changes.append(f"{_signed(relative, _visible_digits(relative, 0, extra=2))}%")
     text = f"{f['subject']} {verb} from {before} to {after} ({', '.join(changes)})"
     if f["conclusive"] is False:
         text += "; the 95% intervals overlap"  # stated as a fact: overlap does not prove "no effect"
@@ -137,6 +143,14 @@ def _value(value: float | None, unit: str, digits: int) -> str:
 
 def _interval(ci: list[float] | None, digits: int) -> str:
     return "" if ci is None else f" [{100 * ci[0]:.{digits}f}, {100 * ci[1]:.{digits}f}]"
+
+
+def _visible_digits(change: float, digits: int, extra: int) -> int:
+    """Decimals at which ``change`` no longer rounds to zero (at most ``extra`` more than ``digits``)."""
+    for more in range(extra + 1):
+        if round(abs(change), digits + more) != 0:
+            return digits + more
+    return digits + extra
 
 
 def _signed(value: float, digits: int) -> str:
