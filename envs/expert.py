@@ -26,24 +26,32 @@ MIN_REAR_GAP = 6.0  # m between the ego's rear and the target lane follower's fr
 def corridor_leader(ego, lane_index) -> tuple[Vehicle | None, float]:
     """The closest vehicle ahead entering or inside the corridor of ``lane_index``, and its bumper gap (m)."""
     lane = ego.road.network.get_lane(lane_index)
+    others = [v for v in ego.road.vehicles if v is not ego]
+    if not others:
+        return None, np.inf
     s_ego, _ = lane.local_coordinates(ego.position)
-    half = lane.width_at(s_ego) / 2 + CORRIDOR_MARGIN
-    lateral_dir = _lateral_direction(lane, s_ego)
-    best, best_gap = None, np.inf
-    for other in ego.road.vehicles:
-        if other is ego:
-            continue
-        s, r = lane.local_coordinates(other.position)
-        gap = s - s_ego - (ego.LENGTH + other.LENGTH) / 2
-        if s <= s_ego or gap > 150.0:
-            continue
-        r_future = r + float(np.dot(other.velocity, lateral_dir)) * CUT_IN_HORIZON
-        reach = half + other.WIDTH / 2
-        inside_now = abs(r) < reach
-        entering = (abs(r_future) < reach) or (r * r_future < 0)  # crosses the centre within the horizon
-        if (inside_now or entering) and gap < best_gap:
-            best, best_gap = other, gap
-    return best, best_gap
+    heading = lane.heading_at(s_ego)
+    along = np.array([np.cos(heading), np.sin(heading)])
+    lateral_dir = np.array([-along[1], along[0]])
+    # one vectorised projection instead of a lane.local_coordinates call per vehicle (straight lanes here)
+    positions = np.array([v.position for v in others])
+    velocities = np.array([v.velocity for v in others])
+    lengths = np.array([v.LENGTH for v in others])
+    widths = np.array([v.WIDTH for v in others])
+    origin = lane.position(s_ego, 0.0)
+    delta = positions - origin
+    s = s_ego + delta @ along
+    r = delta @ lateral_dir
+    gap = s - s_ego - (ego.LENGTH + lengths) / 2
+    r_future = r + (velocities @ lateral_dir) * CUT_IN_HORIZON
+    reach = lane.width_at(s_ego) / 2 + CORRIDOR_MARGIN + widths / 2
+    inside_now = np.abs(r) < reach
+    entering = (np.abs(r_future) < reach) | (r * r_future < 0)  # crosses the centre within the horizon
+    candidate = (s > s_ego) & (gap <= 150.0) & (inside_now | entering)
+    if not candidate.any():
+        return None, np.inf
+    index = int(np.flatnonzero(candidate)[np.argmin(gap[candidate])])
+    return others[index], float(gap[index])
 
 
 def emergency_acceleration(ego, leader: Vehicle | None, gap: float) -> float | None:

@@ -106,28 +106,39 @@ def _ego_status(frames: list[Snapshot], road, ego) -> np.ndarray:
     return np.array([state[SPEED], acceleration, yaw_rate, -r, lane_heading, limit], dtype=np.float64)
 
 
+def road_lanes(road) -> list:
+    """The road's lanes in network order (at most NUM_LANES), cached on the road: the network never changes."""
+    lanes = getattr(road, "_focalad_lanes", None)
+    if lanes is None:
+        lanes = [lane for _, to_dict in road.network.graph.items() for _, lane_list in to_dict.items()
+                 for lane in lane_list][: S.NUM_LANES]
+        road._focalad_lanes = lanes
+    return lanes
+
+
 def _lane_map(road, ego_xy: np.ndarray, ego_heading: float) -> tuple[np.ndarray, np.ndarray]:
-    lanes = [lane for _, to_dict in road.network.graph.items() for _, lane_list in to_dict.items()
-             for lane in lane_list][: S.NUM_LANES]
+    lanes = road_lanes(road)
     lane_map = np.zeros((S.NUM_LANES, S.LANE_POINTS, S.MAP_FEATURES), dtype=np.float64)
     lane_valid = np.zeros((S.NUM_LANES, S.LANE_POINTS), dtype=bool)
     offsets = np.linspace(-MAP_BEHIND, MAP_AHEAD, S.LANE_POINTS)
+    points = np.zeros((len(lanes), S.LANE_POINTS, 2))
+    headings = np.zeros((len(lanes), S.LANE_POINTS))
     for m, lane in enumerate(lanes):
         s0, _ = lane.local_coordinates(ego_xy)
         s = s0 + offsets
-        inside = (s >= 0.0) & (s <= lane.length)
+        lane_valid[m] = (s >= 0.0) & (s <= lane.length)
         if isinstance(lane, StraightLane):  # exact closed form, no per-point Python calls
-            points = lane.start[None, :] + s[:, None] * lane.direction[None, :]
-            headings = np.full(len(s), lane.heading)
+            points[m] = lane.start[None, :] + s[:, None] * lane.direction[None, :]
+            headings[m] = lane.heading
         else:
-            points = np.array([lane.position(si, 0.0) for si in s])
-            headings = np.array([lane.heading_at(si) for si in s])
-        xy, heading = S.world_to_ego(points, headings, ego_xy, ego_heading)
-        lane_map[m, :, 0:2] = xy
-        lane_map[m, :, 2] = np.cos(heading)
-        lane_map[m, :, 3] = np.sin(heading)
-        lane_map[m][~inside] = 0.0
-        lane_valid[m] = inside
+            points[m] = [lane.position(si, 0.0) for si in s]
+            headings[m] = [lane.heading_at(si) for si in s]
+    xy, heading = S.world_to_ego(points, headings, ego_xy, ego_heading)  # all lanes in one transform
+    count = len(lanes)
+    lane_map[:count, :, 0:2] = xy
+    lane_map[:count, :, 2] = np.cos(heading)
+    lane_map[:count, :, 3] = np.sin(heading)
+    lane_map[~lane_valid] = 0.0
     return lane_map, lane_valid
 
 

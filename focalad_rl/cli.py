@@ -104,6 +104,11 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except ValueError as err:  # CheckpointError, DatasetError, SceneError: one line naming file and problem
+        if type(err).__name__ not in ("CheckpointError", "DatasetError", "SceneError"):
+            raise
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"focalad-rl {name}: interrupted", file=sys.stderr)
         return 130

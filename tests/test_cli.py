@@ -33,3 +33,12 @@ def test_subpackages_are_mapped_not_top_level(tmp_path):
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["True", "True"]
+
+
+def test_a_damaged_checkpoint_is_one_line_not_a_traceback(capsys, tmp_path):
+    (tmp_path / "ck").mkdir()
+    (tmp_path / "ck" / "config.json").write_text("{not json")
+    assert main(["evaluate", "--checkpoint", str(tmp_path / "ck"), "--open-loop", "nominal-val",
+                 "--out", str(tmp_path / "ev")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "config.json: not valid JSON" in err and len(err.splitlines()) == 1
