@@ -128,6 +128,9 @@ def test_bad_baseline_is_one_line_error(workspace, capsys):
     assert "NAME=CKPT" in capsys.readouterr().err
     assert main(["report", "--before", str(root / "before"), "--after", str(root / "nowhere"),
                  "--out", str(root / "bad")]) == 2
+    assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--data",
+                 str(root / "data"), "--set", "open_loop_splits=[nominal-train, test]", "--out", str(root / "bad")]) == 2
+    assert "no split 'test'" in capsys.readouterr().err
 
 
 def test_findings_read_as_sentences_with_intervals_and_flag_regressions():

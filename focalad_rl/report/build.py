@@ -155,6 +155,7 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
 
     if data:
         _stage("open loop", data)
+        _check_splits(data, config.open_loop_splits)
         metrics["data"] = {"root": str(data), "manifest_sha256": dataset_fingerprint(data),
                            "splits": list(config.open_loop_splits)}
         evaluate = EvaluateConfig(batch_size=config.batch_size, device=config.device, threads=config.threads,
@@ -268,6 +269,21 @@ def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: Report
                 f"{sum(c['kind'] == 'regressed' for c in cases)} where after collided and before did not "
                 f"(at most {q.max_per_kind} of each shown).")
     return written, note
+
+
+def _check_splits(data: str | Path, splits: list[str]) -> None:
+    """One-line ConfigError before any evaluation when ``data`` is not a dataset or lacks a split."""
+    from focalad_rl.data.dataset import load_manifest
+    from focalad_rl.data.shards import DatasetError
+
+    try:
+        known = load_manifest(data)["splits"]
+    except DatasetError as err:
+        raise ConfigError(f"report: --data {data}: {err}") from None
+    missing = [s for s in splits if s not in known]
+    if missing:
+        raise ConfigError(f"report: --data {data} has no split {missing[0]!r} (it has {', '.join(known)}); "
+                          "set open_loop_splits")
 
 
 def strict_json(value: Any) -> Any:
