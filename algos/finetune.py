@@ -125,7 +125,11 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                               critic_coeff=ppo.critic_coeff, normalize_advantage=True)
     advantage = GAE(gamma=ppo.gamma, lmbda=ppo.gae_lambda, value_network=critic, average_gae=False,
                     deactivate_vmap=True)  # vmap has no CPU batching rule for FocalAD's attention
-    optimizer = torch.optim.Adam(loss_module.parameters(), lr=ppo.lr)
+    critic_params = list(actor_critic.module[2].parameters())
+    critic_ids = {id(p) for p in critic_params}
+    actor_params = [p for p in loss_module.parameters() if id(p) not in critic_ids]
+    optimizer = torch.optim.Adam([{"params": actor_params, "lr": ppo.lr, "base_lr": ppo.lr},
+                                  {"params": critic_params, "lr": ppo.critic_lr, "base_lr": ppo.critic_lr}])
     frames_done, iteration, history = 0, 0, []
     if resume:
         state = load_training_state(last)

@@ -43,6 +43,8 @@ class PPOConfig:
 
     lr: float = param(3e-5, low=0.0, high=1.0,
                       doc="Adam step; 10x below pretraining so the first updates do not wreck the prior")
+    critic_lr: float = param(1e-3, low=0.0, high=1.0,
+                             doc="the fresh value head learns 10x faster than the pretrained actor moves")
     lr_schedule: str = param("linear", choices=("constant", "linear"),
                              doc="linear decay to 0 (the sota PPO recipe) damps late, noisy updates")
     gamma: float = param(0.99, low=0.0, high=1.0,
@@ -83,8 +85,9 @@ class PPOConfig:
             raise ConfigError(f"ppo: frames_per_batch={self.frames_per_batch} exceeds "
                               f"total_frames={self.total_frames}")
 
-    def learning_rate(self, progress: float) -> float:
-        """The learning rate at ``progress`` = frames done / total_frames."""
+    def learning_rate(self, progress: float, base: float | None = None) -> float:
+        """The learning rate at ``progress`` = frames done / total_frames (of ``base``, default ``lr``)."""
+        base = self.lr if base is None else base
         if self.lr_schedule == "constant":
-            return self.lr
-        return self.lr * max(0.0, 1.0 - progress)
+            return base
+        return base * max(0.0, 1.0 - progress)
