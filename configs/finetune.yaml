@@ -1,6 +1,7 @@
 # focalad-rl finetune --config configs/finetune.yaml --init pretrained/focalad-highway --out runs/finetune/focalad
 # Defaults of algos/finetune.py and algos/ppo_config.py, with the budget of the shipped run
-# (pretrained/focalad-highway-ppo): ~20k decisions, about half an hour on 2 CPU cores.
+# (pretrained/focalad-highway-ppo): ~20k decisions, about 20 minutes on 2 CPU cores. minibatch 64 gives
+# 24 gradient steps per batch: with 6 the fresh critic explained ~0 variance after 8 batches.
 env_id: focalad/adversarial-v0
 difficulty: 0.5
 duration: 15.0
@@ -11,6 +12,7 @@ checkpoint_every: 5
 threads: 1
 ppo:
   lr: 1.0e-4
+  critic_lr: 3.0e-3
   lr_schedule: linear
   gamma: 0.99
   gae_lambda: 0.95
@@ -20,7 +22,7 @@ ppo:
   kl_coeff: 0.05
   imitation_coeff: 0.1
   epochs: 3
-  minibatch_size: 256
+  minibatch_size: 64
   frames_per_batch: 512
   total_frames: 20480
   max_grad_norm: 0.5
