@@ -1,7 +1,7 @@
 """``focalad-rl demo`` (what ``make demo`` runs): the whole job, small, on the shipped checkpoint.
 
-1. check that the shipped pretrained checkpoint exists (``pretrained/focalad-highway``); if not, say so, say how
-   to make it, and stop with a non-zero exit: the demo never stands in a checkpoint it did not get;
+1. check that the shipped pretrained checkpoint exists (``pretrained/focalad-highway``); if not, say so, say
+   how to make it, and stop with a non-zero exit: the demo never stands in a checkpoint it did not get;
 2. collect a small expert dataset (``nominal-train`` for the imitation term, held-out ``nominal-val`` and
    ``adversarial-val`` for open loop);
 3. fine-tune briefly with PPO in the adversarial mixture (a tiny frame budget: a smoke run, not a result);
@@ -9,8 +9,8 @@
    references, plus the shipped fine-tuned checkpoint ``pretrained/focalad-highway-ppo`` when it exists) and
    write the report; print where it is.
 
-Budgets live in :class:`DemoConfig` (``configs/demo.yaml``): ``budgets.full`` is sized for at most 10 minutes on
-2 CPU cores, ``budgets.quick`` (``--quick``) for at most 3. Outputs go under the run directory
+Budgets live in :class:`DemoConfig` (``configs/demo.yaml``): ``budgets.full`` is sized for at most 10 minutes
+on 2 CPU cores, ``budgets.quick`` (``--quick``) for at most 3. Outputs go under the run directory
 (``runs/demo/<timestamp>/`` or ``--out``): ``data/``, ``finetune/``, ``report/``.
 """
 
@@ -87,7 +87,7 @@ class DemoConfig:
 
     quick: bool = param(False, doc="use budgets.quick (the ≤3 minute variant)")
     seed: int = param(0, low=0, high=99_999, doc="PPO seed; closed-loop episodes use seeds 500000 + seed ..")
-    pretrained: str = param("pretrained/focalad-highway", doc="the shipped checkpoint to fine-tune (required)")
+    pretrained: str = param("pretrained/focalad-highway", doc="shipped checkpoint to fine-tune (required)")
     baselines: dict[str, str] = param(  # noqa: RUF009
         default_factory=lambda: {"focalad-highway-ppo": "pretrained/focalad-highway-ppo"},
         doc="shipped checkpoints shown beside the brief run when they exist (name: directory)")
@@ -103,7 +103,8 @@ CONFIG = DemoConfig
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--quick", action="store_true", help="the ≤3 minute variant (same as --set quick=true)")
+    parser.add_argument("--quick", action="store_true",
+                        help="the ≤3 minute variant (same as --set quick=true)")
 
 
 def run(args, config: DemoConfig, run_dir) -> int:
@@ -122,18 +123,19 @@ def run(args, config: DemoConfig, run_dir) -> int:
             print(f"  (not shown: {name}, no checkpoint at {path})", flush=True)
     progress = StageProgress(4, budget.minutes)
     root = Path(run_dir.root)
-    with progress.stage("collect", f"{budget.train_episodes + budget.val_episodes + budget.adversarial_val_episodes}"
-                                   " expert episodes"):
+    episodes = budget.train_episodes + budget.val_episodes + budget.adversarial_val_episodes
+    with progress.stage("collect", f"{episodes} expert episodes"):
         data = collect_data(config, budget, root / "data")
     with progress.stage("fine-tune", f"{budget.finetune_frames} PPO decisions from {config.pretrained}"):
         finetuned = finetune_briefly(config, budget, data, root / "finetune")
-    with progress.stage("evaluate + report", f"open loop, closed loop ({budget.closed_loop_episodes} episodes "
-                                             "per scenario), figures"):
+    closed_loop = f"{budget.closed_loop_episodes} episodes per scenario"
+    with progress.stage("evaluate + report", f"open loop, closed loop ({closed_loop}), figures"):
         metrics = write_report(config, budget, data, finetuned, baselines, root / "report")
     with progress.stage("summary", "headline findings"):
         for finding in metrics["findings"][:3]:
             print(f"  {finding['text']}")
-        print(f"  (a {budget.finetune_frames}-decision fine-tune is a smoke run of the pipeline, not a result)")
+        print(f"  (a {budget.finetune_frames}-decision fine-tune is a smoke run of the pipeline, not a "
+              "result)")
     print(f"report: {root / 'report' / 'index.html'} (also report.md and metrics.json beside it)")
     progress.finish()
     return 0
@@ -173,10 +175,11 @@ def finetune_briefly(config: DemoConfig, budget: Budget, data: Path, out: Path) 
     from focalad_rl.algos.ppo_config import PPOConfig
     from focalad_rl.runs import make_run_dir
 
-    per_batch = min(budget.frames_per_batch, budget.finetune_frames)  # PPOConfig refuses a batch over the total
+    per_batch = min(budget.frames_per_batch, budget.finetune_frames)  # PPOConfig refuses batch > total
     ppo = PPOConfig(total_frames=budget.finetune_frames, frames_per_batch=per_batch,
                     minibatch_size=min(budget.minibatch_size, per_batch), epochs=budget.epochs,
-                    critic_warmup_iters=budget.critic_warmup_iters, num_envs=config.num_envs, seed=config.seed)
+                    critic_warmup_iters=budget.critic_warmup_iters, num_envs=config.num_envs,
+                    seed=config.seed)
     finetune_config = FinetuneConfig(duration=budget.finetune_duration, ppo=ppo, data=str(data),
                                      checkpoint_every=10**6, threads=config.threads, progress=config.progress)
     run_dir = make_run_dir("finetune", out=out)
@@ -190,8 +193,8 @@ def write_report(config: DemoConfig, budget: Budget, data: Path, finetuned: Path
     """``focalad-rl report`` on before = the shipped checkpoint, after = the brief run."""
     from focalad_rl.report.build import ReportConfig, build_report
 
-    report = ReportConfig(title="focalad-rl demo: before vs after a brief PPO fine-tune", threads=config.threads,
-                          cache_dir=config.cache_dir)
+    report = ReportConfig(title="focalad-rl demo: before vs after a brief PPO fine-tune",
+                          threads=config.threads, cache_dir=config.cache_dir)
     report.closed_loop.episodes_per_scenario = budget.closed_loop_episodes
     report.closed_loop.duration = budget.closed_loop_duration
     report.closed_loop.workers = config.workers
@@ -202,7 +205,7 @@ def write_report(config: DemoConfig, budget: Budget, data: Path, finetuned: Path
 
 
 class StageProgress:
-    """Numbered stage lines with elapsed time against the promised budget ("[2/4] fine-tune … done in 41 s")."""
+    """Numbered stage lines with the elapsed time ("[2/4] fine-tune: done in 41 s")."""
 
     def __init__(self, stages: int, minutes: float):
         self.stages, self.minutes = stages, minutes
@@ -219,7 +222,7 @@ class StageProgress:
 
     def finish(self) -> None:
         spent = time.perf_counter() - self.started
-        over = "" if spent <= 60 * self.minutes else f" (over the {self.minutes:g}-minute budget: a busy machine?)"
+        over = "" if spent <= 60 * self.minutes else f" (over the {self.minutes:g}-minute budget)"
         print(f"demo finished in {self._clock()}{over}", flush=True)
 
     def _clock(self) -> str:

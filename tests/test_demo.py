@@ -1,5 +1,5 @@
-"""``focalad-rl demo``: refuses plainly without the shipped checkpoint, and runs the whole pipeline end to end on
-a tiny checkpoint with mini budgets passed through the config (collect → fine-tune → evaluate → report)."""
+"""``focalad-rl demo``: refuses plainly without the shipped checkpoint, and runs the whole pipeline end to end
+on a tiny checkpoint with mini budgets passed through the config (collect → fine-tune → evaluate → report)."""
 
 from __future__ import annotations
 
@@ -16,8 +16,9 @@ from focalad_rl.model import FocalAD, ModelConfig
 
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)
 MINI = {"train_episodes": 1, "val_episodes": 1, "adversarial_val_episodes": 1, "episode_duration": 7.0,
-        "finetune_frames": 16, "frames_per_batch": 16, "minibatch_size": 8, "epochs": 1, "critic_warmup_iters": 1,
-        "finetune_duration": 3.0, "closed_loop_episodes": 1, "closed_loop_duration": 3.0}
+        "finetune_frames": 16, "frames_per_batch": 16, "minibatch_size": 8, "epochs": 1,
+        "critic_warmup_iters": 1, "finetune_duration": 3.0, "closed_loop_episodes": 1,
+        "closed_loop_duration": 3.0}
 
 
 def test_demo_says_plainly_when_the_shipped_checkpoint_is_missing(tmp_path, capsys):
@@ -29,7 +30,8 @@ def test_demo_says_plainly_when_the_shipped_checkpoint_is_missing(tmp_path, caps
 
 
 def test_demo_yaml_is_the_dataclass_defaults():
-    assert load_config(DemoConfig, Path(__file__).resolve().parents[1] / "configs" / "demo.yaml") == DemoConfig()
+    shipped = Path(__file__).resolve().parents[1] / "configs" / "demo.yaml"
+    assert load_config(DemoConfig, shipped) == DemoConfig()
     assert DemoConfig().budgets.quick.minutes <= 3 and DemoConfig().budgets.full.minutes <= 10
 
 

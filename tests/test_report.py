@@ -1,5 +1,6 @@
-"""``focalad-rl report`` on two tiny checkpoints with tiny budgets: every file, numbers that match metrics.json,
-cache reuse, findings and episode pairing on hand-made inputs, and the HTML rendered in headless Chromium."""
+"""``focalad-rl report`` on two tiny checkpoints with tiny budgets: every file, numbers that match
+metrics.json, cache reuse, findings and episode pairing on hand-made inputs, and the HTML rendered in headless
+Chromium."""
 
 from __future__ import annotations
 
@@ -20,8 +21,8 @@ from focalad_rl.report.findings import closed_loop_findings
 from focalad_rl.report.qualitative import contrasting_episodes
 
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)
-BUDGET = ["--set", "closed_loop.episodes_per_scenario=1", "--set", "closed_loop.duration=3.0", "--set", "threads=1",
-          "--set", "qualitative.scale=0.5", "--set", "qualitative.strip_frames=2"]
+BUDGET = ["--set", "closed_loop.episodes_per_scenario=1", "--set", "closed_loop.duration=3.0",
+          "--set", "threads=1", "--set", "qualitative.scale=0.5", "--set", "qualitative.strip_frames=2"]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 #: the documented way to check a report in a real browser (also in the README of issue 6's report)
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -30,12 +31,12 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-back
 
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory):
-    """A tiny dataset, two tiny checkpoints, a run directory with finetune-style CSV logs, one report built."""
+    """A tiny dataset, two tiny checkpoints, a run directory with finetune-style CSV logs, one report."""
     root = tmp_path_factory.mktemp("report")
     torch.set_num_threads(1)
-    assert main(["collect", "--out", str(root / "data"), "--set", "nominal_train.episodes=2", "--set",
-                 "nominal_val.episodes=1", "--set", "adversarial_val.episodes=2", "--set", "workers=1", "--set",
-                 "episode_duration=7.0", "--set", "progress=false"]) == 0
+    assert main(["collect", "--out", str(root / "data"), "--set", "nominal_train.episodes=2",
+                 "--set", "nominal_val.episodes=1", "--set", "adversarial_val.episodes=2",
+                 "--set", "workers=1", "--set", "episode_duration=7.0", "--set", "progress=false"]) == 0
     for seed, name in enumerate(("before", "after")):
         torch.manual_seed(seed)
         save_checkpoint(root / name, FocalAD(TINY).eval())
@@ -50,8 +51,9 @@ def workspace(tmp_path_factory):
 
 
 def report_args(root, out) -> list[str]:
-    return ["report", "--before", str(root / "before"), "--after", str(root / "after"), "--data", str(root / "data"),
-            "--run", str(root / "run"), "--out", str(out), "--set", f"cache_dir={root / 'cache'}", *BUDGET]
+    return ["report", "--before", str(root / "before"), "--after", str(root / "after"),
+            "--data", str(root / "data"), "--run", str(root / "run"), "--out", str(out),
+            "--set", f"cache_dir={root / 'cache'}", *BUDGET]
 
 
 def test_report_writes_every_file(workspace):
@@ -83,8 +85,8 @@ def test_numbers_in_report_match_metrics_json(workspace):
     for f in m["findings"]:
         assert f["text"] in report and _html_text(f["text"]) in page
         if f["unit"] == "%" and f["before_ci"] is not None:  # each number in the sentence is the metric's own
-            assert f"{100 * f['before']:.0f}% [{100 * f['before_ci'][0]:.0f}, {100 * f['before_ci'][1]:.0f}]" \
-                in f["text"]
+            low, high = f["before_ci"]
+            assert f"{100 * f['before']:.0f}% [{100 * low:.0f}, {100 * high:.0f}]" in f["text"]
             assert f"{100 * f['after']:.0f}% [{100 * f['after_ci'][0]:.0f}" in f["text"]
     assert [f["id"] for f in m["findings"]][:2] == ["closed_loop.adversarial.collision",
                                                    "closed_loop.nominal.collision"]
@@ -98,7 +100,8 @@ def test_numbers_in_report_match_metrics_json(workspace):
             assert f"<td class=\"num\">{cell}</td>" in page
     planning = _table_rows(report, "| Method | L2 (m) [stp3] 1s")  # first one: nominal-val
     before = m["open_loop"]["before"]["nominal-val"]
-    assert planning["before"][:4] == [f"{before[f'planning.stp3.l2_{h}']:.2f}" for h in ("1s", "2s", "3s", "avg")]
+    horizons = ("1s", "2s", "3s", "avg")
+    assert planning["before"][:4] == [f"{before[f'planning.stp3.l2_{h}']:.2f}" for h in horizons]
     assert "L2 (m) [uniad] 1s" in report and "Col. (%) [stp3] avg" in report
     abilities = _table_rows(report, "| Policy | yield to a cut-in")
     assert abilities["after"][-1] == f"{100 * tables['after']['abilities']['mean']:.1f}"
@@ -129,7 +132,8 @@ def test_bad_baseline_is_one_line_error(workspace, capsys):
     assert main(["report", "--before", str(root / "before"), "--after", str(root / "nowhere"),
                  "--out", str(root / "bad")]) == 2
     assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--data",
-                 str(root / "data"), "--set", "open_loop_splits=[nominal-train, test]", "--out", str(root / "bad")]) == 2
+                 str(root / "data"), "--set", "open_loop_splits=[nominal-train, test]",
+                 "--out", str(root / "bad")]) == 2
     assert "no split 'test'" in capsys.readouterr().err
 
 
@@ -138,16 +142,31 @@ def test_findings_read_as_sentences_with_intervals_and_flag_regressions():
         rates = {k: rate_with_interval(*v) for k, v in (("nominal", nominal), ("adversarial", adversarial))}
         group = {"n": adversarial[1], "collision": rates["adversarial"], "success": rate_with_interval(
             adversarial[1] - adversarial[0], adversarial[1]), "driving_score": 0.5}
-        return {"scenarios": {"nominal": {"n": nominal[1], "collision": rates["nominal"]}}, "adversarial": group,
+        return {"scenarios": {"nominal": {"n": nominal[1], "collision": rates["nominal"]}},
+                "adversarial": group,
                 "collision_increase_factor": rates["adversarial"]["rate"] / rates["nominal"]["rate"]}
 
-    findings = {f["id"]: f for f in closed_loop_findings(table((2, 100), (30, 100)), table((5, 100), (12, 100)))}
+    pairs = closed_loop_findings(table((2, 100), (30, 100)), table((5, 100), (12, 100)))
+    findings = {f["id"]: f for f in pairs}
     fell = findings["closed_loop.adversarial.collision"]
-    assert fell["text"] == "Adversarial collision rate fell from 30% [22, 40] to 12% [7, 20] (\u221218 pp, \u221260%)."
+    assert fell["text"] == ("Adversarial collision rate fell from 30% [22, 40] to 12% [7, 20] "
+                            "(\u221218 pp, \u221260%).")
     assert fell["change"] == "improvement" and fell["conclusive"] is True
     rose = findings["closed_loop.nominal.collision"]
-    assert rose["change"] == "regression" and rose["text"].startswith("Regression: Nominal collision rate rose")
+    assert rose["change"] == "regression"
+    assert rose["text"].startswith("Regression: Nominal collision rate rose")
     assert "(+3 pp, +150%); the 95% intervals overlap." in rose["text"] and rose["conclusive"] is False
+    # with the episodes themselves the collision findings carry McNemar's exact test on the changed episodes
+    outcomes = {"before": [True] * 6 + [False] * 4, "after": [False] * 6 + [True] + [False] * 3}
+    records = {who: [{"scenario": "cut-in", "seed": i, "collided": hit} for i, hit in enumerate(hits)]
+               for who, hits in outcomes.items()}
+    paired = closed_loop_findings(table((2, 100), (6, 10)), table((5, 100), (1, 10)), records["before"],
+                                  records["after"])[0]
+    assert paired["paired"] == {"episodes": 10, "fixed": 6, "newly_collide": 1,
+                                "p_value": pytest.approx(0.125)}  # 2 * (1 + 7) / 2**7
+    assert paired["text"].endswith("(\u221250 pp, \u221283%); paired over 10 episodes: 6 no longer collide, "
+                                   "1 newly collide, exact McNemar p = 0.12.")
+    assert paired["conclusive"] is False
     assert findings["closed_loop.collision_increase_factor"]["text"].startswith(
         "The collision increase factor (adversarial / nominal) fell from 15.00x to 2.40x (\u221284%)")
 
@@ -156,8 +175,10 @@ def test_contrasting_episodes_pair_by_scenario_and_seed():
     def rec(scenario, seed, collided):
         return {"scenario": scenario, "seed": seed, "episode": seed - 500, "collided": collided}
 
-    before = [rec("cut-in", 500, True), rec("cut-in", 501, False), rec("merge", 500, True), rec("nominal", 500, True)]
-    after = [rec("merge", 500, True), rec("cut-in", 501, True), rec("cut-in", 500, False), rec("nominal", 500, False)]
+    before = [rec("cut-in", 500, True), rec("cut-in", 501, False), rec("merge", 500, True),
+              rec("nominal", 500, True)]
+    after = [rec("merge", 500, True), rec("cut-in", 501, True), rec("cut-in", 500, False),
+             rec("nominal", 500, False)]
     cases = contrasting_episodes(before, after, max_per_kind=1)
     assert [(c["kind"], c["scenario"], c["seed"]) for c in cases] == [("fixed", "cut-in", 500),
                                                                       ("regressed", "cut-in", 501)]
@@ -183,7 +204,8 @@ def test_index_html_renders_in_headless_chromium(workspace, tmp_path):
     source = page.read_text()
     assert not re.search(r"""(src|href)=["']?(https?:|//)""", source), "index.html must not load anything"
     images = re.findall(r'<img src="([^"]+)"', source)
-    assert images and all(src.startswith(("data:image/png;base64,", "data:image/gif;base64,")) for src in images)
+    embedded = ("data:image/png;base64,", "data:image/gif;base64,")
+    assert images and all(src.startswith(embedded) for src in images)
     command = [CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}"]
     dom = subprocess.run([*command, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=60,
                          check=True).stdout

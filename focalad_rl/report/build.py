@@ -4,9 +4,9 @@
         --baseline no-elai=runs/pretrain/no-elai/checkpoints/last --data data/highway \
         --run runs/finetune/x --out reports/x
 
-1. evaluate (or reuse from the cache, :mod:`focalad_rl.report.cache`): open loop on the dataset splits for every
-   FocalAD checkpoint; closed loop for every policy plus the expert and constant-velocity references on the same
-   held-out episodes;
+1. evaluate (or reuse from the cache, :mod:`focalad_rl.report.cache`): open loop on the dataset splits for
+   every FocalAD checkpoint; closed loop for every policy plus the expert and constant-velocity references on
+   the same held-out episodes;
 2. compare before and after (:mod:`focalad_rl.report.findings`), read the training curves of ``--run``, replay
    the episodes where the two part ways (:mod:`focalad_rl.report.qualitative`), draw the figures;
 3. write ``metrics.json`` (everything the report shows), then build ``report.md`` and a self-contained
@@ -17,7 +17,7 @@ metrics.json::
     {"format": 1, "title", "command", "order": [policy names in report order],
      "policies": {name: {"role", "kind", "source", "fingerprint"}},   # before, after, baselines, references
      "data": {"root", "manifest_sha256", "splits"} | null,
-     "open_loop": {name: {split: flat metrics (planning.stp3.*, planning.uniad.*, motion.*, topk_recall, ...)}},
+     "open_loop": {name: {split: flat metrics (planning.stp3.*, planning.uniad.*, motion.*, topk_recall)}},
      "closed_loop": {"protocol", "policies": {name: {"env_config", "table", "records", "wall_s"}}},
      "findings": [finding, ...],                                      # see focalad_rl.report.findings
      "increase_rate": {"closed_loop" | "open_loop": {name: {"nominal", "adversarial", "factor"}}},
@@ -54,12 +54,14 @@ class ReportConfig:
     """``focalad-rl report``: what to evaluate and how."""
 
     title: str = param("FocalAD robustness report: before vs after fine-tuning", doc="report heading")
-    open_loop_splits: list[str] = param(default_factory=lambda: [NOMINAL_SPLIT, ADVERSARIAL_SPLIT],  # noqa: RUF009
-                                        doc="dataset splits scored open loop (with --data)")
+    open_loop_splits: list[str] = param(  # noqa: RUF009
+        default_factory=lambda: [NOMINAL_SPLIT, ADVERSARIAL_SPLIT],
+        doc="dataset splits scored open loop (with --data)")
     suites: list[str] = param(default_factory=lambda: ["nominal", "adversarial"],  # noqa: RUF009
                               doc="closed-loop suites")
-    references: list[str] = param(default_factory=lambda: list(REFERENCES), choices=REFERENCES,  # noqa: RUF009
-                                  doc="reference policies driven on the same episodes")
+    references: list[str] = param(  # noqa: RUF009
+        default_factory=lambda: list(REFERENCES), choices=REFERENCES,
+        doc="reference policies driven on the same episodes")
     closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
     batch_size: int = param(256, low=1, doc="open-loop batch size")
     device: str = param("cpu", choices=("auto", "cpu", "cuda"), doc="open-loop device")
@@ -74,7 +76,8 @@ CONFIG = ReportConfig
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--before", required=True, help="checkpoint before fine-tuning (e.g. the pretrained one)")
+    parser.add_argument("--before", required=True,
+                        help="checkpoint before fine-tuning (e.g. the pretrained one)")
     parser.add_argument("--after", required=True, help="checkpoint after fine-tuning")
     parser.add_argument("--baseline", action="append", default=[], metavar="NAME=CKPT",
                         help="also compare NAME: a checkpoint directory or an SB3 .zip (repeatable)")
@@ -98,25 +101,29 @@ def run(args, config: ReportConfig, run_dir) -> int:
         if not sep or not name or not source:
             raise ConfigError(f"report: --baseline expects NAME=CKPT, got {item!r}")
         baselines[name] = source
-    for empty in (run_dir.logs, run_dir.checkpoints):  # the CLI makes them for every command; a report has none
+    for empty in (run_dir.logs, run_dir.checkpoints):  # the CLI makes them for every command; unused here
         if empty.is_dir() and not any(empty.iterdir()):
             empty.rmdir()
     command = shlex.join(["focalad-rl", "report", "--before", args.before, "--after", args.after,
-                          *[f"--baseline={b}" for b in args.baseline], *(["--data", args.data] if args.data else []),
+                          *[f"--baseline={b}" for b in args.baseline],
+                          *(["--data", args.data] if args.data else []),
                           *(["--run", args.run] if args.run else []), "--out", str(run_dir.root),
                           *(["--config", args.config] if args.config else []),
                           *[f"--set={o}" for o in args.overrides]])
-    metrics = build_report(args.before, args.after, baselines, args.data, args.run, run_dir.root, config, command)
+    metrics = build_report(args.before, args.after, baselines, args.data, args.run, run_dir.root, config,
+                           command)
     for finding in metrics["findings"][:4]:
         print(f"  {finding['text']}")
     print(f"report: {run_dir.root / 'index.html'} (also report.md, metrics.json)")
     return 0
 
 
-def policy_specs(before: str, after: str, baselines: dict[str, str], references: list[str]) -> list[PolicySpec]:
+def policy_specs(before: str, after: str, baselines: dict[str, str], references: list[str]
+                 ) -> list[PolicySpec]:
     """The compared policies in report order; one-line ConfigError for a bad name or path."""
     try:
-        specs = [PolicySpec.from_source("before", "before", before), PolicySpec.from_source("after", "after", after)]
+        specs = [PolicySpec.from_source("before", "before", before),
+                 PolicySpec.from_source("after", "after", after)]
         for name, source in baselines.items():
             if name in RESERVED_NAMES:
                 raise ValueError(f"--baseline name {name!r} is reserved ({', '.join(RESERVED_NAMES)})")
@@ -126,14 +133,15 @@ def policy_specs(before: str, after: str, baselines: dict[str, str], references:
         raise ConfigError(f"report: {err}") from None
     for spec in specs[:2]:
         if spec.kind != "focalad":
-            raise ConfigError(f"report: --{spec.name} must be a FocalAD checkpoint directory, got {spec.source}")
+            raise ConfigError(f"report: --{spec.name} must be a FocalAD checkpoint directory, got "
+                              f"{spec.source}")
     return specs
 
 
 def build_report(before: str, after: str, baselines: dict[str, str], data: str | None, run: str | None,
                  out: str | Path, config: ReportConfig, command: str = "") -> dict[str, Any]:
-    """Evaluate, write metrics.json, figures, report.md and index.html under ``out``; return the metrics as read
-    back from metrics.json."""
+    """Evaluate, write metrics.json, figures, report.md and index.html under ``out``; return the metrics as
+    read back from metrics.json."""
     from focalad_rl.evaluate import EvaluateConfig
     from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
     from focalad_rl.report.findings import closed_loop_findings, open_loop_findings
@@ -149,8 +157,8 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     metrics: dict[str, Any] = {
         "format": FORMAT_VERSION, "title": config.title, "command": command or "build_report(...)",
         "order": [s.name for s in specs],  # metrics.json sorts its keys; this keeps the report's row order
-        "policies": {s.name: {"role": s.role, "kind": s.kind, "source": s.source, "fingerprint": s.fingerprint()}
-                     for s in specs},
+        "policies": {s.name: {"role": s.role, "kind": s.kind, "source": s.source,
+                              "fingerprint": s.fingerprint()} for s in specs},
         "data": None, "open_loop": {}, "training": None, "figures": {}}
 
     if data:
@@ -161,7 +169,8 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
         evaluate = EvaluateConfig(batch_size=config.batch_size, device=config.device, threads=config.threads,
                                   verify_data=config.verify_data)
         t = time.perf_counter()
-        metrics["open_loop"] = open_loop_results(specs, str(data), list(config.open_loop_splits), evaluate, cache)
+        metrics["open_loop"] = open_loop_results(specs, str(data), list(config.open_loop_splits), evaluate,
+                                                 cache)
         timing["open_loop"] = time.perf_counter() - t
 
     _stage("closed loop", f"{len(specs)} policies, {config.closed_loop.episodes_per_scenario} episodes per "
@@ -172,7 +181,8 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     metrics["closed_loop"] = closed
     tables = {name: p["table"] for name, p in closed["policies"].items()}
 
-    findings = closed_loop_findings(tables["before"], tables["after"])
+    records = {name: p["records"] for name, p in closed["policies"].items()}
+    findings = closed_loop_findings(tables["before"], tables["after"], records["before"], records["after"])
     if metrics["open_loop"]:
         findings += open_loop_findings(metrics["open_loop"]["before"], metrics["open_loop"]["after"])
     metrics["findings"] = findings
@@ -221,8 +231,8 @@ def write_documents(metrics_path: str | Path) -> dict[str, Any]:
 def increase_rates(tables: dict[str, dict], open_loop: dict[str, dict]) -> dict[str, dict[str, dict]]:
     """Nominal vs adversarial collision rates and their ratio per policy (the paper's Fig. IncreaseRate).
 
-    Closed loop: the nominal scenario vs the pooled adversarial episodes; open loop: the stp3 planning collision
-    average on nominal-val vs adversarial-val. Panels without both halves are left out.
+    Closed loop: the nominal scenario vs the pooled adversarial episodes; open loop: the stp3 planning
+    collision average on nominal-val vs adversarial-val. Panels without both halves are left out.
     """
     from focalad_rl.metrics.closed_loop import collision_increase_factor
 
@@ -262,12 +272,12 @@ def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: Report
                for case in cases]
     kinds = {c["kind"] for c in cases}
     if kinds == {"example"}:
-        note = ("No episode differs between before and after in collision outcome; one example episode is shown "
-                "so the plan, motions and ELAI links can still be inspected.")
+        note = ("No episode differs between before and after in collision outcome; one example episode is "
+                "shown so the plan, motions and ELAI links can still be inspected.")
     else:
-        note = (f"{sum(c['kind'] == 'fixed' for c in cases)} episode(s) where before collided and after did not, "
-                f"{sum(c['kind'] == 'regressed' for c in cases)} where after collided and before did not "
-                f"(at most {q.max_per_kind} of each shown).")
+        fixed, regressed = (sum(c["kind"] == kind for c in cases) for kind in ("fixed", "regressed"))
+        note = (f"{fixed} episode(s) where before collided and after did not, {regressed} where after "
+                f"collided and before did not (at most {q.max_per_kind} of each shown).")
     return written, note
 
 

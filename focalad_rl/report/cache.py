@@ -1,18 +1,18 @@
 """The evaluation cache: results keyed by exactly what they are a function of.
 
 An open-loop result is a function of the weights, the architecture, the dataset and the split; a closed-loop
-result of the policy and the protocol (suites, episodes, seeds, difficulty, duration). Each is stored as one JSON
-file ``<root>/<kind>/<key>.json`` holding ``{"parts": <what the key hashes>, "value": <the result>}``, where the
-key is the sha256 of the canonical JSON of the parts. Fingerprints:
+result of the policy and the protocol (suites, episodes, seeds, difficulty, duration). Each is stored as one
+JSON file ``<root>/<kind>/<key>.json`` holding ``{"parts": <what the key hashes>, "value": <the result>}``,
+where the key is the sha256 of the canonical JSON of the parts. Fingerprints:
 
-* a FocalAD checkpoint: sha256 of ``model.safetensors`` plus the ``model`` section of ``config.json`` (``top_k``
-  and the ELAI switches change behaviour without changing any weight shape);
+* a FocalAD checkpoint: sha256 of ``model.safetensors`` plus the ``model`` section of ``config.json``
+  (``top_k`` and the ELAI switches change behaviour without changing any weight shape);
 * a dataset: sha256 of ``manifest.json``, which lists the sha256 of every shard file;
 * a reference policy (expert, constant velocity): its name and the package version, so a new release
   re-evaluates them.
 
-Code changes inside a release are not seen: pass ``--no-cache`` (or delete the cache directory) after editing the
-simulator or the metrics.
+Code changes inside a release are not seen: pass ``--no-cache`` (or delete the cache directory) after editing
+the simulator or the metrics.
 """
 
 from __future__ import annotations
@@ -55,13 +55,13 @@ def dataset_fingerprint(root: str | Path) -> str:
 
 
 def canonical_sha256(value: Any) -> str:
-    """sha256 of ``value`` as JSON with sorted keys and no whitespace (the same dict always hashes the same)."""
+    """sha256 of ``value`` as JSON with sorted keys and no whitespace (equal dicts hash the same)."""
     text = json.dumps(value, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 class EvaluationCache:
-    """Cached evaluation results under ``root``; ``enabled=False`` makes every lookup a miss and stores nothing.
+    """Cached evaluation results under ``root``; ``enabled=False``: every lookup misses, nothing is stored.
 
     ``hits`` and ``misses`` count lookups per kind ("open_loop", "closed_loop"), so a caller (and a test) can
     tell whether anything was re-evaluated.
@@ -77,7 +77,7 @@ class EvaluationCache:
         return self.root / kind / f"{canonical_sha256({'cache_version': CACHE_VERSION, **parts})}.json"
 
     def load(self, kind: str, parts: dict[str, Any]) -> Any | None:
-        """The stored value for ``parts``, or ``None`` (counted as a miss) when absent, unreadable or stale."""
+        """The stored value for ``parts``, or ``None`` (a miss) when absent, unreadable or stale."""
         path = self.path(kind, parts)
         if self.enabled and path.is_file():
             try:

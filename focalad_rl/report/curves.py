@@ -1,9 +1,9 @@
 """Training curves of a fine-tuning run (``focalad-rl finetune``), read from its logs.
 
-The run's torchrl CSV logger writes one file per scalar, ``logs/finetune/scalars/train/<name>.csv``, with lines
-``<frames>,<value>`` (no header; ``nan`` when no episode ended in that batch; a resumed run appends, so a frame
-count can repeat and the last line wins). When those files are missing (e.g. a TensorBoard-logged run) the
-``history`` list of the run's ``metrics.json`` holds the same per-iteration values.
+The run's torchrl CSV logger writes one file per scalar, ``logs/finetune/scalars/train/<name>.csv``, with
+lines ``<frames>,<value>`` (no header; ``nan`` when no episode ended in that batch; a resumed run appends, so
+a frame count can repeat and the last line wins). When those files are missing (e.g. a TensorBoard-logged run)
+the ``history`` list of the run's ``metrics.json`` holds the same per-iteration values.
 """
 
 from __future__ import annotations

@@ -19,12 +19,13 @@ from typing import Any
 
 from focalad_rl.metrics.table import format_closed_loop_table, format_motion_table, format_planning_table
 
-CONVENTIONS = {"stp3": "ST-P3 / VAD / SparseDrive and the FocalAD paper: the value at T averages the steps up "
-                       "to T",
+CONVENTIONS = {"stp3": "ST-P3 / VAD / SparseDrive and the FocalAD paper: the value at T averages the steps "
+                       "up to T",
                "uniad": "UniAD: the value at T is the value of the step at T"}
 #: what each adversarial scenario tests (the multi-ability table's column names)
-ABILITIES = {"cut-in": "yield to a cut-in", "sudden-brake": "emergency brake", "tailgate": "tailgater ahead-slowing",
-             "blind-spot": "blind-spot lane change", "merge": "merge without yielding"}
+ABILITIES = {"cut-in": "yield to a cut-in", "sudden-brake": "emergency brake",
+             "tailgate": "tailgater ahead-slowing", "blind-spot": "blind-spot lane change",
+             "merge": "merge without yielding"}
 
 
 def build_document(m: dict[str, Any]) -> list[dict[str, Any]]:
@@ -93,8 +94,8 @@ def _closed_loop(m: dict[str, Any]) -> dict[str, Any]:
         entries = [pick(policies[n]["table"]) for n in names]
         if not entries[0] or not entries[0]["n"]:
             continue
-        lines.append(f"| {label} | {entries[0]['n']} | " + " | ".join(rate_cell(e["collision"]) for e in entries)
-                     + " |")
+        cells = " | ".join(rate_cell(e["collision"]) for e in entries)
+        lines.append(f"| {label} | {entries[0]['n']} | {cells} |")
     blocks = [{"type": "table", "title": "Collision rate per scenario (same episodes for every policy)",
                "markdown": "\n".join(lines), "note": ""}]
     adversarial = [s for s in scenarios if s != "nominal"]
@@ -111,8 +112,8 @@ def _closed_loop(m: dict[str, Any]) -> dict[str, Any]:
                        "collision or leaving the road (Bench2Drive-style ability)."})
     if m["figures"].get("increase_rate"):
         blocks.append({"type": "image", "path": m["figures"]["increase_rate"], "caption": (
-            "Fig. IncreaseRate for our policies: nominal vs adversarial collision rate (bars) and the increase "
-            "factor adversarial / nominal (line).")})
+            "Fig. IncreaseRate for our policies: nominal vs adversarial collision rate (bars) and the "
+            "increase factor adversarial / nominal (line).")})
     for n in names:
         table = format_closed_loop_table(policies[n]["table"])
         body, _, footer = table.partition("\n\n")
@@ -143,11 +144,12 @@ def _open_loop(m: dict[str, Any]) -> dict[str, Any]:
 
 def _training(m: dict[str, Any]) -> dict[str, Any]:
     t = m["training"]
-    blocks = [{"type": "paragraph", "text": f"Fine-tuning run {t['run']} (read from its {t['source']} logs)."}]
+    text = f"Fine-tuning run {t['run']} (read from its {t['source']} logs)."
+    blocks = [{"type": "paragraph", "text": text}]
     if m["figures"].get("training_curves"):
         blocks.append({"type": "image", "path": m["figures"]["training_curves"],
-                       "caption": "Episode return, collision rate of the episodes that ended in each batch, and "
-                                  "KL to the imitation prior, against frames."})
+                       "caption": "Episode return, collision rate of the episodes that ended in each batch, "
+                                  "and KL to the imitation prior, against frames."})
     return {"title": "Training curves", "blocks": blocks}
 
 
@@ -155,7 +157,8 @@ def _qualitative(m: dict[str, Any]) -> dict[str, Any]:
     from focalad_rl.report.qualitative import KINDS
 
     cases = m.get("qualitative", [])
-    blocks = [{"type": "paragraph", "text": m.get("qualitative_note", "")}] if m.get("qualitative_note") else []
+    note = m.get("qualitative_note")
+    blocks = [{"type": "paragraph", "text": note}] if note else []
     if not cases:
         blocks.append({"type": "paragraph", "text": "No episode to show."})
     for case in cases:
@@ -166,8 +169,8 @@ def _qualitative(m: dict[str, Any]) -> dict[str, Any]:
                 + ("" if case["replay_matches"] else "; the replay does NOT match the evaluation") + ").")
         blocks.append({"type": "paragraph", "text": text})
         blocks.append({"type": "image", "path": case["files"]["strip"], "caption": (
-            "Columns: " + " | ".join(labels) + "; time runs down. Blue: ego plan; purple: "
-            "each agent's most likely predicted motion; amber: ELAI's top-k links, labelled and sized by α.")})
+            "Columns: " + " | ".join(labels) + "; time runs down. Blue: ego plan; purple: each agent's "
+            "most likely predicted motion; amber: ELAI's top-k links, labelled and sized by α.")})
         for label in labels:
             if f"{label}_gif" in case["files"]:
                 blocks.append({"type": "image", "path": case["files"][f"{label}_gif"],

@@ -1,9 +1,10 @@
 """The report's figures (matplotlib, Agg canvas: no display, no pyplot global state).
 
-* :func:`increase_rate_figure`: the paper's Fig. IncreaseRate for our policies: per policy, bars of the nominal and
-  the adversarial collision rate (%) and, on a second axis, the increase factor (adversarial / nominal) as a line
-  with its value written beside each point; one panel for closed loop (the nominal vs adversarial suites), one for
-  open loop (planning collision, stp3 avg, on nominal-val vs adversarial-val) when the report has it.
+* :func:`increase_rate_figure`: the paper's Fig. IncreaseRate for our policies: per policy, bars of the
+  nominal and the adversarial collision rate (%) and, on a second axis, the increase factor (adversarial /
+  nominal) as a line with its value written beside each point; one panel for closed loop (the nominal vs
+  adversarial suites), one for open loop (planning collision, stp3 avg, on nominal-val vs adversarial-val)
+  when the report has it.
 * :func:`training_curves_figure`: episode return, collision rate and KL to the prior against frames.
 
 Both read only the dicts stored in metrics.json (``increase_rate``, ``training``).

@@ -2,15 +2,16 @@ r"""``index.html``: the report document as one self-contained HTML file.
 
 Self-contained means no external request at all: the stylesheet is inline and every image (PNG figures, GIF
 episodes) is embedded as a base64 ``data:`` URI, so the file can be mailed or archived alone. Tables come from
-the same pipe-table markdown as ``report.md`` (parsed here, cell text HTML-escaped), so the two never disagree.
+the same pipe-table markdown as ``report.md`` (parsed here, cell text HTML-escaped), so the two never
+disagree.
 
-A small inline script stamps ``data-images-decoded="<count>"`` on ``<body>`` once the page has loaded: the number
-of images the browser actually decoded (``naturalWidth > 0``). The headless-Chromium test reads it from
+A small inline script stamps ``data-images-decoded="<count>"`` on ``<body>`` once the page has loaded: the
+number of images the browser actually decoded (``naturalWidth > 0``). The headless-Chromium test reads it from
 ``--dump-dom``; a reader never sees it. To check a report in a real browser by hand::
 
-    chromium --headless --no-sandbox --disable-gpu --disable-background-networking --disable-component-update \
-        --disable-sync --no-first-run --user-data-dir=$(mktemp -d) --dump-dom file://$PWD/reports/x/index.html \
-        | grep -o 'data-images-decoded="[0-9]*"'
+    chromium --headless --no-sandbox --disable-gpu --disable-background-networking \
+        --disable-component-update --disable-sync --no-first-run --user-data-dir=$(mktemp -d) \
+        --dump-dom file://$PWD/reports/x/index.html | grep -o 'data-images-decoded="[0-9]*"'
     chromium ...same flags... --window-size=1280,2400 --screenshot=page.png file://$PWD/reports/x/index.html
 """
 

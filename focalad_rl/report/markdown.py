@@ -1,7 +1,7 @@
 """``report.md``: the report document (:mod:`focalad_rl.report.document`) as GitHub-flavoured markdown.
 
-Images are linked by their path relative to the report directory (``figures/...``), so the file reads correctly
-next to its ``figures/`` folder; ``index.html`` is the self-contained variant.
+Images are linked by their path relative to the report directory (``figures/...``), so the file reads
+correctly next to its ``figures/`` folder; ``index.html`` is the self-contained variant.
 """
 
 from __future__ import annotations

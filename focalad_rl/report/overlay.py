@@ -3,8 +3,9 @@ motion, and ELAI's top-k links with their α weights.
 
 The model works in the decision-time ego frame (x forward, y left, m); the viewer draws highway-env's world
 frame. :func:`step_evidence` keeps the ego-frame outputs plus the ego's world pose, and :func:`draw_evidence`
-converts with :func:`focalad_rl.scene.ego_to_world`, then the viewer's ``sim_surface.pos2pix`` (world m → pixel),
-which is only valid right after the frame it belongs to was rendered (the viewer re-centres on the ego).
+converts with :func:`focalad_rl.scene.ego_to_world`, then the viewer's ``sim_surface.pos2pix`` (world m →
+pixel), which is only valid right after the frame it belongs to was rendered (the viewer re-centres on the
+ego).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ LINK_COLOR = (245, 190, 0)
 LABEL_BACKGROUND = (255, 255, 255)
 LABEL_COLOR = (0, 0, 0)
 # the default PIL font has no Greek glyphs, so the label spells alpha as "a"
-LEGEND = "blue: ego plan | purple: predicted motion (top mode) | amber: ELAI top-k link, label a = alpha, width ~ a"
+LEGEND = ("blue: ego plan | purple: predicted motion (top mode) | amber: ELAI top-k link, label a = alpha, "
+          "width ~ a")
 
 
 @dataclass(frozen=True)
@@ -60,8 +62,8 @@ def step_evidence(obs: dict[str, np.ndarray], output, ego_xy: np.ndarray, ego_he
                         motion=motion.numpy().astype(np.float64), links=links)
 
 
-def draw_evidence(frame: np.ndarray, pos2pix: Callable[[float, float], tuple[int, int]], evidence: StepEvidence,
-                  caption: str = "") -> np.ndarray:
+def draw_evidence(frame: np.ndarray, pos2pix: Callable[[float, float], tuple[int, int]],
+                  evidence: StepEvidence, caption: str = "") -> np.ndarray:
     """``frame`` [H, W, 3] uint8 with the motions, ELAI links (labelled α), plan, a caption and the legend."""
     from PIL import Image, ImageDraw
 

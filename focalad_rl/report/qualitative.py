@@ -3,10 +3,10 @@
 Both policies played the same (scenario, seed) episodes, so their records pair up. An episode is "fixed" when
 "before" collided and "after" did not, "regressed" for the reverse. Each chosen episode is replayed once per
 policy with rendering on (same env config and seed as the evaluation, the same deterministic
-:class:`~focalad_rl.evaluation.policies.FocalADPolicy` actions), and every decision's frame gets the model's plan,
-predicted motions and ELAI links (:mod:`focalad_rl.report.overlay`). Outputs per episode: one GIF per policy and
-a PNG strip (one column per policy, a few frames each, time running down). The replay's own collision outcome is stored next
-to the evaluation's so a mismatch is visible, not hidden.
+:class:`~focalad_rl.evaluation.policies.FocalADPolicy` actions), and every decision's frame gets the model's
+plan, predicted motions and ELAI links (:mod:`focalad_rl.report.overlay`). Outputs per episode: one GIF per
+policy and a PNG strip (one column per policy, a few frames each, time running down). The replay's own
+collision outcome is stored next to the evaluation's so a mismatch is visible, not hidden.
 
 When no episode differs, the first adversarial episode is shown as an "example" (labelled so) when
 ``fallback_example`` is set: the report still shows what the model attends to.

@@ -2,10 +2,10 @@
 
 A report compares *roles*: "before" (the pretrained checkpoint), "after" (the fine-tuned one), any number of
 named baselines (FocalAD checkpoints or SB3 .zip files) and the references (the privileged expert and constant
-velocity, which bound the range: the expert should rarely crash, constant velocity shows the adversaries' bite).
-Open loop scores the FocalAD checkpoints on dataset splits; closed loop drives every policy through the same
-held-out episodes (:func:`focalad_rl.evaluation.closed_loop.compare_closed_loop`), and only the policies the
-cache does not already hold are run.
+velocity, which bound the range: the expert should rarely crash, constant velocity shows the adversaries'
+bite). Open loop scores the FocalAD checkpoints on dataset splits; closed loop drives every policy through the
+same held-out episodes (:func:`focalad_rl.evaluation.closed_loop.compare_closed_loop`), and only the policies
+the cache does not already hold are run.
 """
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ class PolicySpec:
             return cls(name, role, "sb3", str(path))
         if (path / "config.json").is_file():
             return cls(name, role, "focalad", str(path))
-        raise ValueError(f"{name}: {source} is neither a checkpoint directory (with config.json), an SB3 .zip "
-                         f"nor one of {list(REFERENCES)}")
+        raise ValueError(f"{name}: {source} is neither a checkpoint directory (with config.json), an SB3 "
+                         f".zip nor one of {list(REFERENCES)}")
 
     def fingerprint(self) -> dict[str, str]:
         """What the policy's behaviour is a function of (see :mod:`focalad_rl.report.cache`)."""
@@ -89,7 +89,8 @@ def open_loop_results(specs: list[PolicySpec], data: str, splits: list[str], eva
         if spec.kind != "focalad":
             continue
         fingerprint = spec.fingerprint()
-        parts = {split: {"policy": fingerprint, "dataset_sha256": data_sha, "split": split} for split in splits}
+        parts = {split: {"policy": fingerprint, "dataset_sha256": data_sha, "split": split}
+                 for split in splits}
         results = {split: cache.load("open_loop", parts[split]) for split in splits}
         missing = [split for split, value in results.items() if value is None]
         if missing:
