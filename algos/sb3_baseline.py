@@ -73,6 +73,7 @@ class SB3BaselineConfig:
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
     total_steps: int = param(100_000, low=1, doc="env steps (decisions, 0.5 s each) summed over envs")
     n_envs: int = param(4, low=1, high=64, doc="vectorised envs")
+    fast_simulation: bool = param(True, doc="our exact fast layer; false = stock highway-env code")
     vec_env: str = param("dummy", choices=("dummy", "subproc"), doc="DummyVecEnv (fine on 2 cores) or SubprocVecEnv")
     seed: int = param(0, low=0, high=99_999, doc="first training seed; envs get seed … seed + n_envs - 1")
     n_steps: int = param(256, low=1, doc="PPO rollout length per env")
@@ -99,6 +100,7 @@ class EnvMaker:
     variant: str
     difficulty: float
     duration: float
+    fast_simulation: bool = True
 
     def __call__(self) -> gym.Env:
         import focalad_rl.envs as suite
@@ -106,7 +108,8 @@ class EnvMaker:
         from focalad_rl.envs.wrappers import FlattenScene
         from stable_baselines3.common.monitor import Monitor
 
-        config: dict[str, Any] = {"difficulty": self.difficulty, "duration": self.duration}
+        config: dict[str, Any] = {"difficulty": self.difficulty, "duration": self.duration,
+                                  "fast_simulation": self.fast_simulation}
         if self.variant == "discrete":
             config["action"] = {"type": "DiscreteMetaAction"}
         env = FlattenScene(suite.make(self.env_id, config=config))
@@ -119,7 +122,7 @@ def make_vec_env(config: SB3BaselineConfig):
     """The vectorised training envs, seeded ``config.seed + i``."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    makers = [EnvMaker(config.env_id, config.variant, config.difficulty, config.duration)
+    makers = [EnvMaker(config.env_id, config.variant, config.difficulty, config.duration, config.fast_simulation)
               for _ in range(config.n_envs)]
     vec = DummyVecEnv(makers) if config.vec_env == "dummy" else SubprocVecEnv(makers, start_method="spawn")
     vec.seed(config.seed)
