@@ -102,7 +102,11 @@ def _ego_status(frames: list[Snapshot], road, ego) -> np.ndarray:
     s, r = lane.local_coordinates(ego.position)
     lane_heading = -float(S.wrap_angle(ego.heading - lane.heading_at(s)))
     limit = lane.speed_limit if lane.speed_limit is not None else 30.0
-    acceleration = float(ego.action.get("acceleration", 0.0))
+    # measured over the last decision, never the controller's current command: feeding the command lets an
+    # imitation policy copy the expert's braking instead of learning when to brake (causal confusion)
+    acceleration = 0.0
+    if len(frames) > 1:
+        acceleration = float(state[SPEED] - frames[-2].states[0][SPEED]) / S.POLICY_DT
     return np.array([state[SPEED], acceleration, yaw_rate, -r, lane_heading, limit], dtype=np.float64)
 
 

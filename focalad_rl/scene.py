@@ -16,7 +16,8 @@ agents                 [N, H, 8]           N nearest agents, H history frames (o
                                            x, y, cos h, sin h, vx, vy, length, width
 agents_valid           [N, H] bool         agent present in that frame
 ego_hist               [H, 8]              the ego's own history, same features (last frame is 0, 0, 1, 0, v, 0, ...)
-ego_status             [6]                 speed m/s, acceleration m/s², yaw rate rad/s, lateral offset to lane centre
+ego_status             [6]                 speed m/s, acceleration m/s² and yaw rate rad/s (both measured over the
+                                           last 0.5 s), lateral offset to lane centre
                                            m (left +), heading relative to lane rad, speed limit m/s
 map                    [M, P, 4]           M lane centre-line polylines, P points: x, y, cos, sin of lane direction
 map_valid              [M, P] bool         point present

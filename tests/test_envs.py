@@ -142,3 +142,14 @@ def test_curriculum_raises_the_adversarial_share_with_frames():
     with pytest.raises(ValueError, match="curriculum.end"):
         gym.make("focalad/adversarial-v0", config={"curriculum": {"start": 0.0, "end": 2.0, "ramp_frames": 1,
                                                                   "frames_done": 0}})
+
+
+def test_ego_status_acceleration_is_measured_not_the_controller_command():
+    env = gym.make("focalad/sudden-brake-v0", config={"duration": 8.0, "difficulty": 1.0, "ego_driver": "expert"})
+    obs, _ = env.reset(seed=0)
+    prev_speed = obs["ego_status"][0]
+    for _ in range(12):
+        obs, *_ = env.step(np.zeros(12))
+        measured = (obs["ego_status"][0] - prev_speed) / 0.5
+        assert obs["ego_status"][1] == pytest.approx(measured, abs=1e-4)
+        prev_speed = obs["ego_status"][0]
