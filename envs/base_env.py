@@ -218,6 +218,8 @@ class FocalADEnv(AbstractEnv):
 
     def _info(self, obs, action=None) -> dict:
         info = super()._info(obs, action)
+        if isinstance(info.get("action"), np.ndarray):
+            info["action"] = info["action"].copy()  # a caller reusing one action buffer must not alias infos
         ego = self.vehicle
         nearby = [v.speed for v in self.road.vehicles if v is not ego and abs(v.position[0] - ego.position[0]) < 60]
         info.update({
