@@ -29,8 +29,14 @@ def main() -> None:
     parser.add_argument("--train-command", required=True)
     parser.add_argument("--data-command", required=True)
     parser.add_argument("--notes", default="")
+    parser.add_argument("--closed-loop", type=Path, action="append", default=[],
+                        help="`focalad-rl evaluate --closed-loop` metrics.json to tabulate (repeatable)")
     args = parser.parse_args()
     train = json.loads(args.train.read_text())
+    if "seed" not in train and "config" in train:  # a fine-tuning run: make it look like a training summary
+        ppo = train["config"]["ppo"]
+        train = {**train, "seed": ppo["seed"], "epochs": train["iterations"], "steps": train["frames"],
+                 "train_samples": train["frames"], "samples_per_s": train["frames_per_s"]}
     scored = json.loads(args.eval.read_text())["open_loop"]
     size = (args.checkpoint / "model.safetensors").stat().st_size
     splits = list(scored)
@@ -52,6 +58,21 @@ def main() -> None:
         lines.append(f"| {label} | " + " | ".join(f"{scale * scored[s][key]:.3f}" for s in splits) + " |")
     lines += ["", f"Samples: " + ", ".join(f"{s} {int(scored[s]['samples'])}" for s in splits) + ". One training "
               "seed: see `docs/results/ablation.md` for the spread over seeds.", ""]
+    for path in args.closed_loop:
+        block = json.loads(path.read_text())["closed_loop"]
+        proto = block["protocol"]
+        scenarios = sorted(next(iter(block["policies"].values()))["table"]["scenarios"])
+        lines += ["## Closed-loop collision rate (%)", "",
+                  f"{proto['episodes_per_scenario']} held-out episodes per scenario (seeds {proto['seed_base']}+, "
+                  f"difficulty {proto['difficulty']}, {proto['duration']} s), 95% Wilson intervals. Raw: `{path}`.",
+                  "", "| policy | " + " | ".join(scenarios) + " |", "|---|" + "---:|" * len(scenarios)]
+        for name, policy in block["policies"].items():
+            cells = []
+            for scenario in scenarios:
+                c = policy["table"]["scenarios"][scenario]["collision"]
+                cells.append(f"{100 * c['rate']:.0f} [{100 * c['ci'][0]:.0f}, {100 * c['ci'][1]:.0f}]")
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
     if args.notes:
         lines += ["## Notes", "", args.notes, ""]
     (args.checkpoint / "README.md").write_text("\n".join(lines))
