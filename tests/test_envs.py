@@ -153,3 +153,18 @@ def test_ego_status_acceleration_is_measured_not_the_controller_command():
         measured = (obs["ego_status"][0] - prev_speed) / 0.5
         assert obs["ego_status"][1] == pytest.approx(measured, abs=1e-4)
         prev_speed = obs["ego_status"][0]
+
+
+def test_detection_noise_jitters_drops_and_is_off_by_default():
+    clean = gym.make("focalad/nominal-v0", config=SHORT)
+    noisy = gym.make("focalad/nominal-v0", config={**SHORT, "detection_noise": {
+        "enabled": True, "position_std": 0.5, "miss_probability": 0.3, "false_positives": 2.0}})
+    obs_clean, _ = clean.reset(seed=4)
+    obs_noisy, _ = noisy.reset(seed=4)
+    assert np.array_equal(clean.reset(seed=4)[0]["agents"], obs_clean["agents"])  # no noise unless enabled
+    both = obs_clean["agents_valid"].astype(bool) & obs_noisy["agents_valid"].astype(bool)
+    jitter = np.abs(obs_noisy["agents"][..., :2] - obs_clean["agents"][..., :2])[both]
+    assert 0.1 < jitter.mean() < 1.5
+    dropped = obs_clean["agents_valid"].astype(bool) & ~obs_noisy["agents_valid"].astype(bool)
+    assert dropped.sum() > 0
+    np.testing.assert_array_equal(obs_noisy["ego_hist"], obs_clean["ego_hist"])  # the ego is never noised
