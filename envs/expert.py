@@ -34,12 +34,10 @@ def corridor_leader(ego, lane_index) -> tuple[Vehicle | None, float]:
     along = np.array([np.cos(heading), np.sin(heading)])
     lateral_dir = np.array([-along[1], along[0]])
     # one vectorised projection instead of a lane.local_coordinates call per vehicle (straight lanes here)
-    positions = np.array([v.position for v in others])
-    velocities = np.array([v.velocity for v in others])
-    lengths = np.array([v.LENGTH for v in others])
-    widths = np.array([v.WIDTH for v in others])
-    origin = lane.position(s_ego, 0.0)
-    delta = positions - origin
+    states = np.array([(v.position[0], v.position[1], v.speed, v.heading, v.LENGTH, v.WIDTH) for v in others])
+    lengths, widths = states[:, 4], states[:, 5]
+    velocities = states[:, 2:3] * np.stack([np.cos(states[:, 3]), np.sin(states[:, 3])], axis=1)
+    delta = states[:, 0:2] - lane.position(s_ego, 0.0)
     s = s_ego + delta @ along
     r = delta @ lateral_dir
     gap = s - s_ego - (ego.LENGTH + lengths) / 2
