@@ -9,7 +9,7 @@ import pytest
 from focalad_rl.checkpoint import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = {"focalad-highway": True, "sparsedrive-highway": False}  # name → use_elai
+SHIPPED = {"focalad-highway": True, "sparsedrive-highway": False, "focalad-highway-ppo": True}  # → use_elai
 
 
 @pytest.mark.parametrize("name, use_elai", SHIPPED.items())
