@@ -21,15 +21,6 @@ from focalad_rl.model import ModelConfig, make_model
 from focalad_rl.scene import NUM_AGENTS
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Tiny tensors: one intra-op thread is fastest and immune to OpenMP spinning on a shared 2-core box."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def test_wta_picks_best_mode_over_valid_steps_by_hand():
     target = torch.tensor([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
     valid = torch.tensor([True, True, False])

@@ -18,15 +18,6 @@ from focalad_rl.scene import (
 )
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Tiny tensors: one intra-op thread is fastest and immune to OpenMP spinning on a shared 2-core box."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
-
-
 def make_scene(batch=2, present=(0, 3, 5, 8, 9, 12, 15), lanes=3, seed=0):
     """A highway-like scene: ego at 25 m/s, agents on three lanes, straight lanes, constant-velocity futures."""
     g = torch.Generator().manual_seed(seed)
