@@ -26,11 +26,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
+from tqdm import tqdm
+
 from focalad_rl.algos.finetune_env import make_batched_env
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import ImitationPrior, auxiliary_imitation_loss, kl_to_prior
-from tqdm import tqdm
-
 from focalad_rl.config import ConfigError, param
 from focalad_rl.runtime import resolve_device, seed_everything
 from focalad_rl.signals import GracefulStop, resume_command, stop_message
@@ -83,11 +83,11 @@ def run(args, config: FinetuneConfig, run_dir) -> int:
 
 def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -> dict:
     """Run PPO and return the final metrics (also written to ``run_dir/metrics.json``)."""
-    from focalad_rl.algos.actor import make_actor_critic
     from torchrl.collectors import Collector
     from torchrl.objectives import ClipPPOLoss
     from torchrl.objectives.value import GAE
 
+    from focalad_rl.algos.actor import make_actor_critic
     from focalad_rl.checkpoint import load_checkpoint, load_training_state
 
     ppo = config.ppo

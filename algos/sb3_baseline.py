@@ -25,11 +25,11 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from focalad_rl.envs import SUITE_IDS
-from focalad_rl.envs.actions import ACTION_SHAPE, X_RANGE, Y_RANGE
 
 from focalad_rl import scene as S
 from focalad_rl.config import ConfigError, param
+from focalad_rl.envs import SUITE_IDS
+from focalad_rl.envs.actions import ACTION_SHAPE, X_RANGE, Y_RANGE
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
 
 VARIANTS = ("trajectory", "discrete")
@@ -103,10 +103,11 @@ class EnvMaker:
     fast_simulation: bool = True
 
     def __call__(self) -> gym.Env:
-        import focalad_rl.envs as suite
         import highway_env  # noqa: F401  (a spawned worker starts with an empty registry)
-        from focalad_rl.envs.wrappers import FlattenScene
         from stable_baselines3.common.monitor import Monitor
+
+        import focalad_rl.envs as suite
+        from focalad_rl.envs.wrappers import FlattenScene
 
         config: dict[str, Any] = {"difficulty": self.difficulty, "duration": self.duration,
                                   "fast_simulation": self.fast_simulation}

@@ -60,7 +60,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from focalad_rl.algos.finetune import FinetuneConfig, finetune
-
     from focalad_rl.checkpoint import save_checkpoint
     from focalad_rl.config import load_config
     from focalad_rl.model import FocalAD, ModelConfig

@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from focalad_rl.envs.fast_subclass import derive_fast_subclass
 from highway_env.road.lane import AbstractLane, SineLane, StraightLane
 from highway_env.road.road import LaneIndex, RoadNetwork
 from highway_env.utils import get_class_path
+
+from focalad_rl.envs.fast_subclass import derive_fast_subclass
 
 _TWO_PI = 2 * math.pi
 

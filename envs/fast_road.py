@@ -15,11 +15,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from focalad_rl.envs.fast_network import AxisAlignedStraightLane, accelerate_network
-from focalad_rl.envs.fast_subclass import derive_fast_subclass, is_fast_subclass
 from highway_env.road.lane import AbstractLane
 from highway_env.road.road import LaneIndex, Road
 from highway_env.vehicle.objects import Landmark, RoadObject
+
+from focalad_rl.envs.fast_network import AxisAlignedStraightLane, accelerate_network
+from focalad_rl.envs.fast_subclass import derive_fast_subclass, is_fast_subclass
 
 _NEIGHBOUR_MARGIN = 1  # margin of the stock on_lane test in Road.neighbour_vehicles [m]
 _PREFILTER_TOLERANCE = 1e-6  # relative slack of the collision prefilter; float error is ~1e-15 [-]

@@ -16,6 +16,8 @@ or build roads directly with :class:`FastRoad` / :class:`FastRoadNetwork`. What 
 
 from __future__ import annotations
 
+from highway_env.road.road import Road
+
 from focalad_rl.envs.fast_network import (
     AxisAlignedSineLane,
     AxisAlignedStraightLane,
@@ -25,7 +27,6 @@ from focalad_rl.envs.fast_network import (
 )
 from focalad_rl.envs.fast_road import FastRoad, fast_road_class
 from focalad_rl.envs.fast_vehicles import clip_scalar, fast_class, fast_vehicle
-from highway_env.road.road import Road
 
 __all__ = [
     "AxisAlignedSineLane",

@@ -17,12 +17,13 @@ through ``self``, so user overrides (``desired_gap``, ``change_lane_policy``, ``
 from __future__ import annotations
 
 import numpy as np
-from focalad_rl.envs.fast_subclass import derive_fast_subclass, inherited_after
 from highway_env import utils
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import RoadObject
+
+from focalad_rl.envs.fast_subclass import derive_fast_subclass, inherited_after
 
 _FLOAT_TYPES = (float, np.float64)
 _BOUND_TYPES = (int, float, np.float64)

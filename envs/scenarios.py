@@ -7,15 +7,15 @@ the ego at ``merge_time``. Each scenario also names stretches of road the backgr
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from focalad_rl import scene as S
 from focalad_rl.envs import adversaries as A
 from focalad_rl.envs.base_env import EGO_START_X, FocalADEnv
-from focalad_rl.envs.road import LANE_WIDTH, RAMP_EDGE, Ramp, main_lane
+from focalad_rl.envs.road import RAMP_EDGE, Ramp, main_lane
 
 ADVERSARIAL = tuple(s for s in S.SCENARIOS if s != "nominal")
 

@@ -111,11 +111,11 @@ def test_suites_and_seed_ranges():
 
 
 def test_focalad_checkpoint_acts_with_its_argmax_plan_mode(tiny_checkpoint):
-    import focalad_rl.envs  # noqa: F401
     import gymnasium as gym
-    from focalad_rl.algos.plan_distribution import PlanDistribution
 
+    import focalad_rl.envs  # noqa: F401
     from focalad_rl import scene as S
+    from focalad_rl.algos.plan_distribution import PlanDistribution
 
     policy = FocalADPolicy(tiny_checkpoint)
     env = gym.make("focalad/nominal-v0", config={"duration": 2.0})

@@ -7,7 +7,6 @@ import shutil
 import numpy as np
 import pytest
 import torch
-from focalad_rl.envs.ground_truth import EpisodeLog, Snapshot
 
 from focalad_rl import scene as S
 from focalad_rl.cli import main
@@ -18,6 +17,7 @@ from focalad_rl.data.config import CollectConfig, check_collect_config
 from focalad_rl.data.rollout import EpisodeJob, run_expert_episode
 from focalad_rl.data.samples import criticality, episode_samples, episode_tracks, future_boxes
 from focalad_rl.data.shards import ShardWriter, remove_stale_temp, write_shard
+from focalad_rl.envs.ground_truth import EpisodeLog, Snapshot
 
 TINY = ["nominal_train.episodes=2", "nominal_val.episodes=2", "adversarial_val.episodes=2",
         "adversarial_val.scenarios=[cut-in, sudden-brake]", "episode_duration=8.0", "workers=1",

@@ -8,6 +8,12 @@ import gymnasium as gym
 import highway_env  # noqa: F401  (registers the stock env ids)
 import numpy as np
 import pytest
+from highway_env.road.lane import CircularLane, SineLane, StraightLane
+from highway_env.road.road import Road, RoadNetwork
+from highway_env.vehicle.behavior import IDMVehicle, LinearVehicle
+from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
+from highway_env.vehicle.objects import Landmark, Obstacle
+
 from focalad_rl.envs.fast_sim import (
     AxisAlignedStraightLane,
     FastRoad,
@@ -17,11 +23,6 @@ from focalad_rl.envs.fast_sim import (
     fast_class,
     fast_vehicle,
 )
-from highway_env.road.lane import CircularLane, SineLane, StraightLane
-from highway_env.road.road import Road, RoadNetwork
-from highway_env.vehicle.behavior import IDMVehicle, LinearVehicle
-from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
-from highway_env.vehicle.objects import Landmark, Obstacle
 
 # Small but dense scenes: lane changes and crashes still happen within a few seconds.
 SCENARIOS = {

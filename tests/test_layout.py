@@ -1,7 +1,8 @@
 """Packaging: every subpackage is listed in pyproject (a wheel must not silently drop one)."""
 
-import tomllib
 from pathlib import Path
+
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -19,7 +19,13 @@ from torchrl.objectives.value import GAE
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.algos.action_transform import PlanModeAction
 from focalad_rl.algos.actor import LOG_PROB_KEY, make_actor_critic
-from focalad_rl.algos.plan_distribution import ACTION_DIM, WAYPOINT_DIM, PlanDistribution, plan_kl, waypoint_box
+from focalad_rl.algos.plan_distribution import (
+    ACTION_DIM,
+    WAYPOINT_DIM,
+    PlanDistribution,
+    plan_kl,
+    waypoint_box,
+)
 from focalad_rl.algos.ppo_config import CurriculumConfig, PPOConfig
 from focalad_rl.algos.prior import ImitationPrior, auxiliary_imitation_loss, kl_to_prior
 from focalad_rl.algos.rescoring import collision_aware_plan_logits

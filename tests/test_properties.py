@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from focalad_rl.envs.actions import X_RANGE, Y_RANGE, check_trajectory
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from focalad_rl import scene as S
 from focalad_rl.config import ConfigError, load_config, param
+from focalad_rl.envs.actions import X_RANGE, Y_RANGE, check_trajectory
 
 FAST = settings(max_examples=40, deadline=None)
 

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import pytest
 import torch
-from focalad_rl.algos.finetune_env import FinetuneEnvFactory
-from focalad_rl.algos.pretrain import PretrainConfig
 from safetensors.torch import load_file
 
 from focalad_rl import scene as S
+from focalad_rl.algos.finetune_env import FinetuneEnvFactory
+from focalad_rl.algos.pretrain import PretrainConfig
 from focalad_rl.checkpoint import CheckpointError, load_checkpoint, load_training_state, save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.config import ConfigError, load_config

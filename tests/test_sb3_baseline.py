@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from focalad_rl.algos.sb3_baseline import (
     MODEL_FILE,
     NormalisedTrajectory,
@@ -13,9 +14,8 @@ from focalad_rl.algos.sb3_baseline import (
     normalised_to_waypoints,
     train_sb3_baseline,
 )
-from focalad_rl.envs.actions import check_trajectory
-
 from focalad_rl.cli import main
+from focalad_rl.envs.actions import check_trajectory
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig, evaluate_closed_loop
 from focalad_rl.evaluation.policies import SB3Policy
 
@@ -34,8 +34,9 @@ def test_normalised_action_maps_into_the_env_box():
 
 
 def test_wrapper_space_is_the_unit_box():
-    import focalad_rl.envs  # noqa: F401
     import gymnasium as gym
+
+    import focalad_rl.envs  # noqa: F401
 
     env = NormalisedTrajectory(gym.make("focalad/nominal-v0", config={"duration": 1.0}))
     assert env.action_space.shape == (12,) and env.action_space.low.min() == -1.0
