@@ -11,8 +11,6 @@ An episode is reproducible from (scenario id, config, seed): every random draw c
 
 from __future__ import annotations
 
-import copy
-
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.envs.common.action import action_factory
@@ -236,20 +234,6 @@ class FocalADEnv(AbstractEnv):
         if isinstance(self.observation_type, SceneObservation):
             info["agent_ids"] = self.observation_type.agent_ids.copy()  # stable id per agent slot, -1 empty
         return info
-
-    def render(self):
-        return super().render()
-
-    def __deepcopy__(self, memo):
-        cls = self.__class__
-        result = cls.__new__(cls)
-        memo[id(self)] = result
-        for k, v in self.__dict__.items():
-            if k not in ["viewer", "_record_video_wrapper"]:
-                setattr(result, k, copy.deepcopy(v, memo))
-            else:
-                setattr(result, k, None)
-        return result
 
 
 def _nested(adversary_config: dict) -> bool:
