@@ -34,9 +34,6 @@ class Snapshot:
     states: np.ndarray
     crashed: np.ndarray
 
-    def row_of(self) -> dict[int, int]:
-        return {int(i): r for r, i in enumerate(self.ids)}
-
 
 @dataclass
 class EpisodeLog:
@@ -48,12 +45,6 @@ class EpisodeLog:
     adversary_params: dict[str, float]
     snapshots: list[Snapshot] = field(default_factory=list)
     collisions: list[dict] = field(default_factory=list)  # {"time", "ids": [a, b]} once per pair
-
-    def snapshot_at(self, time: float) -> Snapshot | None:
-        for snap in self.snapshots:
-            if abs(snap.time - time) < 1e-6:
-                return snap
-        return None
 
 
 def take_snapshot(vehicles, time: float, lanes_count: int) -> Snapshot:
