@@ -51,7 +51,7 @@ class FocalADEnv(AbstractEnv):
 
     def configure(self, config: dict | None) -> None:
         if config:
-            for key in ("reward", "detection_noise"):
+            for key in ("reward", "detection_noise", "expert_lapses"):
                 if isinstance(config.get(key), dict):  # partial nested dicts keep the other defaults
                     config = {**config, key: {**self.config.get(key, {}), **config[key]}}
         super().configure(config)
@@ -77,6 +77,9 @@ class FocalADEnv(AbstractEnv):
         self._next_id = 0
         self.ground_truth = None  # marks "initial placement": the fast layer is applied to the whole road after
         self.noise_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))
+        # its own stream from the seed, so turning lapses on leaves the traffic of an episode unchanged
+        self.lapse_rng = np.random.default_rng([int(self._episode_seed or 0), 0x1A95E])
+        self._lapse_end: float | None = None
         scenario = self._draw_scenario(rng)
         params = {} if scenario == "nominal" else adversaries.sample_params(
             scenario, self.config["difficulty"], rng, self.config["adversary"].get(scenario, {})
@@ -173,7 +176,24 @@ class FocalADEnv(AbstractEnv):
     def step(self, action):
         if isinstance(self.action_type, TrajectoryAction) and self.config["ego_driver"] == "policy":
             action = check_trajectory(action).reshape(-1)  # refuse bad input before anything moves
+        self._update_lapse()
         return super().step(action)
+
+    def _update_lapse(self) -> None:
+        """End a finished expert lapse and maybe start one (at a decision time; see ``LAPSE_SPECS``)."""
+        spec, ego = self.config["expert_lapses"], self.vehicle
+        if spec["rate"] <= 0 or self.config["ego_driver"] != "expert" or not isinstance(ego, EgoVehicle):
+            return
+        if self._lapse_end is not None and self.time >= self._lapse_end - 1e-9:
+            ego.lapse_acceleration, self._lapse_end = None, None
+        if self._lapse_end is None and self.lapse_rng.random() < spec["rate"] * S.POLICY_DT:
+            steps = self.lapse_rng.integers(round(spec["min_duration"] / S.POLICY_DT),
+                                            round(spec["max_duration"] / S.POLICY_DT) + 1)
+            acceleration = float(self.lapse_rng.uniform(spec["min_acceleration"], spec["max_acceleration"]))
+            self._lapse_end = float(self.time + steps * S.POLICY_DT)
+            ego.lapse_acceleration = acceleration
+            self.ground_truth.lapses.append({"start": float(self.time), "end": self._lapse_end,
+                                             "acceleration": acceleration})
 
     def _simulate(self, action=None) -> None:
         super()._simulate(action)

@@ -30,6 +30,7 @@ class EgoVehicle(IDMVehicle):
         self.main_lanes = None  # lane indices the expert may use (never the on-ramp)
         self.reference: PlanReference | None = None
         self.plan_elapsed = 0.0
+        self.lapse_acceleration: float | None = None  # set by the env during an expert lapse (m/s²)
 
     def set_plan(self, waypoints_world: np.ndarray) -> None:
         """Start following ``waypoints_world`` [6, 2] (world frame, m, 0.5 s apart) from now."""
@@ -73,6 +74,11 @@ class EgoVehicle(IDMVehicle):
 
     def _expert_act(self) -> None:
         self.follow_road()
+        if self.lapse_acceleration is not None:  # inattentive: hold the lane and one acceleration
+            steering = float(np.clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
+                                     self.MAX_STEERING_ANGLE))
+            Vehicle.act(self, {"steering": steering, "acceleration": self.lapse_acceleration})
+            return
         if self.enable_lane_change:
             self.change_lane_policy()
         steering = float(np.clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,

@@ -45,6 +45,7 @@ class EpisodeLog:
     adversary_params: dict[str, float]
     snapshots: list[Snapshot] = field(default_factory=list)
     collisions: list[dict] = field(default_factory=list)  # {"time", "ids": [a, b]} once per pair
+    lapses: list[dict] = field(default_factory=list)  # expert lapses: {"start", "end" (s), "acceleration"}
 
 
 def take_snapshot(vehicles, time: float, lanes_count: int) -> Snapshot:

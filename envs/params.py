@@ -83,8 +83,21 @@ ENV_SPECS: dict[str, Spec] = {
     "offroad_terminal": Spec(True, doc="end the episode when the ego leaves the road"),
 }
 
+#: Expert lapses (DART-style perturbations for data collection; ``ego_driver: expert`` only). During a lapse the
+#: expert holds one acceleration and its lane, ignoring every leader; afterwards it recovers from wherever that
+#: left it. The data builder drops samples whose 3 s ego future overlaps a lapse, so the planner learns only the
+#: recovery, from states its own mistakes lead to (a closing gap after its history said "keep accelerating").
+LAPSE_SPECS: dict[str, Spec] = {
+    "rate": Spec(0.0, 0.0, 2.0, doc="lapses started per second of driving (0 = off)"),
+    # long and hard enough to reach the states a copycat planner drives into: too fast, gap closing
+    "min_duration": Spec(1.5, 0.5, 10.0, doc="s, rounded to decision steps"),
+    "max_duration": Spec(4.0, 0.5, 10.0, doc="s, rounded to decision steps"),
+    "min_acceleration": Spec(0.0, -5.0, 5.0, doc="m/s² held during a lapse, drawn uniformly"),
+    "max_acceleration": Spec(2.5, -5.0, 5.0, doc="m/s²"),
+}
+
 #: Keys holding dicts, checked key by key against their own specs.
-NESTED_SPECS = {"reward": REWARD_SPECS, "detection_noise": NOISE_SPECS}
+NESTED_SPECS = {"reward": REWARD_SPECS, "detection_noise": NOISE_SPECS, "expert_lapses": LAPSE_SPECS}
 #: highway-env's own keys we accept untouched (rendering, etc.).
 PASSTHROUGH = {"observation", "action", "screen_width", "screen_height", "centering_position", "scaling",
                "show_trajectories", "render_agent", "offscreen_rendering", "manual_control",
@@ -115,6 +128,11 @@ def check_env_config(config: dict[str, Any], extra_keys: set[str] = frozenset())
         elif key not in PASSTHROUGH and key not in extra_keys:
             raise ValueError(f"env config '{key}' is unknown (known: {', '.join(sorted(ENV_SPECS))}, "
                              f"{', '.join(sorted(NESTED_SPECS))})")
+    lapses = config.get("expert_lapses", {})
+    for low, high in (("min_duration", "max_duration"), ("min_acceleration", "max_acceleration")):
+        if low in lapses and high in lapses and lapses[low] > lapses[high]:
+            raise ValueError(f"env config 'expert_lapses.{low}' = {lapses[low]} exceeds "
+                             f"'expert_lapses.{high}' = {lapses[high]}")
     frames = config.get("simulation_frequency", SIMULATION_FREQUENCY) / config.get("policy_frequency",
                                                                                      POLICY_FREQUENCY)
     if frames != int(frames):

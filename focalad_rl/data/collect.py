@@ -37,7 +37,8 @@ def plan_jobs(config: CollectConfig) -> list[EpisodeJob]:
         for i in range(split.episodes):
             jobs.append(EpisodeJob(split=name, episode=i, seed=split.seed_offset + i,
                                    scenario=split.scenarios[i % len(split.scenarios)],
-                                   difficulty=split.difficulty, duration=config.episode_duration, steps=steps))
+                                   difficulty=split.difficulty, duration=config.episode_duration, steps=steps,
+                                   expert_lapse_rate=split.expert_lapse_rate))
     return jobs
 
 

@@ -44,6 +44,9 @@ class SplitConfig:
                                  doc="episode i plays scenarios[i % len]")
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty (ignored by nominal)")
     survived_only: bool = param(True, doc="keep only episodes the expert finished without a crash")
+    expert_lapse_rate: float = param(0.0, low=0.0, high=2.0,
+                                     doc="expert lapses per second (DART-style perturbations, env key "
+                                         "expert_lapses); samples whose 3 s ego future overlaps one are dropped")
 
 
 @dataclass

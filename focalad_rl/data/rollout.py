@@ -28,6 +28,7 @@ class EpisodeJob:
     difficulty: float
     duration: float
     steps: int  # leading decision steps that become samples
+    expert_lapse_rate: float = 0.0  # lapses per s (env key expert_lapses.rate)
 
 
 @dataclass
@@ -48,7 +49,10 @@ def env_id(scenario: str) -> str:
 
 def env_config(job: EpisodeJob) -> dict:
     """The env config of an expert episode (``fast_simulation`` left at the suite's default)."""
-    return {"ego_driver": "expert", "duration": float(job.duration), "difficulty": float(job.difficulty)}
+    config = {"ego_driver": "expert", "duration": float(job.duration), "difficulty": float(job.difficulty)}
+    if job.expert_lapse_rate > 0:
+        config["expert_lapses"] = {"rate": float(job.expert_lapse_rate)}
+    return config
 
 
 def _env(job: EpisodeJob):
@@ -58,7 +62,7 @@ def _env(job: EpisodeJob):
     import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 
     config = env_config(job)
-    key = (job.scenario, tuple(sorted(config.items())))
+    key = (job.scenario, repr(sorted(config.items())))  # repr: the lapse config is a (unhashable) dict
     if key not in _ENVS:
         _ENVS[key] = gym.make(env_id(job.scenario), config=config)
     return _ENVS[key]
@@ -93,6 +97,7 @@ def run_expert_episode(job: EpisodeJob) -> tuple[list[dict], list[np.ndarray], o
         "collisions": [{"time": float(c["time"]), "ids": [int(i) for i in c["ids"]]} for c in log.collisions],
         "adversary_id": int(log.adversary_id),
         "adversary_params": {k: float(v) for k, v in log.adversary_params.items()},
+        "lapses": [dict(lapse) for lapse in log.lapses],
     }
     return observations, slot_ids, log, summary
 

@@ -136,6 +136,9 @@ def episode_samples(observations: list[dict[str, np.ndarray]], slot_ids: list[np
                     *, steps: int, scenario: int, seed: int, episode: int) -> dict[str, np.ndarray]:
     """The samples of the first ``steps`` decision steps of one episode (fewer if it ended earlier).
 
+    Steps whose 3 s ego future overlaps an expert lapse (``log.lapses``) are left out: there the logged future
+    is the perturbation, not the expert. Steps right after a lapse stay, with the lapse in their history.
+
     Args:
         observations: per decision step k (t = 0.5 k s), the env's scene observation dict.
         slot_ids: per decision step, [N] int64 stable id of each agent slot (-1 empty): ``info["agent_ids"]``.
@@ -152,7 +155,8 @@ def episode_samples(observations: list[dict[str, np.ndarray]], slot_ids: list[np
     out: dict[str, list[np.ndarray]] = {key: [] for key in S.SCENE_FIELDS}
     out.update({f"meta/{key}": [] for key in S.META_KEYS})
     ego = np.array([tracks.ego_id])
-    for k in range(count):
+    kept = [k for k in range(count) if not _future_in_lapse(k * S.POLICY_DT, log.lapses)]
+    for k in kept:
         frame = tracks.frame_of(k * S.POLICY_DT)
         ego_xy = tracks.boxes[tracks.ego_id, frame, 0:2]
         ego_heading = float(tracks.boxes[tracks.ego_id, frame, 2])
@@ -176,7 +180,13 @@ def episode_samples(observations: list[dict[str, np.ndarray]], slot_ids: list[np
         out["meta/episode"].append(np.int64(episode))
         out["meta/step"].append(np.int64(k))
         out["meta/adversary"].append(np.int64(adversary[0] if adversary.size else -1))
-    return {key: _stack(key, values, count) for key, values in out.items()}
+    return {key: _stack(key, values, len(kept)) for key, values in out.items()}
+
+
+def _future_in_lapse(time: float, lapses: list[dict]) -> bool:
+    """Whether the 3 s ego future after ``time`` (s) overlaps an expert lapse: its label is not the expert's."""
+    horizon = time + S.PLAN_STEPS * S.POLICY_DT
+    return any(lapse["start"] < horizon - 1e-9 and lapse["end"] > time + 1e-9 for lapse in lapses)
 
 
 def _stack(key: str, values: list[np.ndarray], count: int) -> np.ndarray:
