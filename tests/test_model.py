@@ -227,3 +227,21 @@ def test_model_config_bounds_and_divisibility():
         load_config(ModelConfig, None, [f"top_k={NUM_AGENTS + 1}"])
     with pytest.raises(ConfigError, match="divisible"):
         ModelConfig(hidden_dim=64, heads=5)
+
+
+def test_without_ego_history_only_the_current_ego_state_reaches_the_plan():
+    torch.manual_seed(0)
+    scene = make_scene(batch=1)
+    changed = scene.clone()
+    changed["ego_hist"][:, :-1] += 3.0  # a different past
+    changed["ego_status"][:, 1:3] += torch.tensor([2.0, 0.3])  # measured acceleration and yaw rate
+    for history, same in ((False, True), (True, False)):
+        model = FocalAD(ModelConfig(ego_history=history)).eval()
+        with torch.no_grad():
+            a, b = model(scene)["plan_traj"], model(changed)["plan_traj"]
+        assert torch.equal(a, b) is same
+    current = scene.clone()
+    current["ego_status"][:, 0] += 5.0  # the current speed still counts
+    model = FocalAD(ModelConfig(ego_history=False)).eval()
+    with torch.no_grad():
+        assert not torch.equal(model(scene)["plan_traj"], model(current)["plan_traj"])

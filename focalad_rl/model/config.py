@@ -25,6 +25,10 @@ class ModelConfig:
                                 doc="motion-planner layers (plan-mode and agent queries cross-attend the scene)")
     ffn_mult: int = param(2, low=1, high=8, doc="feed-forward width as a multiple of hidden_dim")
     dropout: float = param(0.1, low=0.0, high=0.9, doc="dropout on residual branches (off in eval mode)")
+    # false against the copycat failure: with the past ego frames and the measured acceleration the planner learns
+    # to continue its own motion, which in closed loop feeds back on itself (docs/results/copycat.md)
+    ego_history: bool = param(True, doc="feed the ego's past frames and measured acceleration/yaw rate; false = "
+                                        "current speed, lane offset/heading and speed limit only")
     use_elai: bool = param(True, doc="Ego-Local-Agents Interactor on; false gives the no-ELAI baseline")
     top_k: int = param(5, low=1, high=NUM_AGENTS, doc="number of critical neighbours ELAI selects")
     gamma: float = param(1.0, low=0.0, high=100.0, doc="scale of the top-k refinement of the motion queries")

@@ -11,7 +11,7 @@ from focalad_rl.model.attention import KeyMask, MaskedAttention, MaskedSelfAtten
 from focalad_rl.model.config import ModelConfig
 from focalad_rl.model.inputs import AGENT_FEATURE_SCALE, EGO_STATUS_SCALE, MAP_FEATURE_SCALE
 from focalad_rl.model.mlp import MLP
-from focalad_rl.scene import AGENT_FEATURES, EGO_STATUS_FEATURES, HISTORY_FRAMES, MAP_FEATURES
+from focalad_rl.scene import AGENT_FEATURES, EGO_STATUS_FEATURES, EGO_STATUS_NAMES, HISTORY_FRAMES, MAP_FEATURES
 
 
 class SceneEncoding(NamedTuple):
@@ -57,17 +57,31 @@ class AgentHistoryEncoder(nn.Module):
 
 
 class EgoEncoder(nn.Module):
-    """The ego's own token from its history (always present) and its status vector."""
+    """The ego's own token from its history (always present) and its status vector.
 
-    def __init__(self, dim: int):
+    With ``history=False`` the past frames of ``ego_hist`` and the measured acceleration and yaw rate of
+    ``ego_status`` are zeroed before the MLP (same weights shape, so checkpoints of both kinds load alike): the
+    token then knows only the current speed, lane offset and heading and the speed limit.
+    """
+
+    def __init__(self, dim: int, history: bool = True):
         super().__init__()
         self.register_buffer("hist_scale", torch.tensor(AGENT_FEATURE_SCALE), persistent=False)
         self.register_buffer("status_scale", torch.tensor(EGO_STATUS_SCALE), persistent=False)
+        keep_frames = torch.ones(HISTORY_FRAMES, 1)
+        if not history:
+            keep_frames[:-1] = 0.0  # the last frame (now) carries the current speed
+        keep_status = torch.ones(EGO_STATUS_FEATURES)
+        if not history:
+            keep_status[[EGO_STATUS_NAMES.index("acceleration"), EGO_STATUS_NAMES.index("yaw_rate")]] = 0.0
+        self.register_buffer("keep_frames", keep_frames, persistent=False)
+        self.register_buffer("keep_status", keep_status, persistent=False)
         self.net = MLP(HISTORY_FRAMES * AGENT_FEATURES + EGO_STATUS_FEATURES, dim)
 
     def forward(self, ego_hist: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
         """ego_hist [B, H, 8], ego_status [B, 6] → [B, D]."""
-        x = torch.cat([(ego_hist / self.hist_scale).flatten(-2), ego_status / self.status_scale], dim=-1)
+        hist = ego_hist / self.hist_scale * self.keep_frames
+        x = torch.cat([hist.flatten(-2), ego_status / self.status_scale * self.keep_status], dim=-1)
         return self.net(x)
 
 
@@ -119,7 +133,7 @@ class SceneEncoder(nn.Module):
         super().__init__()
         dim = config.hidden_dim
         self.agent_encoder = AgentHistoryEncoder(dim)
-        self.ego_encoder = EgoEncoder(dim)
+        self.ego_encoder = EgoEncoder(dim, history=config.ego_history)
         self.lane_encoder = LanePolylineEncoder(dim)
         self.layers = nn.ModuleList(EncoderLayer(config) for _ in range(config.encoder_layers))
         self.norm = nn.LayerNorm(dim)
