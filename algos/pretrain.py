@@ -12,11 +12,17 @@ RNG state, so ``--resume`` continues mid-epoch with the same batches and dropout
 threads the resumed run ends bit-identical to an uninterrupted one (docs/reliability.md).
 
     focalad-rl pretrain --config configs/pretrain.yaml --set data=data/highway --out runs/pretrain/focalad
+
+Data-parallel (docs/scaling.md): ``torchrun --nproc-per-node N -m focalad_rl pretrain ...`` runs N processes
+(gloo on CPU, NCCL with one GPU each) over the same global batches: every rank draws the same shuffle, takes
+its ``batch_size / N`` slice of each batch, and DDP averages the gradients; the losses are normalised by entry
+counts summed over the ranks (:func:`focalad_rl.losses.imitation.imitation_loss`), so a step equals the
+one-process step on the same global batch up to float summation order. Only rank 0 validates and writes.
+Dropout draws differ from a one-process run (each rank seeds its own masks), so compare with ``dropout=0``.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import sys
 import time
@@ -24,11 +30,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
+from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
+from focalad_rl import distributed
 from focalad_rl.checkpoint import load_checkpoint, load_training_state, save_checkpoint
 from focalad_rl.config import ConfigError, param
-from focalad_rl.data.dataset import minibatches, open_split
+from focalad_rl.data.dataset import open_split
 from focalad_rl.evaluation.open_loop import evaluate_open_loop
 from focalad_rl.losses.config import LossConfig
 from focalad_rl.losses.imitation import imitation_loss
@@ -54,7 +62,8 @@ class PretrainConfig:
 
     data: str = param("data/highway", doc="dataset root written by `focalad-rl collect`")
     train_split: str = param("nominal-train", doc="split to train on")
-    val_splits: list[str] = param(["nominal-val", "adversarial-val"], doc="splits scored after every epoch")
+    val_splits: list[str] = param(default_factory=lambda: ["nominal-val", "adversarial-val"],  # noqa: RUF009
+                                  doc="splits scored after every epoch")
     model: ModelConfig = field(default_factory=ModelConfig)
     loss: LossConfig = field(default_factory=LossConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
@@ -70,25 +79,32 @@ class PretrainConfig:
 
 
 CONFIG = PretrainConfig
+DATA_PARALLEL = True  # the CLI lets torchrun start several copies of this command (see the module docstring)
+LOGGED = ("total", "motion", "fla", "plan", "plan_min_ade")  # train/ scalars: means over the global batch
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue from the run's checkpoints/last")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), help="override config device")
 
 
 def run(args, config: PretrainConfig, run_dir) -> int:
-    if getattr(args, "device", None):
-        config.device = args.device
     try:
         metrics = pretrain(config, run_dir, resume=getattr(args, "resume", False))
     except FloatingPointError as err:  # the run gave up on NaNs; the message names the intact checkpoint
+        if not distributed.is_main():
+            return 0  # see below
         print(f"error: {err}", file=sys.stderr)
         return 1
+    if not distributed.is_main():
+        return 0  # rank 0's code is the run's; a failing rank makes torchrun kill rank 0 before it reports
     if metrics.get("stopped"):
+        again = resume_command("pretrain", run_dir.root)
+        if distributed.world_size() > 1:  # a data-parallel run resumes under torchrun too
+            again = again.replace("focalad-rl", f"torchrun --nproc-per-node {distributed.world_size()} -m "
+                                                "focalad_rl", 1)
         print(stop_message("pretrain", metrics["stopped"], run_dir.checkpoints / "last",
                            f"epoch {metrics['epoch'] + 1} batch {metrics['batch']} (step {metrics['steps']})",
-                           resume_command("pretrain", run_dir.root)), file=sys.stderr)
+                           again), file=sys.stderr)
         return metrics["exit_code"]
     print(f"pretrain: done in {metrics['wall_s']:.0f} s; checkpoint {run_dir.checkpoints / 'last'}")
     for split in config.val_splits:
@@ -101,7 +117,9 @@ def run(args, config: PretrainConfig, run_dir) -> int:
 def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     """Train and return the final metrics (also written to ``run_dir/metrics.json``)."""
     seed_everything(config.seed, config.threads)
-    device = resolve_device(config.device)
+    device = distributed.init(resolve_device(config.device))  # a no-op outside torchrun
+    distributed.local_batch_size(config.optim.batch_size)  # the global batch must split evenly over the ranks
+    main = distributed.is_main()
     train = open_split(config.data, config.train_split, verify=config.verify_data)
     vals = {name: open_split(config.data, name, verify=config.verify_data) for name in config.val_splits}
     if len(train) == 0:
@@ -110,6 +128,8 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
         train = train[torch.arange(config.max_train_samples)]  # a deterministic prefix, gathered into memory
 
     model = FocalAD(config.model).to(device)
+    if distributed.world_size() > 1:  # each rank its own dropout masks (the initialisation above is shared)
+        torch.manual_seed(config.seed + 1_000_003 * distributed.rank())
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.optim.lr, weight_decay=config.optim.weight_decay)
     steps_per_epoch = math.ceil(len(train) / config.optim.batch_size)
     schedule = torch.optim.lr_scheduler.LambdaLR(
@@ -118,40 +138,57 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     last = run_dir.checkpoints / "last"
     if resume:
         start_epoch, step, history, position = _resume(last, model, optimizer, schedule, device)
+    net, loss_kwargs = model, {}
+    if distributed.world_size() > 1:  # gradients averaged over ranks; losses normalised by global counts
+        net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
+        loss_kwargs = {"count_mean": distributed.mean_over_ranks}
 
-    logger = run_dir.logger("pretrain")
-    generator = torch.Generator().manual_seed(config.seed)
+    logger = run_dir.logger("pretrain") if main else None
+    generator = torch.Generator().manual_seed(config.seed)  # the same seed on every rank: one global order
     for _ in range(start_epoch):  # the batch order of a resumed run continues where it stopped
         torch.randperm(len(train), generator=generator)
-    started, samples_seen = time.perf_counter(), 0
+    started, samples_seen, last_loss = time.perf_counter(), 0, None
     bad_in_a_row = position.get("bad_in_a_row", 0)
     skipped = dict(position.get("skipped", {"loss": 0, "grad": 0}))  # steps dropped for non-finite loss/grad
     clip = config.optim.max_grad_norm or math.inf  # inf: measure the norm, never clip
 
     def save(epoch_done: int, batch_in_epoch: int) -> None:
         """An atomic checkpoint of all a bit-identical resume needs (batch position, RNG state, counters)."""
+        rng = distributed.gather(torch.get_rng_state())  # every rank's dropout stream (a collective)
+        if not main:
+            return
         where = {"epoch": epoch_done, "batch": batch_in_epoch, "step": step}
         meta = {"command": "pretrain", **where, "seed": config.seed, "data": config.data}
         state = {"optimizer": optimizer.state_dict(), "schedule": schedule.state_dict(), **where,
-                 "rng": torch.get_rng_state(), "bad_in_a_row": bad_in_a_row, "skipped": dict(skipped),
-                 "history": _plain(history)}
+                 "rng": rng[0], "bad_in_a_row": bad_in_a_row, "skipped": dict(skipped),
+                 "history": _plain(history), **({"rng_ranks": rng} if len(rng) > 1 else {})}
         save_checkpoint(last, model, meta=meta, training_state=state)
+
+    def validate() -> dict:
+        return {name: evaluate_open_loop(model, data, config.eval_batch_size, device)
+                for name, data in vals.items()}
 
     with GracefulStop() as stop:
         for epoch in range(start_epoch, config.optim.epochs):
-            model.train()
+            net.train()
             skip = position.get("batch", 0) if epoch == start_epoch else 0
-            batches = minibatches(train, config.optim.batch_size, generator=generator)
-            bar = tqdm(itertools.islice(batches, skip, None), total=steps_per_epoch, initial=skip,
-                       desc=f"epoch {epoch + 1}/{config.optim.epochs}", disable=not config.progress,
-                       leave=False)
-            for batch_in_epoch, batch in enumerate(bar, start=skip + 1):
+            bar = tqdm(_rank_batches(train, config.optim.batch_size, generator, skip), total=steps_per_epoch,
+                       initial=skip, desc=f"epoch {epoch + 1}/{config.optim.epochs}",
+                       disable=not (config.progress and main), leave=False)
+            for batch_in_epoch, batch, global_size in bar:
                 batch = batch.to(device)
-                losses = imitation_loss(model(batch), batch, config.loss)
+                losses = imitation_loss(net(batch), batch, config.loss, **loss_kwargs)
                 losses = {k: v if k == "total" else v.detach() for k, v in losses.items()}
+                # one collective a step: the global batch's loss values, and whether any rank was signalled
+                flag = losses["total"].new_tensor(float(stop.requested))
+                reduced = dict(zip((*LOGGED, "stop"), distributed.mean_over_ranks(
+                    torch.stack([*(losses[k].detach() for k in LOGGED), flag])).tolist()))
+                stopping = reduced["stop"] > 0  # from the reduced flag: every rank stops at this batch
+                if stopping and not stop.requested:
+                    stop.request()  # another rank was signalled
                 fault = None
-                if not torch.isfinite(losses["total"]):
-                    fault = "loss"  # skip the step: a NaN must never reach the weights
+                if not math.isfinite(reduced["total"]):
+                    fault = "loss"  # skip the step (on every rank): a NaN must never reach the weights
                 else:
                     optimizer.zero_grad(set_to_none=True)
                     losses["total"].backward()
@@ -171,28 +208,30 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
                     optimizer.step()
                     schedule.step()
                     step += 1
-                    samples_seen += int(batch.batch_size[0])
-                    if step % 20 == 0:
-                        for key in ("total", "motion", "fla", "plan", "plan_min_ade"):
-                            logger.log_scalar(f"train/{key}", float(losses[key].detach()), step=step)
+                    samples_seen += global_size
+                    last_loss = reduced["total"]
+                    if step % 20 == 0 and logger is not None:
+                        for key in LOGGED:
+                            logger.log_scalar(f"train/{key}", reduced[key], step=step)
                         logger.log_scalar("train/skipped_steps", float(sum(skipped.values())), step=step)
-                        bar.set_postfix(loss=f"{float(losses['total'].detach()):.3f}")
+                        bar.set_postfix(loss=f"{reduced['total']:.3f}")
                     if config.checkpoint_every_steps and step % config.checkpoint_every_steps == 0:
                         save(epoch, batch_in_epoch)
-                if stop.requested:
+                if stopping:
                     save(epoch, batch_in_epoch)
                     return {"stopped": stop.signal_name, "exit_code": stop.exit_code, "epoch": epoch,
                             "batch": batch_in_epoch, "steps": step, "skipped": dict(skipped)}
 
-            val = {name: evaluate_open_loop(model, data, config.eval_batch_size, device)
-                   for name, data in vals.items()}
-            for name, metrics in val.items():
+            val = distributed.from_main(validate)  # rank 0 scores, the others wait for its numbers
+            for name, metrics in val.items() if logger is not None else ():
                 for key in ("planning.stp3.l2_avg", "planning.stp3.collision_avg", "motion.min_ade",
                             "topk_recall"):
                     logger.log_scalar(f"{name}/{key}", metrics[key], step=step)
             history.append({"epoch": epoch + 1, "step": step, "skipped": dict(skipped), "val": val})
             save(epoch + 1, 0)
-            if stop.requested:  # the signal came during validation: the epoch checkpoint is the stop point
+            if distributed.any_rank(stop.requested, device):  # signalled during validation: the epoch
+                if not stop.requested:                           # checkpoint is the stop point
+                    stop.request()
                 return {"stopped": stop.signal_name, "exit_code": stop.exit_code, "epoch": epoch + 1,
                         "batch": 0, "steps": step, "skipped": dict(skipped)}
 
@@ -201,9 +240,26 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     metrics = {"command": "pretrain", "epochs": config.optim.epochs, "steps": step, "wall_s": wall,
                "train_samples": len(train), "samples_per_s": samples_seen / wall if wall > 0 else 0.0,
                "val": final, "history": history, "model": asdict(config.model), "seed": config.seed,
-               "skipped_steps": sum(skipped.values()), "skipped": skipped}
-    run_dir.write_metrics(metrics)
+               "skipped_steps": sum(skipped.values()), "skipped": skipped, "train_loss": last_loss,
+               "processes": distributed.world_size()}
+    if main:
+        run_dir.write_metrics(metrics)
     return metrics
+
+
+def _rank_batches(train, batch_size: int, generator: torch.Generator, skip: int):
+    """(batch number from 1, this rank's share of the batch, the global batch's size) for one epoch.
+
+    The global order is one ``randperm`` an epoch from ``generator`` (as :func:`minibatches`), the same on
+    every rank; each rank gathers only its contiguous slice of each global batch. Batches up to ``skip`` are
+    passed over without reading them (a resumed epoch); a last batch with fewer samples than ranks is
+    dropped.
+    """
+    order = torch.randperm(len(train), generator=generator)
+    for number, start in enumerate(range(0, len(train), batch_size), start=1):
+        index = order[start:start + batch_size]
+        if number > skip and len(index) >= distributed.world_size():
+            yield number, train[distributed.shard(index)], len(index)
 
 
 def _resume(last: Path, model, optimizer, schedule, device) -> tuple[int, int, list, dict]:
@@ -218,11 +274,16 @@ def _resume(last: Path, model, optimizer, schedule, device) -> tuple[int, int, l
     state = load_training_state(last)
     optimizer.load_state_dict(state["optimizer"])
     schedule.load_state_dict(state["schedule"])
-    if "rng" in state:  # dropout masks continue as if the run had never stopped
-        torch.set_rng_state(state["rng"])
+    streams = state.get("rng_ranks", [state["rng"]] if "rng" in state else [])
+    if len(streams) == distributed.world_size():  # dropout masks continue as if the run had never stopped
+        torch.set_rng_state(streams[distributed.rank()])
     batch = int(state.get("batch", 0))
     where = f"epoch {state['epoch'] + 1} batch {batch}" if batch else f"after epoch {state['epoch']}"
-    print(f"pretrain: resuming {where} (step {state['step']}) from {last}")
+    if distributed.is_main():
+        print(f"pretrain: resuming {where} (step {state['step']}) from {last}")
+        if streams and len(streams) != distributed.world_size():
+            print(f"pretrain: saved by {len(streams)} process(es), resumed by {distributed.world_size()}: "
+                  "same batches, fresh dropout masks")
     position = {"batch": batch, "bad_in_a_row": int(state.get("bad_in_a_row", 0)),
                 "skipped": {k: int(v) for k, v in state.get("skipped", {"loss": 0, "grad": 0}).items()}}
     return int(state["epoch"]), int(state["step"]), list(state.get("history", [])), position

@@ -85,6 +85,8 @@ class SB3BaselineConfig:
     clip_range: float = param(0.2, low=0.0, high=1.0, doc="PPO ratio clip")
     ent_coef: float = param(0.0, low=0.0, high=1.0, doc="entropy bonus")
     threads: int = param(1, low=1, high=256, doc="torch CPU threads")
+    device: str = param("cpu", choices=("auto", "cpu", "cuda"),
+                        doc="PPO networks, training and evaluation (SB3's MLPs are fastest on cpu)")
     evaluate: bool = param(True, doc="score the trained model with the closed-loop protocol at the end")
     eval: ClosedLoopConfig = field(default_factory=lambda: ClosedLoopConfig(episodes_per_scenario=10))
 
@@ -136,6 +138,9 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import configure
 
+    from focalad_rl.runtime import resolve_device
+
+    device = resolve_device(config.device)
     if config.seed + config.n_envs > TRAINING_SEEDS[1]:
         raise ConfigError(f"sb3 baseline: seeds {config.seed} … {config.seed + config.n_envs - 1} leave the "
                           f"training range {TRAINING_SEEDS[0]} … {TRAINING_SEEDS[1] - 1}")
@@ -148,7 +153,7 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
                                                                              config.n_steps * config.n_envs),
                     n_epochs=config.n_epochs, learning_rate=config.learning_rate, gamma=config.gamma,
                     gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
-                    seed=config.seed, device="cpu", verbose=0)
+                    seed=config.seed, device=device, verbose=0)
         model.set_logger(configure(str(out_dir / "logs"), ["csv"]))
         start = time.perf_counter()
         model.learn(total_timesteps=config.total_steps)
@@ -173,8 +178,9 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
 
         e = config.eval
         metrics["closed_loop"] = compare_closed_loop(
-            [SB3Policy(model_path, config.variant)], episodes_per_scenario=e.episodes_per_scenario,
-            seed_base=e.seed_base, difficulty=e.difficulty, duration=e.duration, workers=e.workers)
+            [SB3Policy(model_path, config.variant, device=config.device)],
+            episodes_per_scenario=e.episodes_per_scenario, seed_base=e.seed_base, difficulty=e.difficulty,
+            duration=e.duration, workers=e.workers)
     return metrics
 
 

@@ -8,6 +8,7 @@ baselines:                              # shown beside the brief run when the di
   # sparsedrive-highway: pretrained/sparsedrive-highway   # the no-ELAI baseline (adds closed-loop time)
 workers: 2                              # processes for collection and closed loop
 threads: 2                              # torch CPU threads
+device: auto                            # fine-tuning and open loop: auto = cuda when available
 num_envs: 2                             # parallel fine-tuning envs
 cache_dir: reports/.cache               # a rerun reuses the cached evaluation of the shipped checkpoints
 progress: true

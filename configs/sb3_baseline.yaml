@@ -20,6 +20,7 @@ gae_lambda: 0.95
 clip_range: 0.2
 ent_coef: 0.0
 threads: 1
+device: cpu                  # SB3's MLPs are fastest on cpu; auto or cuda moves training and evaluation
 evaluate: true               # score model.zip with the closed-loop protocol at the end
 eval:
   episodes_per_scenario: 10  # nominal + 5 adversarial scenarios, held-out seeds 500000..500009

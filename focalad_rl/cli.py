@@ -4,6 +4,10 @@ Each subcommand lives in its own module exposing ``CONFIG`` (a config dataclass,
 ``add_arguments(parser)`` (optional) and ``run(args, config, run_dir) -> int``. Only the chosen subcommand's
 module is imported, so ``--help`` stays fast. Every subcommand takes ``--config FILE``, ``--set key=value``
 (repeatable), ``--out DIR`` and ``--name NAME``; its outputs go under one run directory with the resolved config.
+A subcommand whose config has a ``device`` field also takes ``--device auto|cpu|cuda``, checked before any
+work.
+Under ``torchrun`` (``WORLD_SIZE`` > 1) only modules with ``DATA_PARALLEL = True`` run; rank 0 makes the run
+directory and the other ranks write into the same one (focalad_rl/distributed.py).
 """
 
 from __future__ import annotations
@@ -11,9 +15,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 
 from focalad_rl.config import ConfigError, load_config
+
+DEVICE_CHOICES = ("auto", "cpu", "cuda")
+DEVICE_HELP = "override config device"  # the same words as the subcommands that add their own
 
 
 @dataclass(frozen=True)
@@ -71,7 +78,25 @@ def _sub_parser(name: str, module) -> argparse.ArgumentParser:
     parser.add_argument("--name", help="run name under runs/<command>/ (default: a timestamp)")
     if module is not None and hasattr(module, "add_arguments"):
         module.add_arguments(parser)
+    if _has_device(getattr(module, "CONFIG", None)) and "--device" not in parser._option_string_actions:
+        parser.add_argument("--device", choices=DEVICE_CHOICES, help=DEVICE_HELP)
     return parser
+
+
+def _has_device(schema) -> bool:
+    return schema is not None and is_dataclass(schema) and any(f.name == "device" for f in fields(schema))
+
+
+def _device(args, config):
+    """The run's torch device when its config has one: ``--device`` overrides the config (so the saved
+    config.yaml says what ran), and ``cuda`` without a GPU fails here, before any data or model is touched."""
+    if config is None or not hasattr(config, "device"):
+        return None
+    from focalad_rl.runtime import resolve_device
+
+    if getattr(args, "device", None):
+        config.device = args.device
+    return resolve_device(config.device)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -95,12 +120,18 @@ def main(argv: list[str] | None = None) -> int:
         config = load_config(schema, args.config, args.overrides) if schema is not None else None
         if schema is None and (args.config or args.overrides):
             raise ConfigError(f"focalad-rl {name} takes no config, got --config/--set")
+        device = _device(args, config)
+        from focalad_rl import distributed
         from focalad_rl.runs import make_run_dir
 
-        run_dir = make_run_dir(name, args.name, args.out)
-        if config is not None:
-            run_dir.save_config(config)
-        return int(module.run(args, config, run_dir) or 0)
+        if distributed.launched() and not getattr(module, "DATA_PARALLEL", False):
+            raise ConfigError(f"focalad-rl {name}: runs as one process; of the subcommands only pretrain "
+                              f"runs under torchrun (WORLD_SIZE={distributed.env_world_size()})")
+        with distributed.process_group(device):
+            run_dir = distributed.from_main(lambda: make_run_dir(name, args.name, args.out))  # rank 0's dir
+            if config is not None and distributed.is_main():
+                run_dir.save_config(config)
+            return int(module.run(args, config, run_dir) or 0)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

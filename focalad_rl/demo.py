@@ -93,6 +93,8 @@ class DemoConfig:
         doc="shipped checkpoints shown beside the brief run when they exist (name: directory)")
     workers: int = param(2, low=1, high=64, doc="processes for collection and closed loop")
     threads: int = param(2, low=1, high=256, doc="torch CPU threads for fine-tuning and open loop")
+    device: str = param("auto", choices=("auto", "cpu", "cuda"),
+                        doc="fine-tuning and open-loop device; auto = cuda when available")
     num_envs: int = param(2, low=1, high=64, doc="parallel fine-tuning envs")
     cache_dir: str = param("reports/.cache", doc="report evaluation cache (a rerun reuses 'before')")
     progress: bool = param(True, doc="progress bars for collection and fine-tuning")
@@ -181,7 +183,8 @@ def finetune_briefly(config: DemoConfig, budget: Budget, data: Path, out: Path) 
                     critic_warmup_iters=budget.critic_warmup_iters, num_envs=config.num_envs,
                     seed=config.seed)
     finetune_config = FinetuneConfig(duration=budget.finetune_duration, ppo=ppo, data=str(data),
-                                     checkpoint_every=10**6, threads=config.threads, progress=config.progress)
+                                     checkpoint_every=10**6, threads=config.threads, device=config.device,
+                                     progress=config.progress)
     run_dir = make_run_dir("finetune", out=out)
     run_dir.save_config(finetune_config)
     finetune(finetune_config, run_dir, init=config.pretrained)
@@ -194,7 +197,7 @@ def write_report(config: DemoConfig, budget: Budget, data: Path, finetuned: Path
     from focalad_rl.report.build import ReportConfig, build_report
 
     report = ReportConfig(title="focalad-rl demo: before vs after a brief PPO fine-tune",
-                          threads=config.threads, cache_dir=config.cache_dir)
+                          threads=config.threads, device=config.device, cache_dir=config.cache_dir)
     report.closed_loop.episodes_per_scenario = budget.closed_loop_episodes
     report.closed_loop.duration = budget.closed_loop_duration
     report.closed_loop.workers = config.workers

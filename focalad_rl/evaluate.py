@@ -23,7 +23,8 @@ from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
 @dataclass
 class EvaluateConfig:
     batch_size: int = param(256, low=1, doc="open-loop batch size")
-    device: str = param("auto", choices=("auto", "cpu", "cuda"), doc="auto = cuda when available")
+    device: str = param("auto", choices=("auto", "cpu", "cuda"),
+                        doc="open- and closed-loop device; auto = cuda when available")
     threads: int = param(2, low=1, high=256, doc="torch CPU threads")
     verify_data: bool = param(True, doc="check shard checksums when opening the dataset")
     closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
@@ -42,7 +43,6 @@ def add_arguments(parser) -> None:
     parser.add_argument("--baselines", nargs="*", default=[], metavar="POLICY",
                         help="also run: expert, constant-velocity, a checkpoint directory or an SB3 .zip")
     parser.add_argument("--workers", type=int, help="closed-loop worker processes (overrides config)")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), help="override config device")
 
 
 def evaluate_checkpoint(checkpoint: str, data: str, splits: list[str], config: EvaluateConfig) -> dict:
@@ -73,8 +73,9 @@ def print_tables(name: str, results: dict) -> None:
 
 
 def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: list[str],
-                                config: ClosedLoopConfig) -> dict:
-    """The checkpoint and the baselines on the same held-out closed-loop episodes (``compare_closed_loop``)."""
+                                config: ClosedLoopConfig, device: str = "cpu") -> dict:
+    """The checkpoint and the baselines on the same held-out closed-loop episodes (``compare_closed_loop``);
+    the networks act on ``device`` (auto, cpu or cuda)."""
     from focalad_rl.checkpoint import read_checkpoint_info
     from focalad_rl.evaluation.closed_loop import compare_closed_loop, held_out_seeds, suite_scenarios
     from focalad_rl.evaluation.policies import FocalADPolicy, policy_from_spec
@@ -85,7 +86,8 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
         suite_scenarios(suites)
         held_out_seeds(config.episodes_per_scenario, config.seed_base)
         read_checkpoint_info(checkpoint)  # the policy loads lazily; a wrong path should fail before any episode
-        policies = [FocalADPolicy(checkpoint)] + [policy_from_spec(spec) for spec in baselines]
+        policies = [FocalADPolicy(checkpoint, device=device)] + [policy_from_spec(spec, device)
+                                                                  for spec in baselines]
     except ValueError as err:
         raise ConfigError(f"evaluate: {err}") from None
     return compare_closed_loop(policies, suites, config.episodes_per_scenario, config.seed_base,
@@ -93,8 +95,6 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
 
 
 def run(args, config: EvaluateConfig, run_dir) -> int:
-    if args.device:
-        config.device = args.device
     if args.episodes is not None:
         config.closed_loop.episodes_per_scenario = args.episodes
     if args.workers is not None:
@@ -109,7 +109,8 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
     if args.closed_loop:
         from focalad_rl.metrics.table import format_closed_loop_table
 
-        closed = evaluate_closed_loop_suites(args.checkpoint, args.closed_loop, args.baselines, config.closed_loop)
+        closed = evaluate_closed_loop_suites(args.checkpoint, args.closed_loop, args.baselines,
+                                             config.closed_loop, config.device)
         metrics["closed_loop"] = closed
         p = closed["protocol"]
         for name, result in closed["policies"].items():

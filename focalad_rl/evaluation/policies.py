@@ -81,13 +81,17 @@ class FocalADPolicy:
         checkpoint: checkpoint directory (model.safetensors + config.json).
         name: row label; default the directory name.
         threads: torch CPU threads while acting (1: the pool already runs one episode per core).
+        device: "cpu" (default: one scene at a time is fastest there), "cuda" or "auto"; resolved where the
+            model loads, i.e. in each worker.
     """
 
-    def __init__(self, checkpoint: str | Path, name: str | None = None, threads: int = 1):
+    def __init__(self, checkpoint: str | Path, name: str | None = None, threads: int = 1,
+                 device: str = "cpu"):
         self.env_config: dict[str, Any] = {}
         self.checkpoint = str(checkpoint)
         self.name = name or Path(checkpoint).name
         self.threads = threads
+        self.device = device
         self._model = None
 
     def __getstate__(self) -> dict[str, Any]:
@@ -99,9 +103,10 @@ class FocalADPolicy:
             import torch
 
             from focalad_rl.checkpoint import load_checkpoint
+            from focalad_rl.runtime import resolve_device
 
             torch.set_num_threads(self.threads)
-            self._model, _, _ = load_checkpoint(self.checkpoint)
+            self._model, _, _ = load_checkpoint(self.checkpoint, map_location=resolve_device(self.device))
         return self._model
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -109,11 +114,12 @@ class FocalADPolicy:
 
         from focalad_rl.envs.actions import trajectory_space
 
-        scene = S.scene_from_observation(obs).unsqueeze(0)
+        model = self.model
+        scene = S.scene_from_observation(obs).unsqueeze(0).to(next(model.parameters()).device)
         with torch.no_grad():
-            out = self.model(scene)
+            out = model(scene)
         best = int(out["plan_logits"][0].argmax())
-        waypoints = out["plan_traj"][0, best].reshape(-1).numpy()
+        waypoints = out["plan_traj"][0, best].reshape(-1).cpu().numpy()
         box = trajectory_space()
         return np.clip(waypoints, box.low, box.high).astype(np.float32)  # the env refuses points outside
 
@@ -132,10 +138,13 @@ class SB3Policy:
         path: the model .zip.
         variant: "trajectory" or "discrete"; ``None`` reads it from the saved action space (Discrete or Box).
         name: row label; default ``sb3-<variant>``.
+        device: "cpu" (default; SB3's MlpPolicy gains nothing on a GPU), "cuda" or "auto".
     """
 
-    def __init__(self, path: str | Path, variant: str | None = None, name: str | None = None):
+    def __init__(self, path: str | Path, variant: str | None = None, name: str | None = None,
+                 device: str = "cpu"):
         self.path = str(path)
+        self.device = device
         self._model = None
         if variant is None:
             variant = "discrete" if hasattr(self.model.action_space, "n") else "trajectory"
@@ -153,7 +162,10 @@ class SB3Policy:
         if self._model is None:
             from stable_baselines3 import PPO
 
-            self._model = PPO.load(self.path, device="cpu")  # our own files only, see the class docstring
+            from focalad_rl.runtime import resolve_device
+
+            # our own files only, see the class docstring
+            self._model = PPO.load(self.path, device=resolve_device(self.device))
         return self._model
 
     def act(self, obs: dict[str, np.ndarray]) -> Any:
@@ -170,16 +182,17 @@ class SB3Policy:
 BASELINE_NAMES = ("expert", "constant-velocity")
 
 
-def policy_from_spec(spec: str) -> EvaluablePolicy:
-    """A policy from a command-line word: "expert", "constant-velocity", a checkpoint directory or an SB3 .zip."""
+def policy_from_spec(spec: str, device: str = "cpu") -> EvaluablePolicy:
+    """A policy from a command-line word: "expert", "constant-velocity", a checkpoint directory or an SB3
+    .zip; networks act on ``device``."""
     if spec == "expert":
         return ExpertPolicy()
     if spec == "constant-velocity":
         return ConstantVelocity()
     path = Path(spec)
     if path.suffix == ".zip" and path.is_file():
-        return SB3Policy(path)
+        return SB3Policy(path, device=device)
     if (path / "config.json").is_file():
-        return FocalADPolicy(path)
+        return FocalADPolicy(path, device=device)
     raise ValueError(f"policy {spec!r}: not one of {list(BASELINE_NAMES)}, a checkpoint directory "
                      "(with config.json) or an SB3 .zip file")

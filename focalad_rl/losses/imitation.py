@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from tensordict import TensorDict
 
@@ -14,8 +16,12 @@ from focalad_rl.losses.wta import masked_mean, wta_loss
 LOSS_KEYS = ("total", "motion", "motion_cls", "fla", "plan", "plan_cls", "score", "motion_min_ade",
              "plan_min_ade", "agents_supervised")
 
+#: which entry count normalises each mean term (the order of the counts given to ``count_mean``)
+_COUNTED_BY = {"motion": 0, "motion_cls": 0, "plan": 1, "plan_cls": 1, "fla": 2}
 
-def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | None = None
+
+def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | None = None,
+                   count_mean: Callable[[torch.Tensor], torch.Tensor] | None = None
                    ) -> dict[str, torch.Tensor]:
     """Imitation loss of a FocalAD ``output`` against the ground truth in ``scene`` (batch [B]).
 
@@ -27,6 +33,13 @@ def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | N
     An agent is supervised when it is present now (the model cannot anchor a prediction for an agent it does
     not see) and has at least one valid future step; motion losses average over supervised agents, plan losses
     over samples with a valid ego future step. Every term is 0, never NaN, when nothing qualifies.
+
+    Data-parallel training passes ``count_mean`` (:func:`focalad_rl.distributed.mean_over_ranks`): it maps
+    this rank's entry counts [4] (supervised agents, plan samples, FLA samples, present agents) to their mean
+    over the ranks, and every mean term is rescaled by local / mean count. The average of the ranks' terms
+    (what DDP does to their gradients) is then the mean over the whole global batch, not a mean of per-rank
+    means, which would weigh an entry by how many others its rank happened to get. ``agents_supervised``
+    stays this rank's count.
 
     Returns:
         dict with LOSS_KEYS: total (weighted sum), motion (WTA regression), motion_cls, fla, plan, plan_cls,
@@ -51,19 +64,27 @@ def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | N
         "plan": masked_mean(plan.reg, plan.has_target),
         "plan_cls": masked_mean(plan.cls, plan.has_target),
     }
+    scale = scores.new_ones(4)
+    if count_mean is not None:
+        eligible = output.get("topk_valid") & motion.has_target.gather(-1, output.get("topk_index"))
+        counts = torch.stack([motion.has_target.sum(), plan.has_target.sum(), eligible.any(-1).sum(),
+                              present.sum()]).to(scores.dtype)
+        scale = counts / count_mean(counts).clamp_min(1e-12)  # 0 where this rank has no entries (term 0 too)
+        losses = {k: v * scale[_COUNTED_BY[k]] for k, v in losses.items()}
     if config.score > 0:
-        losses["score"] = score_bce(scores, scene.get("critical"), present)
+        losses["score"] = score_bce(scores, scene.get("critical"), present) * scale[3]
     elif "critical" in scene:
         with torch.no_grad():  # still logged, so its curve exists before anyone switches it on
-            losses["score"] = score_bce(scores, scene.get("critical"), present)
+            losses["score"] = score_bce(scores, scene.get("critical"), present) * scale[3]
     else:
         losses["score"] = scores.new_zeros(())
-    total = (config.motion * losses["motion"] + config.motion_cls * losses["motion_cls"] + config.fla * fla
-             + config.plan * losses["plan"] + config.plan_cls * losses["plan_cls"])
+    total = (config.motion * losses["motion"] + config.motion_cls * losses["motion_cls"]
+             + config.fla * losses["fla"] + config.plan * losses["plan"]
+             + config.plan_cls * losses["plan_cls"])
     if config.score > 0:
         total = total + config.score * losses["score"]
     with torch.no_grad():
-        diagnostics = {"motion_min_ade": masked_mean(motion.min_ade, motion.has_target),
-                       "plan_min_ade": masked_mean(plan.min_ade, plan.has_target),
+        diagnostics = {"motion_min_ade": masked_mean(motion.min_ade, motion.has_target) * scale[0],
+                       "plan_min_ade": masked_mean(plan.min_ade, plan.has_target) * scale[1],
                        "agents_supervised": motion.has_target.sum().to(scores.dtype)}
     return {"total": total, **losses, **diagnostics}
