@@ -13,9 +13,10 @@ $(BIN)/python:
 	$(BIN)/pip install -q --upgrade pip
 
 # torch first, pinned, so the project's open `torch>=2.11` is already satisfied and pip fetches no CUDA build.
+# The distributed extra (ray) comes too: the Ray collector test runs in CI, not only where ray happens to be.
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/pip install -q $(TORCH_SPEC)
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q -e ".[dev,distributed]"
 	touch $(STAMP)
 
 install: $(STAMP)

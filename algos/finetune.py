@@ -4,7 +4,8 @@ The story, top to bottom (torchrl's sota PPO layout):
 
 1. load the pretrained checkpoint and wrap it as an actor-critic (exact PlanDistribution actor, ELAI value head);
 2. freeze a copy as the imitation prior; open the expert dataset for the auxiliary imitation loss;
-3. build the batched mixture env (curriculum: the adversarial share ramps 0.1 → 0.9 over the first half);
+3. build the mixture envs (curriculum: the adversarial share ramps 0.1 → 0.9 over the first half) and the
+   ``ppo.collector`` backend that steps them (single process, worker processes or Ray actors);
 4. for each collected batch: GAE → minibatch epochs of ClipPPOLoss + KL-to-prior + imitation loss →
    clipped Adam step (the first ``critic_warmup_iters`` batches train only the critic);
 5. log return, collision rate, KL to the prior, clip fraction, explained variance, frames/s; checkpoint.
@@ -28,7 +29,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from focalad_rl.algos.finetune_env import make_batched_env
+from focalad_rl.algos.finetune_env import env_factories
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import ImitationPrior, auxiliary_imitation_loss, kl_to_prior
 from focalad_rl.config import ConfigError, param
@@ -83,11 +84,11 @@ def run(args, config: FinetuneConfig, run_dir) -> int:
 
 def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -> dict:
     """Run PPO and return the final metrics (also written to ``run_dir/metrics.json``)."""
-    from torchrl.collectors import Collector
     from torchrl.objectives import ClipPPOLoss
     from torchrl.objectives.value import GAE
 
     from focalad_rl.algos.actor import make_actor_critic
+    from focalad_rl.algos.collectors import make_collector
     from focalad_rl.checkpoint import load_checkpoint, load_training_state
 
     ppo = config.ppo
@@ -139,12 +140,11 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     remaining = ppo.total_frames - frames_done
     if remaining <= 0:
         raise ConfigError(f"finetune: the run already has {frames_done} >= total_frames={ppo.total_frames}")
-    env = make_batched_env(config.env_id, {"difficulty": config.difficulty, "duration": config.duration},
-                           ppo.num_envs, model.config.plan_modes, parallel=ppo.collector == "multisync",
-                           curriculum=asdict(ppo.curriculum), frames_done=frames_done,
-                           total_frames=ppo.total_frames, seed=ppo.seed + iteration)
-    collector = Collector(env, policy, frames_per_batch=ppo.frames_per_batch, total_frames=remaining,
-                          device=device, auto_register_policy_transforms=False)
+    factories = env_factories(config.env_id, {"difficulty": config.difficulty, "duration": config.duration},
+                              ppo.num_envs, model.config.plan_modes, curriculum=asdict(ppo.curriculum),
+                              frames_done=frames_done, total_frames=ppo.total_frames)
+    collector = make_collector(ppo, factories, policy, total_frames=remaining, seed=ppo.seed + iteration,
+                               device=device)  # single | multisync | ray (algos/collectors.py)
     logger = run_dir.logger("finetune")
     imitation_gen = torch.Generator().manual_seed(ppo.seed + iteration)
     meta = {"command": "finetune", "init": str(init), "env_id": config.env_id, "seed": ppo.seed}
@@ -167,6 +167,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                 flat = batch.reshape(-1)
                 stats = _update(flat, loss_module, optimizer, ppo, prior, policy, model, expert, imitation_gen,
                                 config.imitation_batch_size, warming_up, faults, config.max_bad_steps, last)
+                collector.update_policy_weights_()  # workers of multisync/ray act with the new weights
                 frames_done += flat.numel()
                 iteration += 1
                 bar.update(flat.numel())

@@ -1,9 +1,10 @@
 """The fine-tuning environment: the suite's mixture env as torchrl sees it during PPO.
 
 ``GymWrapper`` (reading ``crashed`` from info) → ``PlanModeAction`` (the 13-entry action: waypoints + plan mode;
-only the waypoints reach the simulator) → ``RewardSum`` (episode return in ``episode_reward``). Batched over
-``num_envs`` copies with ``SerialEnv`` (in-process) or ``ParallelEnv`` (spawned workers). Each copy gets its
-share of the curriculum: the adversarial probability ramps over ``ramp_frames / num_envs`` of its own steps.
+only the waypoints reach the simulator) → ``RewardSum`` (episode return in ``episode_reward``). ``num_envs``
+copies, each with its share of the curriculum: the adversarial probability ramps over ``ramp_frames / num_envs``
+of its own steps, so the schedule is the same whichever process steps the copy. A collector worker (or the
+single process) runs its copies in a ``SerialEnv`` built by :class:`BatchedEnvFactory`.
 """
 
 from __future__ import annotations
@@ -34,16 +35,29 @@ class FinetuneEnvFactory:
         return TransformedEnv(base, PlanModeAction(self.plan_modes)).append_transform(RewardSum())
 
 
-def make_batched_env(env_id: str, env_config: dict, num_envs: int, plan_modes: int, parallel: bool,
-                     curriculum: dict | None, frames_done: int, total_frames: int, seed: int):
-    """``num_envs`` fine-tuning envs, each with its own slice of the curriculum, seeded from ``seed``.
+@dataclass(eq=False)
+class BatchedEnvFactory:
+    """Picklable factory of a seeded ``SerialEnv`` over ``factories``: batch size [len(factories)]."""
+
+    factories: list[FinetuneEnvFactory]
+    seed: int
+
+    def __call__(self):
+        from torchrl.envs import SerialEnv
+
+        env = SerialEnv(len(self.factories), list(self.factories))
+        env.set_seed(self.seed)
+        return env
+
+
+def env_factories(env_id: str, env_config: dict, num_envs: int, plan_modes: int, curriculum: dict | None,
+                  frames_done: int, total_frames: int) -> list[FinetuneEnvFactory]:
+    """One factory per fine-tuning env, each carrying its own slice of the curriculum.
 
     Args:
         curriculum: {"start", "end", "ramp_fraction"} of the whole run, or None for a fixed mixture.
         frames_done: frames already collected (a resumed run continues the schedule).
     """
-    from torchrl.envs import ParallelEnv, SerialEnv
-
     factories = []
     for _ in range(num_envs):
         config = dict(env_config)
@@ -53,9 +67,31 @@ def make_batched_env(env_id: str, env_config: dict, num_envs: int, plan_modes: i
                 "ramp_frames": int(curriculum["ramp_fraction"] * total_frames) // num_envs,
                 "frames_done": frames_done // num_envs}
         factories.append(FinetuneEnvFactory(env_id, config, plan_modes))
-    if parallel:
-        env = ParallelEnv(num_envs, factories, mp_start_method="spawn")
-    else:
-        env = SerialEnv(num_envs, factories)
+    return factories
+
+
+def split_among_workers(factories: list[FinetuneEnvFactory], num_workers: int, seed: int
+                        ) -> list[BatchedEnvFactory]:
+    """``num_workers`` batched envs of ``len(factories) / num_workers`` consecutive copies each.
+
+    Worker ``w`` is seeded ``seed + w``; with one worker this is exactly the single-process env.
+    """
+    if num_workers < 1 or len(factories) % num_workers:
+        raise ValueError(f"split_among_workers: {len(factories)} envs do not split evenly into "
+                         f"{num_workers} workers")
+    per_worker = len(factories) // num_workers
+    return [BatchedEnvFactory(factories[w * per_worker:(w + 1) * per_worker], seed + w)
+            for w in range(num_workers)]
+
+
+def make_batched_env(env_id: str, env_config: dict, num_envs: int, plan_modes: int, parallel: bool,
+                     curriculum: dict | None, frames_done: int, total_frames: int, seed: int):
+    """``num_envs`` fine-tuning envs in one batched env (``ParallelEnv`` workers when ``parallel``)."""
+    from torchrl.envs import ParallelEnv
+
+    factories = env_factories(env_id, env_config, num_envs, plan_modes, curriculum, frames_done, total_frames)
+    if not parallel:
+        return BatchedEnvFactory(factories, seed)()
+    env = ParallelEnv(num_envs, factories, mp_start_method="spawn")
     env.set_seed(seed)
     return env

@@ -14,6 +14,8 @@ from focalad_rl.config import ConfigError, param
 
 #: the adversarial share never exceeds this, so at least 10 % of episodes stay nominal (no forgetting)
 MAX_ADVERSARIAL_SHARE = 0.9
+#: how rollouts are collected (algos/collectors.py builds each)
+COLLECTOR_BACKENDS = ("single", "multisync", "ray")
 
 
 @dataclass
@@ -71,9 +73,20 @@ class PPOConfig:
                                              "cannot drag the pretrained actor around")
     init_log_std: float = param(math.log(0.3), low=-5.0, high=2.0,
                                 doc="log m; 0.3 m waypoint noise, a tenth of a lane, explores without leaving it")
-    num_envs: int = param(2, low=1, high=256, doc="parallel envs, one per CPU core")
-    collector: str = param("single", choices=("single", "multisync"),
-                           doc="single-process by default: worker start-up (spawn) dominates on 2 cores")
+    num_envs: int = param(2, low=1, high=4096,
+                          doc="envs stepped in parallel (split across workers), about one per CPU core")
+    collector: str = param("single", choices=COLLECTOR_BACKENDS,
+                           doc="single-process by default: worker start-up (spawn) dominates on 2 cores; "
+                               "multisync = worker processes, ray = Ray actors (docs/scaling.md)")
+    num_workers: int = param(2, low=1, high=1024,
+                             doc="multisync/ray: worker processes, each runs num_envs / num_workers envs and "
+                                 "its own policy copy; single ignores it")
+    ray_address: str | None = param(None, doc="ray: None starts a local Ray; 'auto' or 'host:6379' joins the "
+                                              "cluster `ray start --head` started")
+    ray_num_cpus: float = param(1.0, low=0.0, high=1024.0,
+                                doc="ray: CPUs reserved per worker; one env stepping plus inference fills a core")
+    ray_num_gpus: float = param(0.0, low=0.0, high=64.0,
+                                doc="ray: GPUs reserved per worker (fractions share one); 0 keeps workers on CPU")
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     seed: int = param(0, low=0, doc="seeds torch, the envs and the collector")
 
@@ -84,6 +97,13 @@ class PPOConfig:
         if self.frames_per_batch > self.total_frames:
             raise ConfigError(f"ppo: frames_per_batch={self.frames_per_batch} exceeds "
                               f"total_frames={self.total_frames}")
+        if self.collector != "single":  # each worker runs an equal share of envs and of every batch
+            if self.num_envs % self.num_workers:
+                raise ConfigError(f"ppo: num_envs={self.num_envs} is not a multiple of "
+                                  f"num_workers={self.num_workers} (ppo.collector={self.collector})")
+            if self.frames_per_batch % self.num_workers:
+                raise ConfigError(f"ppo: frames_per_batch={self.frames_per_batch} is not a multiple of "
+                                  f"num_workers={self.num_workers} (ppo.collector={self.collector})")
 
     def learning_rate(self, progress: float, base: float | None = None) -> float:
         """The learning rate at ``progress`` = frames done / total_frames (of ``base``, default ``lr``)."""
