@@ -120,8 +120,9 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     device = distributed.init(resolve_device(config.device))  # a no-op outside torchrun
     distributed.local_batch_size(config.optim.batch_size)  # the global batch must split evenly over the ranks
     main = distributed.is_main()
-    train = open_split(config.data, config.train_split, verify=config.verify_data)
-    vals = {name: open_split(config.data, name, verify=config.verify_data) for name in config.val_splits}
+    verify = config.verify_data and distributed.is_local_main()  # one checksum pass per machine, not per rank
+    train = open_split(config.data, config.train_split, verify=verify)
+    vals = {name: open_split(config.data, name, verify=verify) for name in config.val_splits}
     if len(train) == 0:
         raise ConfigError(f"{config.data}: split '{config.train_split}' is empty")
     if 0 < config.max_train_samples < len(train):

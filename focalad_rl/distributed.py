@@ -59,6 +59,11 @@ def is_main() -> bool:
     return rank() == 0
 
 
+def is_local_main() -> bool:
+    """Local rank 0: the one process per machine that checks files every rank of that machine reads."""
+    return _env_int("LOCAL_RANK", 0) == 0 if initialized() else True
+
+
 def init(device: torch.device) -> torch.device:
     """Join the torchrun process group once (idempotent) and return this rank's device.
 

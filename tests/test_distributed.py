@@ -152,8 +152,13 @@ def test_a_stop_on_one_rank_stops_all_and_resume_is_bit_identical(dataset, tmp_p
         json.loads((full / "metrics.json").read_text())["history"]
 
 
-def test_a_global_batch_that_does_not_split_is_one_line(dataset, tmp_path):
-    res = torchrun("pretrain", "--out", str(tmp_path / "odd"), "--set", f"data={dataset}", *RUN,
-                   "--set", "optim.batch_size=7", cwd=tmp_path)
-    assert res.returncode != 0
-    assert "error: optim.batch_size=7 does not divide over 2 processes; use a multiple of 2" in res.stderr
+def test_a_global_batch_that_does_not_split_is_one_error(monkeypatch):
+    """Checked in-process (no torchrun): pretrain calls this before it reads any data."""
+    from focalad_rl import distributed
+    from focalad_rl.config import ConfigError
+
+    monkeypatch.setattr(distributed, "world_size", lambda: 2)
+    assert distributed.local_batch_size(8) == 4
+    with pytest.raises(ConfigError, match=r"^optim.batch_size=7 does not divide over 2 processes; use a "
+                                          r"multiple of 2$"):
+        distributed.local_batch_size(7)
