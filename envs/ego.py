@@ -81,13 +81,20 @@ class EgoVehicle(IDMVehicle):
             return
         if self.enable_lane_change:
             self.change_lane_policy()
-        steering = float(np.clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
-                                 self.MAX_STEERING_ANGLE))
+        steering = _clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
+                         self.MAX_STEERING_ANGLE)
         acceleration = np.inf
         for lane_index in {self.lane_index, self.target_lane_index}:
             leader, gap = expert.corridor_leader(self, lane_index)
             idm = self.acceleration(ego_vehicle=self, front_vehicle=leader)
             emergency = expert.emergency_acceleration(self, leader, gap)
             acceleration = min(acceleration, idm, emergency if emergency is not None else np.inf)
-        acceleration = float(np.clip(acceleration, -expert.MAX_BRAKING, self.COMFORT_ACC_MAX))
+        acceleration = _clip(acceleration, -expert.MAX_BRAKING, self.COMFORT_ACC_MAX)
         Vehicle.act(self, {"steering": steering, "acceleration": acceleration})
+
+
+def _clip(value, lower: float, upper: float) -> float:
+    """``float(np.clip(value, lower, upper))`` for a real scalar and non-NaN bounds, without NumPy's overhead:
+    ``max`` then ``min``, keeping ``value`` on ties and propagating NaN exactly as NumPy does."""
+    clipped = lower if lower > value else value
+    return float(upper if upper < clipped else clipped)

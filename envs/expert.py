@@ -12,6 +12,8 @@ re-checks a lane change it has started. The expert differs in three privileged w
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
@@ -31,6 +33,10 @@ def corridor_leader(ego, lane_index) -> tuple[Vehicle | None, float]:
         return None, np.inf
     s_ego, _ = lane.local_coordinates(ego.position)
     heading = lane.heading_at(s_ego)
+    if type(heading) in _FLOATS and heading == 0.0:  # every lane of the suite's roads
+        found = _corridor_leader_along_x(ego, lane, others, s_ego)
+        if found is not None:
+            return found
     along = np.array([np.cos(heading), np.sin(heading)])
     lateral_dir = np.array([-along[1], along[0]])
     # one vectorised projection instead of a lane.local_coordinates call per vehicle (straight lanes here)
@@ -50,6 +56,47 @@ def corridor_leader(ego, lane_index) -> tuple[Vehicle | None, float]:
         return None, np.inf
     index = int(np.flatnonzero(candidate)[np.argmin(gap[candidate])])
     return others[index], float(gap[index])
+
+
+_FLOATS = (float, np.float64)
+
+
+def _corridor_leader_along_x(ego, lane, others, s_ego: float) -> tuple[Vehicle | None, float] | None:
+    """The vectorised search above for a lane heading exactly 0, one vehicle at a time in Python floats.
+
+    With ``along = [1, 0]`` and ``lateral_dir = [-0, 1]`` the projections ``delta @ along`` and
+    ``delta @ lateral_dir`` are exactly ``dx`` and ``dy`` (up to the sign of a zero, which no comparison or
+    returned gap can see), and the lateral velocity is exactly ``speed * sin(heading)``; every other
+    operation is the same float64 arithmetic, element by element, with the same first-minimum rule. The
+    lateral terms are only evaluated for vehicles the cheaper tests keep. Returns None (use the vectorised
+    search) if a state is not finite, where the projections could differ (inf * 0).
+    """
+    origin_x, origin_y = lane.position(s_ego, 0.0).tolist()
+    half_lane = lane.width_at(s_ego) / 2 + CORRIDOR_MARGIN
+    ego_length = ego.LENGTH
+    best, best_gap, total = None, None, s_ego + origin_x + origin_y
+    for v in others:
+        x, y = float(v.position[0]), float(v.position[1])
+        speed, heading, length, width = float(v.speed), float(v.heading), float(v.LENGTH), float(v.WIDTH)
+        total += x + y + speed + heading + length + width  # inf/NaN anywhere stays in the sum
+        s = s_ego + (x - origin_x)
+        gap = s - s_ego - (ego_length + length) / 2
+        if not (s > s_ego and gap <= 150.0):
+            continue
+        if best_gap is not None and not gap < best_gap:
+            continue  # cannot become the first minimum
+        r = y - origin_y
+        reach = half_lane + width / 2
+        if not abs(r) < reach:
+            r_future = r + (speed * float(np.sin(heading))) * CUT_IN_HORIZON
+            if not (abs(r_future) < reach or r * r_future < 0):
+                continue
+        best, best_gap = v, gap
+    if not math.isfinite(total):
+        return None
+    if best is None:
+        return None, np.inf
+    return best, float(best_gap)
 
 
 def emergency_acceleration(ego, leader: Vehicle | None, gap: float) -> float | None:

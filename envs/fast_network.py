@@ -46,6 +46,18 @@ class _AxisAlignedCoordinates:
         self._start_x, self._start_y = float(self.start[0]), float(self.start[1])
         self._long_axis, self._long_sign = _unit_axis(self.direction)
         self._lat_axis, self._lat_sign = _unit_axis(self.direction_lateral)
+        start = (self._start_x, self._start_y)
+        # (x is the longitudinal axis, longitudinal start, lateral start, longitudinal sign, lateral sign)
+        self._heading = float(self.heading)
+        self._frame = (self._long_axis == 0, start[self._long_axis], start[self._lat_axis], self._long_sign,
+                       self._lat_sign)
+
+    def coordinates_xy(self, x: float, y: float) -> tuple[float, float]:
+        """``local_coordinates`` of the world point (x, y) given as floats (same bits)."""
+        x_long, long_start, lat_start, long_sign, lat_sign = self._frame
+        if x_long:
+            return (x - long_start) * long_sign + 0.0, (y - lat_start) * lat_sign + 0.0
+        return (y - long_start) * long_sign + 0.0, (x - lat_start) * lat_sign + 0.0
 
     def _straight_local_coordinates(self, position: np.ndarray) -> tuple[float, float]:
         offset = (float(position[0]) - self._start_x, float(position[1]) - self._start_y)
@@ -94,6 +106,8 @@ def accelerate_lane(lane: AbstractLane) -> AbstractLane:
     if twin is not None and _unit_axis(lane.direction) and _unit_axis(lane.direction_lateral):
         lane.__class__ = twin
         lane._cache_axes()
+    elif isinstance(lane, _AxisAlignedCoordinates) and "_frame" not in lane.__dict__:
+        lane._cache_axes()  # e.g. unpickled from an older version of this module
     return lane
 
 

@@ -30,14 +30,15 @@ _SAT_MARGIN = 1e-6  # gap the separating-axis prefilter demands before skipping 
 class _SceneSnapshot:
     """Positions of the road's vehicles+objects at one instant, with per-lane coordinates computed on demand.
 
-    ``items``: vehicles then objects, as in ``Road.neighbour_vehicles``; ``positions``: [K, 2] float64 copy.
+    ``items``: vehicles then objects, as in ``Road.neighbour_vehicles``; ``xy``: their positions as float pairs.
     """
 
     def __init__(self, items: list[RoadObject]) -> None:
         self.items = items
-        self.positions = _gather_positions(items)
+        self.xy = _gather_xy(items)
         self.is_landmark = [isinstance(item, Landmark) for item in items]
         self.lane_coordinates: dict[AbstractLane, tuple[list[float], list[bool]]] = {}
+        self.lane_entries: dict[AbstractLane, list[tuple[float, RoadObject]]] = {}
         self.neighbour_entries: dict[tuple, list[tuple[float, RoadObject]]] = {}
 
     def coordinates_on(self, lane: AbstractLane) -> tuple[list[float], list[bool]]:
@@ -48,19 +49,21 @@ class _SceneSnapshot:
         return cached
 
     def _compute_coordinates(self, lane: AbstractLane) -> tuple[list[float], list[bool]]:
-        if type(lane) is AxisAlignedStraightLane and len(self.items):
-            # Element-wise versions of the exact scalar ops of AxisAlignedStraightLane/StraightLane.on_lane.
-            start = np.array([lane._start_x, lane._start_y])
-            offsets = self.positions - start
-            longitudinal = offsets[:, lane._long_axis] * lane._long_sign + 0.0
-            lateral = offsets[:, lane._lat_axis] * lane._lat_sign + 0.0
-            on_lane = (
-                (np.abs(lateral) <= lane.width / 2 + _NEIGHBOUR_MARGIN)
-                & (-lane.VEHICLE_LENGTH <= longitudinal)
-                & (longitudinal < lane.length + lane.VEHICLE_LENGTH)
-            )
-            on_flags = [bool(flag) and not landmark for flag, landmark in zip(on_lane, self.is_landmark)]
-            return longitudinal.tolist(), on_flags
+        if type(lane) is AxisAlignedStraightLane and self.items:
+            # The exact float formula of AxisAlignedStraightLane, then StraightLane.on_lane's comparisons.
+            x_long, long_start, lat_start, long_sign, lat_sign = lane._frame
+            half_width = lane.width / 2 + _NEIGHBOUR_MARGIN
+            low, high = -lane.VEHICLE_LENGTH, lane.length + lane.VEHICLE_LENGTH
+            if x_long:
+                pairs = [((x - long_start) * long_sign + 0.0, (y - lat_start) * lat_sign + 0.0) for x, y in self.xy]
+            else:
+                pairs = [((y - long_start) * long_sign + 0.0, (x - lat_start) * lat_sign + 0.0) for x, y in self.xy]
+            longitudinals = [s for s, _ in pairs]
+            on_flags = [
+                not landmark and abs(r) <= half_width and low <= s < high
+                for (s, r), landmark in zip(pairs, self.is_landmark)
+            ]
+            return longitudinals, on_flags
         longitudinals, on_flags = [], []
         for item, landmark in zip(self.items, self.is_landmark):
             if landmark:  # never looked at by the stock search
@@ -72,16 +75,23 @@ class _SceneSnapshot:
             on_flags.append(bool(lane.on_lane(item.position, s, r, margin=_NEIGHBOUR_MARGIN)))
         return longitudinals, on_flags
 
+    def entries_on(self, lane: AbstractLane) -> list[tuple[float, RoadObject]]:
+        """(coordinate, item) for every item on ``lane``, in order (the search without connected lanes)."""
+        entries = self.lane_entries.get(lane)
+        if entries is None:
+            longitudinals, on_flags = self.coordinates_on(lane)
+            entries = [(s + 0, item) for s, on, item in zip(longitudinals, on_flags, self.items) if on]
+            self.lane_entries[lane] = entries
+        return entries
+
     def entries_for(self, searched_lanes: list[tuple[AbstractLane, float]]) -> list[tuple[float, RoadObject]]:
         """(coordinate in the first lane's frame, item) for every item on one of ``searched_lanes``, in order.
 
         Like the stock loop, an item is placed on the first searched lane that contains it.
         """
-        key = (
-            id(searched_lanes[0][0])
-            if len(searched_lanes) == 1
-            else tuple((id(lane), offset) for lane, offset in searched_lanes)
-        )
+        if len(searched_lanes) == 1 and searched_lanes[0][1] == 0:
+            return self.entries_on(searched_lanes[0][0])
+        key = tuple((id(lane), offset) for lane, offset in searched_lanes)
         entries = self.neighbour_entries.get(key)
         if entries is None:
             per_lane = [(self.coordinates_on(lane), offset) for lane, offset in searched_lanes]
@@ -95,11 +105,16 @@ class _SceneSnapshot:
         return entries
 
 
-def _gather_positions(items: list[RoadObject]) -> np.ndarray:
-    """[K, 2] float64 copy of the items' positions."""
-    if not items:
-        return np.empty((0, 2))
-    return np.array([item.position for item in items], dtype=np.float64)
+def _position_xy(position) -> list[float]:
+    """[x, y] floats of a position (float64 arrays directly; anything else through a float64 array)."""
+    if type(position) is not np.ndarray or position.shape != (2,):
+        position = np.asarray(position, dtype=np.float64).reshape(2)
+    return position.tolist()
+
+
+def _gather_xy(items: list[RoadObject]) -> list[list[float]]:
+    """The items' positions as [x, y] float pairs (a snapshot: later in-place moves do not change it)."""
+    return [_position_xy(item.position) for item in items]
 
 
 class FastRoad(Road):
@@ -127,7 +142,7 @@ class FastRoad(Road):
         snapshot = self.__dict__.get("_scene_snapshot")
         if snapshot is not None and snapshot.items == items:
             trusted = self.__dict__.get("_acting", False) and self.trust_positions_during_act
-            if trusted or np.array_equal(snapshot.positions, _gather_positions(items)):
+            if trusted or snapshot.xy == _gather_xy(items):
                 return snapshot
         snapshot = self._scene_snapshot = _SceneSnapshot(items)
         return snapshot
@@ -180,32 +195,42 @@ class FastRoad(Road):
         than the float slack. Vehicles overriding ``handle_collisions``/``_is_colliding`` keep all their pairs.
         """
         vehicles, bodies = self.vehicles, self.vehicles + self.objects
-        n, k = len(vehicles), len(vehicles) + len(self.objects)
+        n, k = len(vehicles), len(bodies)
         if n == 0 or k < 2:
             return []
-        positions = _gather_positions(bodies)
-        if positions.shape != (k, 2):
-            return [(v, o) for i, v in enumerate(vehicles) for o in vehicles[i + 1 :] + self.objects]
-        diagonals = np.array([b.diagonal for b in bodies], dtype=np.float64)
-        reach = np.array([v.speed for v in vehicles], dtype=np.float64) * dt
-        checks = np.array([bool(b.check_collisions) for b in bodies])
-        collidable = np.array([bool(b.collidable) for b in bodies])
-        custom = np.array([_has_custom_collisions(type(v)) for v in vehicles])
-
-        delta = positions[None, :, :] - positions[:n, None, :]
-        distance = np.sqrt(delta[..., 0] ** 2 + delta[..., 1] ** 2)
-        radius = (diagonals[:n, None] + diagonals[None, :]) / 2 + reach[:, None]
-        # NaN distances compare False, so they stay candidates and the stock code decides.
-        far = distance > radius + _PREFILTER_TOLERANCE * (1.0 + np.abs(radius))
-        inert = ~(checks[:n, None] | checks[None, :]) | ~(collidable[:n, None] & collidable[None, :])
-        candidate = custom[:, None] | ~(far | inert)
-        candidate &= np.arange(k)[None, :] > np.arange(n)[:, None]  # j > i, objects after all vehicles
-        rows, columns = np.nonzero(candidate)  # row-major: the stock double-loop order
-        return [
-            (vehicles[i], bodies[j])
-            for i, j in zip(rows.tolist(), columns.tolist())
-            if custom[i] or not _clearly_apart(vehicles[i], bodies[j], dt)
-        ]
+        xy = _gather_xy(bodies)
+        half_diagonals = [float(b.diagonal) / 2 for b in bodies]
+        checks = [bool(b.check_collisions) for b in bodies]
+        collidable = [bool(b.collidable) for b in bodies]
+        widest = max(half_diagonals)
+        tolerance = _PREFILTER_TOLERANCE
+        pairs = []
+        for i in range(n):
+            first = vehicles[i]
+            x_i, y_i = xy[i]
+            if _has_custom_collisions(type(first)):
+                pairs.extend((first, second) for second in bodies[i + 1 :])
+                continue
+            check_i, collidable_i, half_i = checks[i], collidable[i], half_diagonals[i]
+            reach = float(first.speed) * dt
+            # No pair is closer than its |dx|: one bound for the whole row skips most pairs cheaply.
+            bound = half_i + widest + reach
+            bound += tolerance * (1.0 + abs(bound))
+            for j in range(i + 1, k):
+                if not ((check_i or checks[j]) and collidable_i and collidable[j]):
+                    continue  # handle_collisions returns at once
+                x_j, y_j = xy[j]
+                dx, dy = x_j - x_i, y_j - y_i
+                if abs(dx) > bound:
+                    continue
+                # The sphere pre-check of _is_colliding, with slack for its float rounding. NaN stays in.
+                radius = half_i + half_diagonals[j] + reach
+                if math.sqrt(dx * dx + dy * dy) > radius + tolerance * (1.0 + abs(radius)):
+                    continue
+                second = bodies[j]
+                if not _clearly_apart(first, second, dt):
+                    pairs.append((first, second))
+        return pairs
 
     def neighbour_vehicles(self, vehicle, lane_index: LaneIndex = None):
         """Same preceding/following vehicles as ``Road.neighbour_vehicles``, from the cached lane coordinates."""
@@ -214,7 +239,15 @@ class FastRoad(Road):
             return None, None
         lane = self.network.get_lane(lane_index)
         s = lane.local_coordinates(vehicle.position)[0]
-        entries = self._scene().entries_for(self._searched_lanes(lane_index, lane))
+        return self._neighbours_at(vehicle, lane_index, lane, s)
+
+    def _neighbours_at(self, vehicle, lane_index: LaneIndex, lane: AbstractLane, s: float):
+        """``neighbour_vehicles(vehicle, lane_index)`` given ``lane = get_lane(lane_index)`` and the vehicle's
+        longitudinal coordinate ``s`` on it (callers that already know them skip recomputing)."""
+        if self.neighbour_vehicles_connected_lanes:
+            entries = self._scene().entries_for(self._searched_lanes(lane_index, lane))
+        else:
+            entries = self._scene().entries_on(lane)
         s_front = s_rear = v_front = v_rear = None
         # The stock tie-breaking: the last of equal fronts wins, the first of equal rears wins.
         for s_v, v in entries:
@@ -279,7 +312,7 @@ _ROAD_REPLACEMENTS = [
 ] + [(object, "__getstate__", FastRoad.__getstate__)]
 _ROAD_HELPERS = {
     name: FastRoad.__dict__[name]
-    for name in ("invalidate_scene_cache", "_scene", "_searched_lanes", "_collision_candidates")
+    for name in ("invalidate_scene_cache", "_scene", "_searched_lanes", "_collision_candidates", "_neighbours_at")
 } | {"trust_positions_during_act": True}
 
 
