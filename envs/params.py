@@ -91,8 +91,8 @@ LAPSE_SPECS: dict[str, Spec] = {
     "rate": Spec(0.0, 0.0, 2.0, doc="lapses started per second of driving (0 = off)"),
     # long and hard enough to reach the states a copycat planner drives into: too fast, gap closing
     "min_duration": Spec(1.5, 0.5, 10.0, doc="s, rounded to decision steps"),
-    "max_duration": Spec(4.0, 0.5, 10.0, doc="s, rounded to decision steps"),
-    "min_acceleration": Spec(0.0, -5.0, 5.0, doc="m/s² held during a lapse, drawn uniformly"),
+    "max_duration": Spec(5.0, 0.5, 10.0, doc="s, rounded to decision steps"),
+    "min_acceleration": Spec(0.5, -5.0, 5.0, doc="m/s² held during a lapse, drawn uniformly"),
     "max_acceleration": Spec(2.5, -5.0, 5.0, doc="m/s²"),
 }
 

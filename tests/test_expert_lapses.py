@@ -38,7 +38,7 @@ def test_a_lapse_holds_its_acceleration_and_is_logged():
     assert lapses, "rate 2/s over 12 s must start at least one lapse"
     first = lapses[0]
     assert 1.0 <= first["acceleration"] <= 2.0
-    assert 1.5 - 1e-9 <= first["end"] - first["start"] <= 4.0 + 1e-9
+    assert 1.5 - 1e-9 <= first["end"] - first["start"] <= 5.0 + 1e-9
     # every snapshot strictly inside the lapse shows the ego applying exactly the lapse's acceleration
     inside = [s for s in env.ground_truth.snapshots if first["start"] < s.time <= first["end"] - 1e-9]
     assert inside
