@@ -7,7 +7,8 @@ what the policy planned. The diagnosis tool behind docs/results/copycat.md.
 ``--policy`` is anything ``focalad-rl evaluate`` accepts (a checkpoint directory, ``expert``,
 ``constant-velocity``). The lead is the nearest agent ahead whose centre is within 2 m of the ego's lane axis
 (ego frame). ``plan_x3s`` is how far the plan goes in 3 s (m) and ``plan_v_end`` its speed over the last 0.5 s
-(m/s): a planner that reacts to a slower lead plans less than ``3 * speed``.
+(m/s): a planner that reacts to a slower lead plans less than ``3 * speed``. ``--probe-at T`` replans the
+decision at T s with the lead moved (its whole history shifted along x) to 5, 10, 20 and 40 m ahead.
 """
 
 from __future__ import annotations
@@ -25,6 +26,16 @@ def lead_vehicle(obs: dict) -> tuple[float, float]:
     return min(ahead) if ahead else (float("nan"), float("nan"))
 
 
+def probe(policy, obs: dict, gap: float) -> float:
+    """plan_x3s (m) for ``obs`` with the lead's whole history shifted so that it is ``gap`` m ahead now."""
+    agents, valid = obs["agents"][:, -1], obs["agents_valid"][:, -1]
+    lead = min((i for i in range(len(agents)) if valid[i] and abs(agents[i, 1]) < 2.0 and agents[i, 0] > 0),
+               key=lambda i: agents[i, 0])
+    moved = {key: value.copy() for key, value in obs.items()}
+    moved["agents"][lead, :, 0] += gap - agents[lead, 0]
+    return round(float(policy.act(moved).reshape(6, 2)[5, 0]), 3)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", required=True)
@@ -33,6 +44,8 @@ def main() -> None:
     parser.add_argument("--difficulty", type=float, default=0.5)
     parser.add_argument("--duration", type=float, default=15.0)
     parser.add_argument("--json", action="store_true", help="one JSON line per decision instead of a table")
+    parser.add_argument("--probe-at", type=float, default=None,
+                        help="at this time (s), also print plan_x3s with the lead moved to 5/10/20/40 m ahead")
     args = parser.parse_args()
 
     import gymnasium as gym
@@ -52,6 +65,9 @@ def main() -> None:
     for step in range(int(args.duration / 0.5) + 1):
         action = policy.act(obs)
         gap, lead_vx = lead_vehicle(obs)
+        if args.probe_at is not None and abs(step * 0.5 - args.probe_at) < 1e-9 and np.isfinite(gap):
+            print(json.dumps({"probe_t": args.probe_at, "lead_gap": gap, "plan_x3s_with_lead_at":
+                              {str(d): probe(policy, obs, d) for d in (5.0, 10.0, 20.0, 40.0)}}))
         row = {"t": step * 0.5, "speed": float(obs["ego_status"][0]), "accel": float(obs["ego_status"][1]),
                "lead_gap": gap, "lead_vx": lead_vx}
         if isinstance(action, np.ndarray) and action.shape == (12,) and policy.name != "expert":
