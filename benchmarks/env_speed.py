@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 import warnings
@@ -136,6 +137,7 @@ def main(argv: list[str] | None = None) -> dict:
         source = "stock" if all(i in gym.registry and not i.startswith("focalad/") for i in ids) else source
     if not args.json:
         print(f"scenarios from {source}: {', '.join(ids)}")
+    load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     results = []
     for env_id in ids:
         result = benchmark(env_id, source, args)
@@ -151,6 +153,13 @@ def main(argv: list[str] | None = None) -> dict:
             ]
             print(f"{env_id:24s} " + " | ".join(parts) + f" | identical={result['identical']}", flush=True)
     summary = {"summary": True, "source": source, "identical": all(r["identical"] for r in results)}
+    # how busy the machine was (1-minute load average before and after, and its CPU count): a ratio measured
+    # side by side survives other jobs, absolute steps/s do not
+    summary["machine"] = {
+        "cpus": os.cpu_count(),
+        "load_1min_before": load_before,
+        "load_1min_after": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+    }
     for kind in ("env", "sim"):
         ratios = [r[f"{kind}_ratio"] for r in results if f"{kind}_ratio" in r]
         if ratios:

@@ -206,7 +206,7 @@ class FocalADEnv(AbstractEnv):
     def _record(self, time: float) -> None:
         snap = take_snapshot(self.road.vehicles, time, self.config["lanes_count"])
         log = self.ground_truth
-        if log.snapshots:
+        if log.snapshots and snap.crashed.any():  # else no new collision to look for
             before = dict(zip(log.snapshots[-1].ids.tolist(), log.snapshots[-1].crashed.tolist()))
             new = [int(i) for i, c in zip(snap.ids, snap.crashed) if c and not before.get(int(i), False)]
             if new:
@@ -239,7 +239,8 @@ class FocalADEnv(AbstractEnv):
         if isinstance(info.get("action"), np.ndarray):
             info["action"] = info["action"].copy()  # a caller reusing one action buffer must not alias infos
         ego = self.vehicle
-        nearby = [v.speed for v in self.road.vehicles if v is not ego and abs(v.position[0] - ego.position[0]) < 60]
+        ego_x = ego.position[0]
+        nearby = [v.speed for v in self.road.vehicles if v is not ego and abs(v.position[0] - ego_x) < 60]
         info.update({
             "crashed": np.bool_(ego.crashed),  # a numpy scalar, so torchrl's info reader can store it
             "scenario": self.scenario,

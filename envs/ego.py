@@ -7,6 +7,7 @@ does one of two things every simulation step:
 - ``driver == "expert"``: IDM/MOBIL hardened as described in :mod:`focalad_rl.envs.expert`.
 """
 
+# ruff: noqa: FURB136  (conditionals beat the min/max builtins on a hot path)
 from __future__ import annotations
 
 import numpy as np
@@ -50,8 +51,12 @@ class EgoVehicle(IDMVehicle):
                                        self.speed, self.LENGTH, 1 / self.road_frequency)
         Vehicle.act(self, {"steering": steering, "acceleration": acceleration})
 
+    #: The kinematic integration ``Vehicle.step``; the fast simulation layer swaps in its bit-identical one.
+    integrate = Vehicle.step
+
     def step(self, dt: float) -> None:
-        super().step(dt)
+        self.timer += dt  # IDMVehicle.step: the lane-change timer, then Vehicle.step
+        self.integrate(dt)
         self.plan_elapsed += dt
 
     @property

@@ -6,6 +6,7 @@ equals one subtraction, bit for bit. NumPy's ``dot`` (OpenBLAS ``ddot``) accumul
 -0.0; we add ``+ 0.0`` to reproduce that too. Every other lane type keeps its stock code.
 """
 
+# ruff: noqa: FURB136, PLR0124  (conditionals beat the min/max builtins on hot paths; x != x is a NaN test)
 from __future__ import annotations
 
 import math
@@ -18,6 +19,7 @@ from highway_env.utils import get_class_path
 from focalad_rl.envs.fast_subclass import derive_fast_subclass
 
 _TWO_PI = 2 * math.pi
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _unit_axis(direction: np.ndarray) -> tuple[int, float] | None:
@@ -162,7 +164,10 @@ class FastRoadNetwork(RoadNetwork):
         table, groups = self.__dict__.get("_lane_table") or self._build_lane_table()
         if not table:
             return RoadNetwork.get_closest_lane_index(self, position, heading)
-        coordinates = (float(position[0]), float(position[1]))
+        if type(position) is np.ndarray and position.dtype is _FLOAT64 and position.shape == (2,):
+            coordinates = position.tolist()
+        else:
+            coordinates = (float(position[0]), float(position[1]))
         heading_value = None if heading is None else float(heading)
         group_terms = []
         for long_axis, long_start, long_sign, length, lane_heading in groups:
@@ -171,7 +176,9 @@ class FastRoadNetwork(RoadNetwork):
             if heading_value is not None:
                 # utils.wrap_to_pi; Python's float % matches NumPy's floor-mod bit for bit.
                 angle = 1.0 * abs(((heading_value - lane_heading + math.pi) % _TWO_PI) - math.pi)
-            group_terms.append((max(s - length, 0), max(0 - s, 0), angle))
+            # max(s - length, 0) and max(0 - s, 0), spelled out (the builtin costs more than the comparison)
+            excess, shortfall = s - length, 0 - s
+            group_terms.append((0 if 0 > excess else excess, 0 if 0 > shortfall else shortfall, angle))
         best_index, best_distance = None, None
         for index, lane, group, lat_axis, lat_start in table:
             if group is None:
@@ -182,7 +189,7 @@ class FastRoadNetwork(RoadNetwork):
                 distance = abs(coordinates[lat_axis] - lat_start) + excess + shortfall
                 if angle is not None:
                     distance = distance + angle
-            if math.isnan(distance):
+            if distance != distance:
                 return index  # np.argmin returns the first NaN
             if best_distance is None or distance < best_distance:
                 best_index, best_distance = index, distance

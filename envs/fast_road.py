@@ -1,10 +1,11 @@
-"""``FastRoad``: a drop-in ``highway_env`` Road with O(N) neighbour search and a vectorised collision prefilter.
+"""``FastRoad``: a drop-in ``highway_env`` Road with O(N) neighbour search and a swept collision prefilter.
 
 Identity with the stock ``Road`` rests on three rules:
 
 * every number handed to vehicles is computed by the stock expression, or by one proven bit-identical
-  (see ``fast_network``); vectorised NumPy is used only for exact element-wise ops and for *conservative*
-  filters whose borderline cases are re-decided by the stock code;
+  (see ``fast_network``: the axis-aligned lane formula, evaluated in Python floats per item); approximate
+  arithmetic is used only in *conservative* filters whose borderline cases are re-decided by the stock code
+  (the collision prefilter: a sweep along x, a bounding-circle test and a separating-axis test, with slack);
 * loops that have side effects (collisions) run the stock method, for the same pairs, in the same order;
 * cached per-lane coordinates are a snapshot of positions, rebuilt after ``step``, at every ``act``, when the
   list of vehicles/objects changes, and—outside ``act``—whenever any position differs from the snapshot.
@@ -17,6 +18,7 @@ import math
 import numpy as np
 from highway_env.road.lane import AbstractLane
 from highway_env.road.road import LaneIndex, Road
+from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Landmark, RoadObject
 
 from focalad_rl.envs.fast_network import AxisAlignedStraightLane, accelerate_network
@@ -202,35 +204,55 @@ class FastRoad(Road):
         half_diagonals = [float(b.diagonal) / 2 for b in bodies]
         checks = [bool(b.check_collisions) for b in bodies]
         collidable = [bool(b.collidable) for b in bodies]
+        custom = [_has_custom_collisions(type(v)) for v in vehicles]
         widest = max(half_diagonals)
         tolerance = _PREFILTER_TOLERANCE
-        pairs = []
+        # Per row: no pair is closer than its |dx|, so one bound per vehicle skips most pairs cheaply.
+        bounds = []
         for i in range(n):
-            first = vehicles[i]
-            x_i, y_i = xy[i]
-            if _has_custom_collisions(type(first)):
-                pairs.extend((first, second) for second in bodies[i + 1 :])
+            bound = half_diagonals[i] + widest + float(vehicles[i].speed) * dt
+            bounds.append(bound + tolerance * (1.0 + abs(bound)))
+        xs = [x for x, _ in xy]
+        widest_bound = max(bounds)
+        if math.isfinite(sum(xs) + sum(bounds)):  # inf/NaN anywhere stay in the sums
+            # A sweep along x: only neighbours in x can pass a row's bound (plus a margin for rounding).
+            order = sorted(range(k), key=xs.__getitem__)
+            reach = widest_bound + 1e-3 * abs(widest_bound) + 1e-9
+            near = []
+            for p, a in enumerate(order):
+                x_a = xs[a]
+                for b in order[p + 1 :]:
+                    if xs[b] - x_a > reach:
+                        break
+                    i, j = (a, b) if a < b else (b, a)
+                    if i < n:  # objects never check against each other
+                        near.append((i, j))
+            near.sort()  # the stock order: i, then j ascending
+        else:
+            near = [(i, j) for i in range(n) for j in range(i + 1, k)]
+        pairs = []
+        for i, j in near:
+            if custom[i]:
                 continue
-            check_i, collidable_i, half_i = checks[i], collidable[i], half_diagonals[i]
-            reach = float(first.speed) * dt
-            # No pair is closer than its |dx|: one bound for the whole row skips most pairs cheaply.
-            bound = half_i + widest + reach
-            bound += tolerance * (1.0 + abs(bound))
-            for j in range(i + 1, k):
-                if not ((check_i or checks[j]) and collidable_i and collidable[j]):
-                    continue  # handle_collisions returns at once
-                x_j, y_j = xy[j]
-                dx, dy = x_j - x_i, y_j - y_i
-                if abs(dx) > bound:
-                    continue
-                # The sphere pre-check of _is_colliding, with slack for its float rounding. NaN stays in.
-                radius = half_i + half_diagonals[j] + reach
-                if math.sqrt(dx * dx + dy * dy) > radius + tolerance * (1.0 + abs(radius)):
-                    continue
-                second = bodies[j]
-                if not _clearly_apart(first, second, dt):
-                    pairs.append((first, second))
-        return pairs
+            if not ((checks[i] or checks[j]) and collidable[i] and collidable[j]):
+                continue  # handle_collisions returns at once
+            x_i, y_i = xy[i]
+            x_j, y_j = xy[j]
+            dx, dy = x_j - x_i, y_j - y_i
+            if abs(dx) > bounds[i]:
+                continue
+            # The sphere pre-check of _is_colliding, with slack for its float rounding. NaN stays in.
+            radius = half_diagonals[i] + half_diagonals[j] + float(vehicles[i].speed) * dt
+            if math.sqrt(dx * dx + dy * dy) > radius + tolerance * (1.0 + abs(radius)):
+                continue
+            first, second = vehicles[i], bodies[j]
+            if not _clearly_apart(first, second, dt):
+                pairs.append((i, j))
+        for i in range(n):  # vehicles with their own collision code keep every pair
+            if custom[i]:
+                pairs.extend((i, j) for j in range(i + 1, k))
+        pairs.sort()
+        return [(vehicles[i], bodies[j]) for i, j in pairs]
 
     def neighbour_vehicles(self, vehicle, lane_index: LaneIndex = None):
         """Same preceding/following vehicles as ``Road.neighbour_vehicles``, from the cached lane coordinates."""
@@ -274,6 +296,22 @@ def _has_custom_collisions(vehicle_cls: type) -> bool:
     )
 
 
+#: ids of the ``velocity``/``direction`` properties that compute ``speed * [cos(heading), sin(heading)]``
+#: (ids, so that any class attribute can be looked up; the fast layer adds its own properties).
+STOCK_VELOCITIES = {id(RoadObject.velocity), id(Vehicle.velocity)}
+STOCK_DIRECTIONS = {id(RoadObject.direction)}
+
+
+def _velocity_estimate(body: RoadObject) -> tuple[float, float]:
+    """``body.velocity`` to within a few ulps (math instead of NumPy: the separating-axis filter has slack)."""
+    cls = type(body)
+    if id(cls.velocity) in STOCK_VELOCITIES and id(cls.direction) in STOCK_DIRECTIONS:
+        speed, heading = float(body.speed), float(body.heading)
+        return speed * math.cos(heading), speed * math.sin(heading)
+    velocity = body.velocity
+    return float(velocity[0]), float(velocity[1])
+
+
 def _clearly_apart(first: RoadObject, second: RoadObject, dt: float) -> bool:
     """Whether the stock separating-axis test surely finds a gap, even with ``first``'s relative sweep.
 
@@ -282,8 +320,8 @@ def _clearly_apart(first: RoadObject, second: RoadObject, dt: float) -> bool:
     """
     if type(second).polygon is not RoadObject.polygon:
         return False
-    sweep = first.velocity * dt - second.velocity * dt
-    sweep_x, sweep_y = float(sweep[0]), float(sweep[1])
+    (first_vx, first_vy), (second_vx, second_vy) = _velocity_estimate(first), _velocity_estimate(second)
+    sweep_x, sweep_y = first_vx * dt - second_vx * dt, first_vy * dt - second_vy * dt
     centre_x = float(second.position[0]) - float(first.position[0])
     centre_y = float(second.position[1]) - float(first.position[1])
     bodies = []

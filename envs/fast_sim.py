@@ -9,9 +9,12 @@ Opt in on an already-built road (e.g. right after an env's ``_create_vehicles``)
 or build roads directly with :class:`FastRoad` / :class:`FastRoadNetwork`. What is accelerated:
 
 * ``FastRoad.neighbour_vehicles``: per-substep, per-lane cached coordinates instead of N local_coordinates calls;
-* ``FastRoad.step``: vectorised conservative bounding-circle prefilter; stock ``handle_collisions`` for the rest;
+* ``FastRoad.step``: conservative prefilter (sweep along x, bounding circles, separating axes); stock
+  ``handle_collisions`` for the pairs it keeps, in the stock order;
 * ``FastRoadNetwork.get_closest_lane_index`` and axis-aligned lanes' ``local_coordinates``: float arithmetic;
-* ``fast_class``: vehicle helpers without scalar ``np.clip``.
+* ``fast_class``: steering, IDM and kinematics in Python floats (NumPy only for transcendentals and ``np.dot``,
+  on the same values; exact zeros, which straight driving produces, short-cut after a check of the build), and
+  a fused ``IDMVehicle.act`` that computes each lane coordinate once.
 """
 
 from __future__ import annotations

@@ -21,6 +21,7 @@ installed only where the class still inherits the stock method, and everything e
 ``self``, so user overrides (``desired_gap``, ``change_lane_policy``, ``on_state_update``...) apply.
 """
 
+# ruff: noqa: FURB136, PLR0124  (conditionals beat the min/max builtins on hot paths; x != x is a NaN test)
 from __future__ import annotations
 
 import math
@@ -33,6 +34,7 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import RoadObject
 
+from focalad_rl.envs import fast_road
 from focalad_rl.envs.fast_network import AxisAlignedStraightLane
 from focalad_rl.envs.fast_road import FastRoad
 from focalad_rl.envs.fast_subclass import derive_fast_subclass, inherited_after
@@ -183,6 +185,8 @@ def _velocity(self) -> np.ndarray:
 
 _DIRECTION_PROPERTY = property(_direction, doc=RoadObject.direction.__doc__)
 _VELOCITY_PROPERTY = property(_velocity, doc=Vehicle.velocity.__doc__)
+fast_road.STOCK_VELOCITIES.add(id(_VELOCITY_PROPERTY))
+fast_road.STOCK_DIRECTIONS.add(id(_DIRECTION_PROPERTY))
 
 
 def _direction_of(obj) -> np.ndarray:
@@ -243,8 +247,11 @@ def _steer(self, target_lane, s, r) -> float:
         and type(heading) in _NUMBER_TYPES
         and type(r) in _NUMBER_TYPES
         and type(lane_future_heading) in _NUMBER_TYPES
+        and type(self.KP_LATERAL) in _NUMBER_TYPES
+        and type(self.KP_HEADING) in _NUMBER_TYPES
+        and type(self.LENGTH) in _NUMBER_TYPES
     ):
-        return _steer_stock(self, lane_future_heading, r)
+        return _steer_stock(self, target_lane.heading_at(s + speed * self.TAU_PURSUIT), r)
     # utils.not_zero
     speed_nz = speed if abs(speed) > _NOT_ZERO else (_NOT_ZERO if speed >= 0 else -_NOT_ZERO)
     lateral_speed_command = -self.KP_LATERAL * r
@@ -314,13 +321,16 @@ def _free_term(self, ego_vehicle):
     if not abs(target_speed) > _NOT_ZERO:  # utils.not_zero
         target_speed = _NOT_ZERO if target_speed >= 0 else -_NOT_ZERO
     base = (0 if 0 > speed else speed) / abs(target_speed)  # max(speed, 0)
-    # One remembered power per vehicle: cruising vehicles ask the same one substep after substep.
+    # A few remembered powers per vehicle (np.power is pure): cruising vehicles ask the same one substep after
+    # substep, and MOBIL asks for each neighbour's twice.
     memo = self.__dict__.get("_power_memo")
-    if memo is not None and memo[0] == base and memo[1] is delta:
-        return memo[2]
-    power = _power(base, delta)
-    if base > 0:  # equal positive floats have equal bits (a zero's sign could matter)
-        self._power_memo = (base, delta, power)
+    if memo is None or memo[0] is not delta or len(memo[1]) > 8:
+        memo = self._power_memo = (delta, {})
+    power = memo[1].get(base)
+    if power is None:
+        power = _power(base, delta)
+        if base > 0:  # equal positive floats have equal bits (a zero's sign could matter; NaN never matches)
+            memo[1][base] = power
     return power
 
 
@@ -374,6 +384,8 @@ def _interaction_term(self, ego_vehicle, front_vehicle, ego_s=None):
         gap = self.desired_gap(ego_vehicle, front_vehicle)
     if not abs(d) > _NOT_ZERO:
         d = _NOT_ZERO if d >= 0 else -_NOT_ZERO
+    elif type(d) not in _NUMBER_TYPES and type(gap) is float:
+        gap = _F64(gap)  # the stock gap is a float64, whose promotion with d may differ from a float's
     return _power(gap / d, 2.0)  # np.power(x, 2) resolves to the same float64 loop with 2.0
 
 
@@ -481,6 +493,7 @@ def _kinematic_step(self, dt: float) -> None:
         and position.dtype is _FLOAT64
         and position.shape == (2,)
         and type(self.speed) in _NUMBER_TYPES
+        and type(self.heading) in _NUMBER_TYPES
         and type(dt) in _NUMBER_TYPES
     ):
         return Vehicle.step(self, dt)
@@ -519,7 +532,8 @@ def _kinematic_step(self, dt: float) -> None:
         self.impact = None
     heading = self.heading
     # sin(±0) = ±0; the stock sum is a float64 (np.sin's type), which a float64 heading guarantees too
-    sin_beta = beta if straight and type(heading) is _F64 else _sin(beta)
+    plain = straight and type(heading) is _F64 and type(self.LENGTH) in _NUMBER_TYPES
+    sin_beta = beta if plain else _sin(beta)
     self.heading = heading + speed * sin_beta / (self.LENGTH / 2) * dt
     self.speed = speed + action["acceleration"] * dt
     if cls.on_state_update is _STOCK_ON_STATE_UPDATE:
@@ -541,6 +555,13 @@ def _idm_step(self, dt: float) -> None:
 
 
 # --- installation ---------------------------------------------------------------------------------------------
+class _Hooks:
+    """Attributes a vehicle class may expose for the fast layer to replace (the stock function as default)."""
+
+    #: ``integrate = Vehicle.step`` on a class whose own ``step`` calls ``self.integrate(dt)``
+    integrate = Vehicle.step
+
+
 def _stock_direction(cls: type) -> bool:
     return cls.direction is RoadObject.direction
 
@@ -569,6 +590,7 @@ _VEHICLE_REPLACEMENTS = [
     (Vehicle, "velocity", _VELOCITY_PROPERTY, _stock_direction),
     (Vehicle, "step", _kinematic_step),
     (IDMVehicle, "step", _idm_step, _idm_step_reaches_vehicle_step),
+    (_Hooks, "integrate", _kinematic_step),
 ]
 
 

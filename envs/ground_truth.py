@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from focalad_rl.envs.fast_vehicles import velocity_xy
 from focalad_rl.envs.road import MAIN_EDGE
 
 #: Columns of ``Snapshot.states``.
@@ -51,14 +52,14 @@ class EpisodeLog:
 def take_snapshot(vehicles, time: float, lanes_count: int) -> Snapshot:
     """Record every vehicle's state (the ego must be ``vehicles[0]``)."""
     count = len(vehicles)
-    states = np.empty((count, len(STATE_COLUMNS)), dtype=np.float64)
-    ids = np.empty(count, dtype=np.int64)
-    crashed = np.empty(count, dtype=bool)
-    for r, v in enumerate(vehicles):
-        ids[r] = v.agent_id
-        vx, vy = v.velocity
+    rows = []
+    for v in vehicles:
+        vx, vy = velocity_xy(v)
         lane = v.lane_index[2] if tuple(v.lane_index[:2]) == MAIN_EDGE else lanes_count
-        states[r] = (v.position[0], v.position[1], v.heading, vx, vy, v.speed, v.LENGTH, v.WIDTH, lane,
-                     float(v.action.get("acceleration", 0.0)))
-        crashed[r] = v.crashed
+        x, y = v.position[0], v.position[1]
+        rows.append((x, y, v.heading, vx, vy, v.speed, v.LENGTH, v.WIDTH, lane,
+                     float(v.action.get("acceleration", 0.0))))
+    states = np.array(rows, dtype=np.float64).reshape(count, len(STATE_COLUMNS))
+    ids = np.array([v.agent_id for v in vehicles], dtype=np.int64)
+    crashed = np.array([v.crashed for v in vehicles], dtype=bool)
     return Snapshot(time=float(time), ids=ids, states=states, crashed=crashed)

@@ -61,17 +61,21 @@ def build_scene(history: list[Snapshot], road, ego, noise: dict | None = None,
     valid = np.zeros((n, h), dtype=bool)
     ego_hist = np.zeros((h, S.AGENT_FEATURES), dtype=np.float64)
     offset = h - len(frames)  # missing early frames stay invalid
-    slot_of = {int(i): slot for slot, i in enumerate(selected)}
-    gathered, where = [], []
+    slot_of = {i: slot for slot, i in enumerate(selected.tolist())}
+    blocks, slots, cols = [], [], []  # every (slot, frame) present, frame by frame, rows in log order
     for f, snap in enumerate(frames):
+        rows = []
         for row, vid in enumerate(snap.ids.tolist()):
             slot = slot_of.get(vid)
             if slot is not None:
-                gathered.append(snap.states[row])
-                where.append((slot, offset + f))
-    if gathered:  # one vectorised frame change for every (slot, frame) present
-        slots, cols = np.array(where).T
-        agents[slots, cols] = agent_features(np.array(gathered), ego_xy, ego_heading)
+                rows.append(row)
+                slots.append(slot)
+        if rows:
+            blocks.append(snap.states[rows])
+            cols += [offset + f] * len(rows)
+    if blocks:  # one vectorised frame change for all of them
+        gathered = blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
+        agents[slots, cols] = agent_features(gathered, ego_xy, ego_heading)
         valid[slots, cols] = True
     ego_rows = np.array([snap.states[0] for snap in frames])
     ego_hist[offset:] = agent_features(ego_rows, ego_xy, ego_heading)
@@ -120,25 +124,46 @@ def road_lanes(road) -> list:
     return lanes
 
 
+_OFFSETS: dict[int, np.ndarray] = {}
+
+
+def _map_offsets() -> np.ndarray:
+    """The longitudinal sample offsets along each lane, m (one array per contract size; never mutated)."""
+    offsets = _OFFSETS.get(S.LANE_POINTS)
+    if offsets is None:
+        offsets = _OFFSETS[S.LANE_POINTS] = np.linspace(-MAP_BEHIND, MAP_AHEAD, S.LANE_POINTS)
+    return offsets
+
+
 def _lane_map(road, ego_xy: np.ndarray, ego_heading: float) -> tuple[np.ndarray, np.ndarray]:
     lanes = road_lanes(road)
     lane_map = np.zeros((S.NUM_LANES, S.LANE_POINTS, S.MAP_FEATURES), dtype=np.float64)
     lane_valid = np.zeros((S.NUM_LANES, S.LANE_POINTS), dtype=bool)
-    offsets = np.linspace(-MAP_BEHIND, MAP_AHEAD, S.LANE_POINTS)
-    points = np.zeros((len(lanes), S.LANE_POINTS, 2))
-    headings = np.zeros((len(lanes), S.LANE_POINTS))
-    for m, lane in enumerate(lanes):
-        s0, _ = lane.local_coordinates(ego_xy)
-        s = s0 + offsets
-        lane_valid[m] = (s >= 0.0) & (s <= lane.length)
-        if isinstance(lane, StraightLane):  # exact closed form, no per-point Python calls
-            points[m] = lane.start[None, :] + s[:, None] * lane.direction[None, :]
-            headings[m] = lane.heading
-        else:
-            points[m] = [lane.position(si, 0.0) for si in s]
-            headings[m] = [lane.heading_at(si) for si in s]
-    xy, heading = S.world_to_ego(points, headings, ego_xy, ego_heading)  # all lanes in one transform
+    offsets = _map_offsets()
     count = len(lanes)
+    if count and all(isinstance(lane, StraightLane) for lane in lanes):
+        # exact closed form for all lanes at once: the same element-wise operations as lane by lane
+        s = np.array([lane.local_coordinates(ego_xy)[0] for lane in lanes])[:, None] + offsets
+        lane_valid[:count] = (s >= 0.0) & (s <= np.array([lane.length for lane in lanes])[:, None])
+        starts = np.array([lane.start for lane in lanes], dtype=np.float64)
+        directions = np.array([lane.direction for lane in lanes], dtype=np.float64)
+        points = starts[:, None, :] + s[:, :, None] * directions[:, None, :]
+        headings = np.repeat(np.array([lane.heading for lane in lanes], dtype=np.float64)[:, None],
+                             S.LANE_POINTS, axis=1)
+    else:
+        points = np.zeros((count, S.LANE_POINTS, 2))
+        headings = np.zeros((count, S.LANE_POINTS))
+        for m, lane in enumerate(lanes):
+            s0, _ = lane.local_coordinates(ego_xy)
+            s = s0 + offsets
+            lane_valid[m] = (s >= 0.0) & (s <= lane.length)
+            if isinstance(lane, StraightLane):  # exact closed form, no per-point Python calls
+                points[m] = lane.start[None, :] + s[:, None] * lane.direction[None, :]
+                headings[m] = lane.heading
+            else:
+                points[m] = [lane.position(si, 0.0) for si in s]
+                headings[m] = [lane.heading_at(si) for si in s]
+    xy, heading = S.world_to_ego(points, headings, ego_xy, ego_heading)  # all lanes in one transform
     lane_map[:count, :, 0:2] = xy
     lane_map[:count, :, 2] = np.cos(heading)
     lane_map[:count, :, 3] = np.sin(heading)
