@@ -53,7 +53,7 @@ def make_collector(ppo: PPOConfig, factories: list[FinetuneEnvFactory], policy, 
         # atomic: workers keep a private copy, so an optimizer step reaches them only via update_policy_weights_
         sync = {"policy": SharedMemWeightSyncScheme(atomic=True)}
         return MultiSyncCollector(workers, policy, device=device, cat_results=0,  # [W·k, T], not [W, k, T]
-                                  weight_sync_schemes=sync,
+                                  weight_sync_schemes=sync, use_buffers=True,  # static specs: preallocate
                                   num_threads=torch.get_num_threads(),  # keep the learner's threads
                                   auto_register_policy_transforms=False, **common)
     if ppo.collector == "ray":
@@ -68,6 +68,7 @@ def _ray_collector(ppo: PPOConfig, workers, policy, device: torch.device, common
     if device.type == "cuda" and ppo.ray_num_gpus == 0:  # a CPU-only actor cannot unpickle CUDA weights
         raise ConfigError("ppo.collector=ray on device=cuda needs ppo.ray_num_gpus > 0 (GPUs per worker); "
                           "or train with --device cpu")
+    from torchrl._comm.ray_runtime import _RayRuntimeLease
     from torchrl.collectors.distributed import RayCollector
 
     if ppo.ray_address is None:  # "local" starts a fresh Ray even if one already runs on this machine
@@ -78,11 +79,32 @@ def _ray_collector(ppo: PPOConfig, workers, policy, device: torch.device, common
     remote = {"num_cpus": ppo.ray_num_cpus, "num_gpus": ppo.ray_num_gpus or None}
     if os.environ.get("PYTHONPATH"):  # actors of a running cluster do not inherit the driver's environment
         remote["runtime_env"] = {"env_vars": {"PYTHONPATH": os.environ["PYTHONPATH"]}}
-    collector = RayCollector(workers, policy, collector_class=RayWorkerCollector, sync=True, device=device,
-                             collector_kwargs={"auto_register_policy_transforms": False},
-                             ray_init_config=ray_init, remote_configs=remote, postproc=_merge_workers, **common)
+    # torchrl's own Ray lease: Ray starts here (or is joined) and stops with the collector if it started here
+    lease = _RayRuntimeLease.acquire(ray_init)
+    try:
+        _check_ray_resources(ppo)
+        collector = RayCollector(workers, policy, collector_class=RayWorkerCollector, sync=True, device=device,
+                                 collector_kwargs={"auto_register_policy_transforms": False},
+                                 ray_init_config=ray_init, remote_configs=remote, postproc=_merge_workers,
+                                 **common)
+    finally:
+        lease.release()  # the collector holds its own lease from here on
     collector.update_policy_weights_(policy)  # binds the learner's weights to the actors' sync scheme
     return collector
+
+
+def _check_ray_resources(ppo: PPOConfig) -> None:
+    """Fail at once, not hang: Ray would wait forever for actors the cluster has no room for."""
+    import ray
+
+    have = ray.cluster_resources()
+    for resource, per_worker in (("CPU", ppo.ray_num_cpus), ("GPU", ppo.ray_num_gpus)):
+        need = ppo.num_workers * per_worker
+        if need > have.get(resource, 0.0) + 1e-9:
+            key = f"ppo.ray_num_{resource.lower()}s"
+            raise ConfigError(f"ppo.collector=ray: {ppo.num_workers} workers x {key}={per_worker:g} need {need:g} "
+                              f"{resource}s, the Ray cluster has {have.get(resource, 0.0):g}; lower "
+                              f"ppo.num_workers or {key}, or add nodes")
 
 
 class RayWorkerCollector(Collector):

@@ -27,6 +27,7 @@ def main() -> None:
         lines += [f"## `focalad-rl {command}` ({schema.__name__})", "", "| key | type | default | meaning |",
                   "|---|---|---|---|"]
         for key, kind, default, doc in describe(schema):
+            kind = kind.replace("|", "\\|")  # `str | None` would otherwise split the table cell
             lines.append(f"| `{key}` | {kind} | `{default}` | {doc} |")
         lines.append("")
     lines += ["## Environment config (`gym.make(id, config={...})`, `envs/params.py`)", "",

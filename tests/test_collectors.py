@@ -34,7 +34,7 @@ def pretrained(tmp_path):
 def ray_cluster():
     """A local Ray on loopback for this module (2 CPUs, no dashboard), shut down afterwards."""
     ray = pytest.importorskip("ray", reason="ray is not installed (pip install -e .[distributed])")
-    ray.init(num_cpus=2, include_dashboard=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False)  # "local": never a cluster found in /tmp/ray
     yield ray
     ray.shutdown()
 
@@ -69,16 +69,16 @@ def test_workers_act_with_the_updated_weights(backend, request):
     torch.manual_seed(0)
     model = FocalAD(TINY).eval()
     policy = make_actor_critic(model).get_policy_operator()
-    ppo = PPOConfig(collector=backend, num_envs=2, num_workers=2, frames_per_batch=8, minibatch_size=8,
-                    total_frames=16)
-    factories = env_factories("focalad/adversarial-v0", {"duration": 3.0}, 2, model.config.plan_modes,
-                              curriculum=None, frames_done=0, total_frames=16)
-    collector = make_collector(ppo, factories, policy, total_frames=16, seed=0, device=torch.device("cpu"))
+    ppo = PPOConfig(collector=backend, num_envs=4, num_workers=2, frames_per_batch=16, minibatch_size=8,
+                    total_frames=32)  # 2 envs per worker: the [workers, envs, T] → [num_envs, T] path
+    factories = env_factories("focalad/adversarial-v0", {"duration": 3.0}, 4, model.config.plan_modes,
+                              curriculum=None, frames_done=0, total_frames=32)
+    collector = make_collector(ppo, factories, policy, total_frames=32, seed=0, device=torch.device("cpu"))
     old = {k: v.clone() for k, v in policy.state_dict().items()}
     try:
         batches = iter(collector)
         first = next(batches)
-        assert first.shape == (2, 4), f"{backend}: batch {tuple(first.shape)}, want [num_envs, T]"
+        assert first.shape == (4, 4), f"{backend}: batch {tuple(first.shape)}, want [num_envs, T]"
         with torch.no_grad():
             for p in policy.parameters():
                 p.add_(0.05 * torch.randn_like(p))  # a large step: old and new log-probs differ by far
@@ -92,6 +92,16 @@ def test_workers_act_with_the_updated_weights(backend, request):
         old_log_prob = policy.get_dist(second.clone()).log_prob(second["action"])
     torch.testing.assert_close(second[LOG_PROB_KEY], new_log_prob, atol=1e-3, rtol=1e-4)
     assert (second[LOG_PROB_KEY] - old_log_prob).abs().max() > 1.0, "the update changed nothing measurable"
+
+
+def test_ray_without_room_for_the_workers_is_a_config_error(ray_cluster):
+    """4 one-CPU workers on a 2-CPU cluster would wait forever for actors; it fails at once instead."""
+    ppo = PPOConfig(collector="ray", num_envs=4, num_workers=4, frames_per_batch=8, minibatch_size=8,
+                    total_frames=8)
+    factories = env_factories("focalad/adversarial-v0", {}, 4, 6, None, 0, 8)
+    with pytest.raises(ConfigError, match=r"4 workers x ppo.ray_num_cpus=1 need 4 CPUs, the Ray cluster has 2"):
+        make_collector(ppo, factories, policy=None, total_frames=8, seed=0, device=torch.device("cpu"))
+    assert ray_cluster.is_initialized(), "a Ray the caller started is left running"
 
 
 def test_ray_missing_is_a_config_error(monkeypatch):
