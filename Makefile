@@ -14,7 +14,8 @@ $(BIN)/python:
 
 # torch first, pinned, so the project's open `torch>=2.11` is already satisfied and pip fetches no CUDA build.
 # The distributed extra (ray) comes too: the Ray collector test runs in CI, not only where ray happens to be.
-$(STAMP): $(BIN)/python pyproject.toml
+# The Makefile is a prerequisite so an existing venv picks up a changed install line.
+$(STAMP): $(BIN)/python pyproject.toml Makefile
 	$(BIN)/pip install -q $(TORCH_SPEC)
 	$(BIN)/pip install -q -e ".[dev,distributed]"
 	touch $(STAMP)

@@ -11,8 +11,8 @@ ray            ``RayCollector`` (sync)     num_workers Ray actors (a local Ray o
 
 Every backend yields batches of shape [num_envs, frames_per_batch / num_envs] (envs in the order of
 ``env_factories``, time last), so the training loop is the same for all: ``for batch in collector``, update,
-``collector.update_policy_weights_()`` (a no-op for ``single``, which acts with the learner's own module), and
-``collector.shutdown()``. Each env carries its own slice of the curriculum, so the schedule does not depend on the
+``collector.update_policy_weights_()`` (changes nothing for ``single``, which acts with the learner's own module;
+about 5 ms with the full FocalAD), and ``collector.shutdown()``. Each env carries its own slice of the curriculum, so the schedule does not depend on the
 backend; rollouts are not bit-identical across backends (workers are seeded ``seed + worker``).
 
 Ray is an optional extra (``pip install -e .[distributed]``); docs/scaling.md says how to join a cluster.
