@@ -177,3 +177,18 @@ def test_smooth_l1_matches_torch_on_a_random_case():
     assert out.best_mode.item() == best.item()
     ref = F.smooth_l1_loss(traj[best], target, beta=0.5, reduction="none").sum(-1).mean()
     assert out.reg.item() == pytest.approx(ref.item(), rel=1e-6)
+
+
+def test_soft_mode_target_by_hand():
+    # two modes at constant offsets 1 m and 3 m from the target: ADE 1 and 3
+    target = torch.zeros(1, 2, 2)
+    traj = torch.stack([torch.full((2, 2), 1.0 / math.sqrt(2)), torch.full((2, 2), 3.0 / math.sqrt(2))])[None]
+    logits = torch.tensor([[0.3, -0.2]])
+    valid = torch.ones(1, 2, dtype=torch.bool)
+    hard = wta_loss(traj, logits, target, valid)
+    soft = wta_loss(traj, logits, target, valid, cls_temperature=2.0)
+    log_p = torch.log_softmax(logits, -1)[0]
+    assert hard.cls.item() == pytest.approx(-log_p[0].item(), rel=1e-6)
+    weights = torch.softmax(torch.tensor([-1.0, -3.0]) / 2.0, 0)
+    assert soft.cls.item() == pytest.approx(-(weights * log_p).sum().item(), rel=1e-6)
+    assert torch.equal(hard.reg, soft.reg) and torch.equal(hard.best_mode, soft.best_mode)

@@ -53,7 +53,7 @@ def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | N
     motion = wta_loss(output.get("motion_traj"), output.get("motion_logits"),
                       scene.get("agents_future")[..., :2], future_valid, **reg_kwargs)
     plan = wta_loss(output.get("plan_traj"), output.get("plan_logits"), scene.get("ego_future")[..., :2],
-                    scene.get("ego_future_valid"), **reg_kwargs)
+                    scene.get("ego_future_valid"), **reg_kwargs, cls_temperature=config.plan_cls_temperature)
     scores = output.get("scores")
     fla, _ = fla_loss(motion.reg, motion.has_target, scores, output.get("topk_index"), output.get("topk_valid"),
                       detach=config.detach_fla_weights)

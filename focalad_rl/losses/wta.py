@@ -24,7 +24,7 @@ class WTALoss(NamedTuple):
 
 
 def wta_loss(traj: torch.Tensor, logits: torch.Tensor, target: torch.Tensor, valid: torch.Tensor,
-             regression: str = "smooth_l1", smooth_l1_beta: float = 1.0) -> WTALoss:
+             regression: str = "smooth_l1", smooth_l1_beta: float = 1.0, cls_temperature: float = 0.0) -> WTALoss:
     """Winner-takes-all over K modes.
 
     The winner is the mode with the lowest ADE (mean Euclidean error over valid steps). Its regression loss is
@@ -34,6 +34,8 @@ def wta_loss(traj: torch.Tensor, logits: torch.Tensor, target: torch.Tensor, val
         traj: [..., K, T, 2] predicted positions, m. logits: [..., K] mode logits.
         target: [..., T, 2] ground-truth positions, m. valid: [..., T] bool.
         regression: "smooth_l1" or "l2". smooth_l1_beta: m.
+        cls_temperature: m. 0 = cross-entropy to the winner; > 0 = cross-entropy to softmax(-ADE / temperature)
+            over the modes, so near-ties share the target instead of flipping it between samples.
 
     Returns:
         :class:`WTALoss` with [...]-shaped fields; no NaN even when nothing is valid.
@@ -55,7 +57,11 @@ def wta_loss(traj: torch.Tensor, logits: torch.Tensor, target: torch.Tensor, val
     else:
         raise ValueError(f"regression must be 'smooth_l1' or 'l2', got {regression!r}")
     reg = (per_step * mask).sum(-1) / denom
-    cls = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), best_mode.reshape(-1), reduction="none")
+    if cls_temperature > 0:
+        soft = torch.softmax(-ade / cls_temperature, dim=-1)
+        cls = -(soft * torch.log_softmax(logits, dim=-1)).sum(-1).reshape(-1)
+    else:
+        cls = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), best_mode.reshape(-1), reduction="none")
     keep = has_target.to(traj.dtype)
     return WTALoss(reg * keep, cls.view(best_mode.shape) * keep, best_mode, min_ade * keep, has_target)
 
