@@ -100,8 +100,12 @@ class ScriptedVehicle(IDMVehicle):
         self.phase = "wait"
         self.role = "adversary"
 
+    #: The kinematic integration ``Vehicle.step``; the fast simulation layer swaps in its bit-identical one.
+    integrate = Vehicle.step
+
     def step(self, dt: float) -> None:
-        super().step(dt)
+        self.timer += dt  # IDMVehicle.step: the lane-change timer, then Vehicle.step
+        self.integrate(dt)
         self.clock += dt
 
     def act(self, action=None) -> None:
@@ -128,8 +132,7 @@ class ScriptedVehicle(IDMVehicle):
         return min(self.speed_control(target_speed), self.acceleration(ego_vehicle=self, front_vehicle=front))
 
     def keep_lane(self) -> float:
-        return float(np.clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
-                             self.MAX_STEERING_ANGLE))
+        return _clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
 
     def gap_ahead_of_ego(self) -> float:
         """Bumper gap (m) from the ego's front to this vehicle's rear, along the road (negative: not ahead)."""
@@ -197,7 +200,7 @@ class TailgateVehicle(ScriptedVehicle):
     def script(self):
         front, _ = self.road.neighbour_vehicles(self, self.lane_index)
         acceleration = self.acceleration(ego_vehicle=self, front_vehicle=front)
-        return self.keep_lane(), float(np.clip(acceleration, -self.params["max_brake"], self.COMFORT_ACC_MAX))
+        return self.keep_lane(), _clip(acceleration, -self.params["max_brake"], self.COMFORT_ACC_MAX)
 
 
 class HoldSpeedVehicle(ScriptedVehicle):
@@ -241,3 +244,10 @@ class MergingVehicle(ScriptedVehicle):
         if self.phase == "merge" and abs(self.lateral_offset_to(self.target_lane_index)) < 0.5:
             self.phase = "merged"
         return self.keep_lane(), self.speed_control(self.target_speed)
+
+
+def _clip(value, lower: float, upper: float) -> float:
+    """``float(np.clip(value, lower, upper))`` for a real scalar and non-NaN bounds, without NumPy's overhead:
+    ``max`` then ``min``, keeping ``value`` on ties and propagating NaN exactly as NumPy does."""
+    clipped = lower if lower > value else value  # noqa: FURB136 (the builtins cost more here)
+    return float(upper if upper < clipped else clipped)  # noqa: FURB136
