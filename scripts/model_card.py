@@ -29,6 +29,7 @@ def main() -> None:
     parser.add_argument("--train-command", required=True)
     parser.add_argument("--data-command", required=True)
     parser.add_argument("--notes", default="")
+    parser.add_argument("--data-dir", default="data/highway", help="the dataset the open-loop numbers were scored on")
     parser.add_argument("--closed-loop", type=Path, action="append", default=[],
                         help="`focalad-rl evaluate --closed-loop` metrics.json to tabulate (repeatable)")
     args = parser.parse_args()
@@ -51,7 +52,7 @@ def main() -> None:
              f"{train['train_samples']} train samples, wall time {train['wall_s']:.0f} s on the shared 2-core CPU "
              f"({train['samples_per_s']:.0f} samples/s)",
              "", "## Open-loop metrics", "",
-             f"Reproduce: `focalad-rl evaluate --checkpoint {args.checkpoint} --data data/highway --open-loop "
+             f"Reproduce: `focalad-rl evaluate --checkpoint {args.checkpoint} --data {args.data_dir} --open-loop "
              f"{' '.join(splits)}`. Raw output: `{args.eval}`.", "",
              "| metric | " + " | ".join(splits) + " |", "|---|" + "---:|" * len(splits)]
     for key, label, scale in ROWS:

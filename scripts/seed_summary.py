@@ -1,12 +1,14 @@
 """Across-seed summary of closed-loop evaluations: mean, range and pooled Wilson interval per policy group.
 
-    .venv/bin/python scripts/seed_summary.py docs/results/closed_loop_seeds.json docs/results/sb3_discrete_s*.json \
+    .venv/bin/python scripts/seed_summary.py docs/results/closed_loop_before.json docs/results/closed_loop_after.json \
+        docs/results/sb3_discrete.json:s0 docs/results/sb3_discrete_s1.json:s1 docs/results/sb3_discrete_s2.json:s2 \
+        docs/results/sb3_trajectory.json:s0 \
         --reference focalad-highway --out docs/results/finetune_seeds.md
 
 Inputs are ``focalad-rl evaluate --closed-loop`` (or ``baseline-sb3``) metrics.json files whose policies played
 the same held-out seeds (checked). A policy named ``<group>-s<k>`` is training seed k of ``<group>``; any other
-name is a group of one. Per group: the pooled adversarial and the nominal collision rate of each seed, their
-mean and [min, max] over seeds, the Wilson interval of all the group's episodes pooled, progress and driving
+name is a group of one (``FILE:sK`` on the command line appends ``-sK`` to a file's unseeded names). Per group:
+the pooled adversarial and the nominal collision rate of each seed, their mean and [min, max] over seeds, the Wilson interval of all the group's episodes pooled, progress and driving
 score means, and the change of the adversarial collision rate against ``--reference`` (per seed, then the mean).
 """
 
@@ -22,15 +24,27 @@ from focalad_rl.metrics.intervals import wilson_interval
 SEED_SUFFIX = re.compile(r"^(?P<group>.+)-s(?P<seed>\d+)$")
 
 
-def load_policies(paths: list[Path]) -> dict[str, dict]:
-    """Policy name → its closed-loop block, refusing files that played other episodes."""
+def load_policies(items: list[str]) -> dict[str, dict]:
+    """Policy name → its closed-loop block, refusing files that played other episodes.
+
+    An item ``FILE:sK`` names training seed K of a file whose policy names carry no seed (e.g. one
+    ``baseline-sb3`` run per seed, each called ``sb3-discrete``): ``-sK`` is appended to them.
+    """
     policies, seeds = {}, None
-    for path in paths:
+    paths = []
+    for item in items:
+        path, _, seed = item.partition(":")
+        path = Path(path)
+        paths.append(path)
         block = json.loads(path.read_text())["closed_loop"]
         if seeds is not None and block["protocol"]["seeds"] != seeds:
             raise SystemExit(f"{path}: played other seeds than {paths[0]}; not comparable")
         seeds = block["protocol"]["seeds"]
-        policies.update(block["policies"])
+        for name, policy in block["policies"].items():
+            label = f"{name}-{seed}" if seed and not SEED_SUFFIX.match(name) else name
+            if label in policies:
+                raise SystemExit(f"{path}: policy {label!r} appears twice; give each run its seed (FILE:sK)")
+            policies[label] = policy
     return policies
 
 
@@ -60,7 +74,7 @@ def spread(values: list[float], digits: int = 1, scale: float = 1.0) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("evaluations", nargs="+", type=Path)
+    parser.add_argument("evaluations", nargs="+", help="metrics.json files, optionally FILE:sK (see load_policies)")
     parser.add_argument("--reference", help="group the adversarial collision change is measured against")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--commands", nargs="*", default=[], help="the commands that produced the inputs")

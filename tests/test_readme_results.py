@@ -32,10 +32,33 @@ def test_fast_simulation_ratios_match_the_benchmark_output():
 
 
 def test_finetuning_numbers_match_the_closed_loop_outputs():
-    def pooled(name: str, policy: str) -> str:
-        table = json.loads((RESULTS / name).read_text())["closed_loop"]["policies"][policy]["table"]
-        return pct_interval(table["adversarial"]["collision"]["rate"], table["adversarial"]["collision"]["ci"])
+    def table(name: str, policy: str) -> dict:
+        return json.loads((RESULTS / name).read_text())["closed_loop"]["policies"][policy]["table"]
 
-    assert f"rate {pooled('closed_loop_before.json', 'focalad-highway')} → " \
-           f"{pooled('closed_loop_after.json', 'focalad-highway-ppo')}" in README
+    def pooled(name: str, policy: str) -> str:
+        adversarial = table(name, policy)["adversarial"]["collision"]
+        return pct_interval(adversarial["rate"], adversarial["ci"])
+
+    def nominal(name: str, policy: str) -> str:
+        collision = table(name, policy)["scenarios"]["nominal"]["collision"]
+        return pct_interval(collision["rate"], collision["ci"])
+
+    before = pooled("closed_loop_before.json", "focalad-highway")
+    after = [round(100 * table("closed_loop_after.json", f"focalad-highway-ppo-s{s}")["adversarial"]["collision"]
+                   ["rate"]) for s in range(3)]
+    assert f"pooled adversarial collision rate {before} before, {after[0]}/{after[1]}/{after[2]}% after" in README
+    assert f"collides in\n{before} of adversarial and {nominal('closed_loop_before.json', 'focalad-highway')}" \
+           in README
+    assert f"{pooled('closed_loop_before.json', 'sparsedrive-highway')} adversarial" in README
     assert pooled("sb3_discrete.json", "sb3-discrete") in README
+
+
+def test_open_loop_numbers_match_the_shipped_evaluations():
+    def l2(name: str, split: str) -> str:
+        scored = json.loads((RESULTS / f"open_loop_{name}.json").read_text())["open_loop"]
+        return f"{scored[split]['planning.stp3.l2_avg']:.3f}"
+
+    assert f"nominal-val L2 avg {l2('focalad-highway', 'nominal-val')} m (FocalAD) and " \
+           f"{l2('sparsedrive-highway', 'nominal-val')} m (baseline)" in README
+    assert f"adversarial-val {l2('focalad-highway', 'adversarial-val')} vs " \
+           f"{l2('sparsedrive-highway', 'adversarial-val')} m" in README
