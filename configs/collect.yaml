@@ -5,6 +5,8 @@ nominal_train:            # the paper trains on nominal driving only
   seed_offset: 0          # seeds 0..511
   scenarios: [nominal]
   survived_only: true     # imitate only episodes the expert finished without a crash
+  expert_lapse_rate: 0.0  # DART-style expert lapses per s; the shipped checkpoints' data (data/highway-lapses) used
+                          # --set nominal_train.episodes=1600 --set nominal_train.expert_lapse_rate=0.1
 nominal_val:
   episodes: 64
   seed_offset: 100000

@@ -5,7 +5,7 @@
 env_id: focalad/adversarial-v0
 difficulty: 0.5
 duration: 15.0
-data: data/highway           # expert batches for the auxiliary imitation loss
+data: data/highway           # expert batches for the auxiliary imitation loss (the shipped run: data/highway-lapses)
 imitation_split: nominal-train
 imitation_batch_size: 32
 checkpoint_every: 5

@@ -1,6 +1,6 @@
 # focalad-rl pretrain --config configs/pretrain.yaml --out runs/pretrain/focalad
-# The shipped FocalAD recipe (pretrained/focalad-highway); the baseline adds
-#   --set model.use_elai=false --set loss.fla=0
+# The shipped FocalAD recipe (pretrained/focalad-highway, trained with --set data=data/highway-lapses: see
+# configs/collect.yaml); the baseline adds --set model.use_elai=false --set loss.fla=0
 data: data/highway
 train_split: nominal-train
 val_splits: [nominal-val, adversarial-val]
@@ -10,6 +10,7 @@ model:
   encoder_layers: 2
   decoder_layers: 0
   dropout: 0.1
+  ego_history: false     # current ego state only: with its past the planner copies its own motion (docs/results/copycat.md)
   use_elai: true
   top_k: 5
   gamma: 1.0
