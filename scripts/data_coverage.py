@@ -26,7 +26,7 @@ def coverage(root: str, split: str) -> dict:
     now, valid = data["agents"][:, :, -1].numpy(), data["agents_valid"][:, :, -1].numpy()
     in_lane = valid & (np.abs(now[..., 1]) < 2.0) & (now[..., 0] > 0)
     gap = np.where(in_lane, now[..., 0], np.inf).min(axis=1)
-    return {"data": root, "split": split, "samples": int(len(speed)),
+    return {"data": root, "split": split, "samples": len(speed),
             "brake_m_percentiles": {str(p): round(float(v), 2) for p, v in
                                     zip((1, 5, 50, 95, 99), np.percentile(brake, [1, 5, 50, 95, 99]))},
             "share_brake_over_2m": round(float((brake > 2).mean()), 4),

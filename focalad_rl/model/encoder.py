@@ -11,7 +11,13 @@ from focalad_rl.model.attention import KeyMask, MaskedAttention, MaskedSelfAtten
 from focalad_rl.model.config import ModelConfig
 from focalad_rl.model.inputs import AGENT_FEATURE_SCALE, EGO_STATUS_SCALE, MAP_FEATURE_SCALE
 from focalad_rl.model.mlp import MLP
-from focalad_rl.scene import AGENT_FEATURES, EGO_STATUS_FEATURES, EGO_STATUS_NAMES, HISTORY_FRAMES, MAP_FEATURES
+from focalad_rl.scene import (
+    AGENT_FEATURES,
+    EGO_STATUS_FEATURES,
+    EGO_STATUS_NAMES,
+    HISTORY_FRAMES,
+    MAP_FEATURES,
+)
 
 
 class SceneEncoding(NamedTuple):
