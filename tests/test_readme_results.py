@@ -62,3 +62,12 @@ def test_open_loop_numbers_match_the_shipped_evaluations():
            f"{l2('sparsedrive-highway', 'nominal-val')} m (baseline)" in README
     assert f"adversarial-val {l2('focalad-highway', 'adversarial-val')} vs " \
            f"{l2('sparsedrive-highway', 'adversarial-val')} m" in README
+
+
+def test_ppo_throughput_matches_the_benchmark_output():
+    lines = [json.loads(x) for x in (RESULTS / "ppo_speed.jsonl").read_text().splitlines() if x.strip()]
+    summary = next(x for x in lines if x.get("summary"))
+    runs = {x["run"]: x["frames_per_s"] for x in lines if "run" in x}
+    assert f"{summary['ratio_vs_sb3_stock']:.2f}× the frames/s" in README
+    assert f"({runs['focalad']:.1f} vs {runs['sb3_stock']:.1f} frames/s" in README
+    assert f"{summary['ratio_vs_sb3_fast']:.2f}× SB3 on our fast" in README
