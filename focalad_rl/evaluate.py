@@ -41,7 +41,8 @@ def add_arguments(parser) -> None:
                         help="closed-loop suites (nominal, adversarial)")
     parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
     parser.add_argument("--baselines", nargs="*", default=[], metavar="POLICY",
-                        help="also run: expert, constant-velocity, a checkpoint directory or an SB3 .zip")
+                        help="also run: expert, constant-velocity, a checkpoint directory or an SB3 .zip; "
+                             "LABEL=POLICY names its row")
     parser.add_argument("--workers", type=int, help="closed-loop worker processes (overrides config)")
 
 

@@ -152,6 +152,11 @@ def test_policy_from_spec(tiny_checkpoint, tmp_path):
     assert isinstance(policy_from_spec(str(tiny_checkpoint)), FocalADPolicy)
     with pytest.raises(ValueError, match="not one of"):
         policy_from_spec(str(tmp_path / "nothing"))
+    labelled = policy_from_spec(f"ppo-s1={tiny_checkpoint}")
+    assert isinstance(labelled, FocalADPolicy) and labelled.name == "ppo-s1"
+    assert policy_from_spec("rule=expert").name == "rule"
+    with pytest.raises(ValueError, match="not one of"):
+        policy_from_spec(f"x={tmp_path / 'nothing'}")
 
 
 def test_evaluate_command_writes_closed_loop_metrics(tiny_checkpoint, tmp_path, capsys):

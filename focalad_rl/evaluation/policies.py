@@ -184,7 +184,13 @@ BASELINE_NAMES = ("expert", "constant-velocity")
 
 def policy_from_spec(spec: str, device: str = "cpu") -> EvaluablePolicy:
     """A policy from a command-line word: "expert", "constant-velocity", a checkpoint directory or an SB3
-    .zip; networks act on ``device``."""
+    .zip; networks act on ``device``. ``LABEL=WORD`` names the policy's row ``LABEL`` (e.g.
+    ``ppo-s1=runs/finetune/s1/checkpoints/last``, whose directory name alone would be "last")."""
+    label, sep, rest = spec.partition("=")
+    if sep and label and rest and not Path(spec).exists():
+        policy = policy_from_spec(rest, device)
+        policy.name = label
+        return policy
     if spec == "expert":
         return ExpertPolicy()
     if spec == "constant-velocity":
