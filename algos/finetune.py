@@ -61,12 +61,9 @@ CONFIG = FinetuneConfig
 def add_arguments(parser) -> None:
     parser.add_argument("--init", default="pretrained/focalad-highway", help="pretrained checkpoint directory")
     parser.add_argument("--resume", action="store_true", help="continue from the run's checkpoints/last")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), help="override config device")
 
 
 def run(args, config: FinetuneConfig, run_dir) -> int:
-    if args.device:
-        config.device = args.device
     try:
         metrics = finetune(config, run_dir, init=args.init, resume=args.resume)
     except FloatingPointError as err:  # the run gave up on NaNs; the message names the intact checkpoint

@@ -83,15 +83,3 @@ def split_among_workers(factories: list[FinetuneEnvFactory], num_workers: int, s
     return [BatchedEnvFactory(factories[w * per_worker:(w + 1) * per_worker], seed + w)
             for w in range(num_workers)]
 
-
-def make_batched_env(env_id: str, env_config: dict, num_envs: int, plan_modes: int, parallel: bool,
-                     curriculum: dict | None, frames_done: int, total_frames: int, seed: int):
-    """``num_envs`` fine-tuning envs in one batched env (``ParallelEnv`` workers when ``parallel``)."""
-    from torchrl.envs import ParallelEnv
-
-    factories = env_factories(env_id, env_config, num_envs, plan_modes, curriculum, frames_done, total_frames)
-    if not parallel:
-        return BatchedEnvFactory(factories, seed)()
-    env = ParallelEnv(num_envs, factories, mp_start_method="spawn")
-    env.set_seed(seed)
-    return env

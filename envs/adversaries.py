@@ -17,6 +17,8 @@ import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
+from focalad_rl.envs.fast_vehicles import clip_value
+
 
 @dataclass(frozen=True)
 class ParamRange:
@@ -132,7 +134,8 @@ class ScriptedVehicle(IDMVehicle):
         return min(self.speed_control(target_speed), self.acceleration(ego_vehicle=self, front_vehicle=front))
 
     def keep_lane(self) -> float:
-        return _clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE)
+        return float(clip_value(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
+                                self.MAX_STEERING_ANGLE))
 
     def gap_ahead_of_ego(self) -> float:
         """Bumper gap (m) from the ego's front to this vehicle's rear, along the road (negative: not ahead)."""
@@ -200,7 +203,7 @@ class TailgateVehicle(ScriptedVehicle):
     def script(self):
         front, _ = self.road.neighbour_vehicles(self, self.lane_index)
         acceleration = self.acceleration(ego_vehicle=self, front_vehicle=front)
-        return self.keep_lane(), _clip(acceleration, -self.params["max_brake"], self.COMFORT_ACC_MAX)
+        return self.keep_lane(), float(clip_value(acceleration, -self.params["max_brake"], self.COMFORT_ACC_MAX))
 
 
 class HoldSpeedVehicle(ScriptedVehicle):
@@ -245,9 +248,3 @@ class MergingVehicle(ScriptedVehicle):
             self.phase = "merged"
         return self.keep_lane(), self.speed_control(self.target_speed)
 
-
-def _clip(value, lower: float, upper: float) -> float:
-    """``float(np.clip(value, lower, upper))`` for a real scalar and non-NaN bounds, without NumPy's overhead:
-    ``max`` then ``min``, keeping ``value`` on ties and propagating NaN exactly as NumPy does."""
-    clipped = lower if lower > value else value  # noqa: FURB136 (the builtins cost more here)
-    return float(upper if upper < clipped else clipped)  # noqa: FURB136

@@ -7,7 +7,6 @@ does one of two things every simulation step:
 - ``driver == "expert"``: IDM/MOBIL hardened as described in :mod:`focalad_rl.envs.expert`.
 """
 
-# ruff: noqa: FURB136  (conditionals beat the min/max builtins on a hot path)
 from __future__ import annotations
 
 import numpy as np
@@ -15,6 +14,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from focalad_rl.envs import expert
+from focalad_rl.envs.fast_vehicles import clip_value
 from focalad_rl.envs.tracker import PlanReference, track
 
 
@@ -79,27 +79,20 @@ class EgoVehicle(IDMVehicle):
 
     def _expert_act(self) -> None:
         self.follow_road()
-        if self.lapse_acceleration is not None:  # inattentive: hold the lane and one acceleration
-            steering = float(np.clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
-                                     self.MAX_STEERING_ANGLE))
-            Vehicle.act(self, {"steering": steering, "acceleration": self.lapse_acceleration})
-            return
-        if self.enable_lane_change:
+        lapse = self.lapse_acceleration  # inattentive: hold the lane and one acceleration, ignore leaders
+        if self.enable_lane_change and lapse is None:
             self.change_lane_policy()
-        steering = _clip(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
-                         self.MAX_STEERING_ANGLE)
+        steering = float(clip_value(self.steering_control(self.target_lane_index), -self.MAX_STEERING_ANGLE,
+                                    self.MAX_STEERING_ANGLE))
+        if lapse is not None:
+            Vehicle.act(self, {"steering": steering, "acceleration": lapse})
+            return
         acceleration = np.inf
         for lane_index in {self.lane_index, self.target_lane_index}:
             leader, gap = expert.corridor_leader(self, lane_index)
             idm = self.acceleration(ego_vehicle=self, front_vehicle=leader)
             emergency = expert.emergency_acceleration(self, leader, gap)
             acceleration = min(acceleration, idm, emergency if emergency is not None else np.inf)
-        acceleration = _clip(acceleration, -expert.MAX_BRAKING, self.COMFORT_ACC_MAX)
+        acceleration = float(clip_value(acceleration, -expert.MAX_BRAKING, self.COMFORT_ACC_MAX))
         Vehicle.act(self, {"steering": steering, "acceleration": acceleration})
 
-
-def _clip(value, lower: float, upper: float) -> float:
-    """``float(np.clip(value, lower, upper))`` for a real scalar and non-NaN bounds, without NumPy's overhead:
-    ``max`` then ``min``, keeping ``value`` on ties and propagating NaN exactly as NumPy does."""
-    clipped = lower if lower > value else value
-    return float(upper if upper < clipped else clipped)

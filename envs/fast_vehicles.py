@@ -80,7 +80,7 @@ def clip_scalar(value, lower, upper):
     return _clip(value, lower, upper)
 
 
-def _clip_value(value, lower, upper):
+def clip_value(value, lower, upper):
     """The value (not necessarily the type) of ``np.clip(value, lower, upper)`` for a real scalar ``value``."""
     if lower == lower and upper == upper:
         clipped = lower if lower > value else value  # max(value, lower)
@@ -91,11 +91,7 @@ def _clip_value(value, lower, upper):
 def _local(lane, position) -> tuple[float, float]:
     """``lane.local_coordinates(position)`` as a pair (the exact float formula on axis-aligned lanes)."""
     if type(lane) is _AXIS_LANE and type(position) is np.ndarray:
-        x, y = position.tolist()
-        x_long, long_start, lat_start, long_sign, lat_sign = lane._frame
-        if x_long:
-            return (x - long_start) * long_sign + 0.0, (y - lat_start) * lat_sign + 0.0
-        return (y - long_start) * long_sign + 0.0, (x - lat_start) * lat_sign + 0.0
+        return lane.coordinates_xy(*position.tolist())
     coordinates = lane.local_coordinates(position)
     return coordinates[0], coordinates[1]
 
@@ -271,7 +267,7 @@ def _steer(self, target_lane, s, r) -> float:
         steering_angle = float(x)  # arctan(2 * tan(arcsin(±0))) = ±0
     else:
         steering_angle = float(_arctan(2 * float(_tan(_arcsin(x)))))
-    return float(_clip_value(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))
+    return float(clip_value(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))
 
 
 def _steer_stock(self, lane_future_heading, r) -> float:
@@ -455,7 +451,7 @@ def _idm_act_fused(self, action=None) -> None:
         target_lane = network.get_lane(target_index)
         target_s, target_r = _local(target_lane, position)
     steering = _steer(self, target_lane, target_s, target_r)
-    steering = _F64(_clip_value(steering, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))
+    steering = _F64(clip_value(steering, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))
 
     lane_index = self.lane_index
     ego_lane = self.lane
@@ -480,7 +476,7 @@ def _idm_act_fused(self, action=None) -> None:
         if front_vehicle:
             target_acceleration -= self.COMFORT_ACC_MAX * _interaction_term(self, self, front_vehicle, ego_s)
         acceleration = target_acceleration if target_acceleration < acceleration else acceleration  # min()
-    acceleration = _F64(_clip_value(acceleration, -self.ACC_MAX, self.ACC_MAX))
+    acceleration = _F64(clip_value(acceleration, -self.ACC_MAX, self.ACC_MAX))
     self.action = {"steering": steering, "acceleration": acceleration}  # Vehicle.act
 
 

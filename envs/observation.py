@@ -124,22 +124,14 @@ def road_lanes(road) -> list:
     return lanes
 
 
-_OFFSETS: dict[int, np.ndarray] = {}
-
-
-def _map_offsets() -> np.ndarray:
-    """The longitudinal sample offsets along each lane, m (one array per contract size; never mutated)."""
-    offsets = _OFFSETS.get(S.LANE_POINTS)
-    if offsets is None:
-        offsets = _OFFSETS[S.LANE_POINTS] = np.linspace(-MAP_BEHIND, MAP_AHEAD, S.LANE_POINTS)
-    return offsets
+_MAP_OFFSETS = np.linspace(-MAP_BEHIND, MAP_AHEAD, S.LANE_POINTS)  # m along each lane around the ego; read only
 
 
 def _lane_map(road, ego_xy: np.ndarray, ego_heading: float) -> tuple[np.ndarray, np.ndarray]:
     lanes = road_lanes(road)
     lane_map = np.zeros((S.NUM_LANES, S.LANE_POINTS, S.MAP_FEATURES), dtype=np.float64)
     lane_valid = np.zeros((S.NUM_LANES, S.LANE_POINTS), dtype=bool)
-    offsets = _map_offsets()
+    offsets = _MAP_OFFSETS
     count = len(lanes)
     if count and all(isinstance(lane, StraightLane) for lane in lanes):
         # exact closed form for all lanes at once: the same element-wise operations as lane by lane

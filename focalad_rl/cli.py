@@ -20,7 +20,6 @@ from dataclasses import dataclass, fields, is_dataclass
 from focalad_rl.config import ConfigError, load_config
 
 DEVICE_CHOICES = ("auto", "cpu", "cuda")
-DEVICE_HELP = "override config device"  # the same words as the subcommands that add their own
 
 
 @dataclass(frozen=True)
@@ -78,8 +77,8 @@ def _sub_parser(name: str, module) -> argparse.ArgumentParser:
     parser.add_argument("--name", help="run name under runs/<command>/ (default: a timestamp)")
     if module is not None and hasattr(module, "add_arguments"):
         module.add_arguments(parser)
-    if _has_device(getattr(module, "CONFIG", None)) and "--device" not in parser._option_string_actions:
-        parser.add_argument("--device", choices=DEVICE_CHOICES, help=DEVICE_HELP)
+    if _has_device(getattr(module, "CONFIG", None)):
+        parser.add_argument("--device", choices=DEVICE_CHOICES, help="override config device")
     return parser
 
 

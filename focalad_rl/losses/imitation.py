@@ -55,7 +55,7 @@ def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | N
     plan = wta_loss(output.get("plan_traj"), output.get("plan_logits"), scene.get("ego_future")[..., :2],
                     scene.get("ego_future_valid"), **reg_kwargs, cls_temperature=config.plan_cls_temperature)
     scores = output.get("scores")
-    fla, _ = fla_loss(motion.reg, motion.has_target, scores, output.get("topk_index"), output.get("topk_valid"),
+    fla, focal = fla_loss(motion.reg, motion.has_target, scores, output.get("topk_index"), output.get("topk_valid"),
                       detach=config.detach_fla_weights)
     losses = {
         "motion": masked_mean(motion.reg, motion.has_target),
@@ -66,8 +66,8 @@ def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | N
     }
     scale = scores.new_ones(4)
     if count_mean is not None:
-        eligible = output.get("topk_valid") & motion.has_target.gather(-1, output.get("topk_index"))
-        counts = torch.stack([motion.has_target.sum(), plan.has_target.sum(), eligible.any(-1).sum(),
+        fla_samples = (focal.sum(-1) > 0).sum()  # rows with an eligible top-k agent: their weights sum to 1
+        counts = torch.stack([motion.has_target.sum(), plan.has_target.sum(), fla_samples,
                               present.sum()]).to(scores.dtype)
         scale = counts / count_mean(counts).clamp_min(1e-12)  # 0 where this rank has no entries (term 0 too)
         losses = {k: v * scale[_COUNTED_BY[k]] for k, v in losses.items()}
