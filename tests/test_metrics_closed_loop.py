@@ -149,6 +149,17 @@ def test_success_needs_completion_without_collision():
     assert not EpisodeRecord.from_dict(_record("nominal", False, off_road=True)).success
 
 
+def test_failure_is_any_ending_but_the_time_limit():
+    records = [_record("merge", False, seed=0), _record("merge", True, seed=1),
+               _record("merge", False, seed=2, off_road=True, completed=False),
+               _record("merge", False, seed=3, completed=False)]  # terminated for another reason
+    assert [EpisodeRecord.from_dict(r).failure for r in records] == [False, True, True, True]
+    merge = closed_loop_table(records)["scenarios"]["merge"]
+    assert merge["failure"]["events"] == 3 and merge["failure"]["ci"] == pytest.approx(list(wilson_interval(3, 4)))
+    assert merge["collision"]["events"] == 1 and merge["off_road"]["events"] == 1
+    assert merge["success"]["rate"] == pytest.approx(1 - merge["failure"]["rate"])
+
+
 def _records():
     nominal = [_record("nominal", c, seed=i) for i, c in enumerate([True, False, False, False])]
     cut_in = [_record("cut-in", c, seed=i) for i, c in enumerate([True, True, False, False])]

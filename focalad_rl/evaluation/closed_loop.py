@@ -209,6 +209,7 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
 
 def _record_dict(record: EpisodeRecord) -> dict[str, Any]:
     out = asdict(record)
+    out["failure"] = record.failure  # derived, stored so a reader of metrics.json needs no rule of its own
     out["infractions"] = dict(record.infractions)
     out["extra"] = {k: round(v, 4) if isinstance(v, float) else v for k, v in record.extra.items()}
     return out

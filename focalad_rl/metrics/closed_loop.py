@@ -1,8 +1,11 @@
 """Closed-loop evaluation: per-episode records and their per-scenario aggregates (Bench2Drive style).
 
 One :class:`EpisodeRecord` per evaluated episode; :func:`closed_loop_table` turns a list of them (or of plain
-dicts with the same keys) into the per-scenario table the report prints: collision and success rates with 95 %
-Wilson intervals, route completion, efficiency, comfort, driving score, episode count. Rates and scores are
+dicts with the same keys) into the per-scenario table the report prints: failure, collision, off-road and success
+rates with 95 % Wilson intervals, route completion, efficiency, comfort, driving score, episode count.
+
+**Failure** is the headline: any ending that is not the time limit (a collision, leaving the road, or any other
+termination). Counting only collisions hid planners that drive off the road instead; success = no failure. Rates and scores are
 fractions in [0, 1]; efficiency is a ratio (1 = as fast as the surrounding traffic; Bench2Drive prints x100).
 """
 
@@ -48,8 +51,9 @@ class EpisodeRecord:
         comfort_fraction: share of time steps inside the comfort thresholds, in [0, 1]
             (:func:`focalad_rl.metrics.comfort.comfort_fraction`).
         off_road: the ego left the drivable road.
-        completed: the episode ran to its time limit / route end; ``None`` means "not ended by a collision or
-            leaving the road".
+        completed: the episode ran to its time limit / route end; ``False`` for any other ending (a collision,
+            leaving the road, another termination); ``None`` means "not ended by a collision or leaving the road"
+            (for records that predate the field).
         infractions: further infraction counts by name (keys of :data:`INFRACTION_PENALTIES`), added to the
             vehicle collision and off-road infraction implied by ``collided`` / ``off_road``.
         episode: episode index within the evaluation, -1 if unknown.
@@ -86,9 +90,14 @@ class EpisodeRecord:
         return (not self.collided and not self.off_road) if self.completed is None else bool(self.completed)
 
     @property
+    def failure(self) -> bool:
+        """Any ending that is not the time limit: a collision, leaving the road, or another termination."""
+        return not self.is_completed or self.collided or self.off_road
+
+    @property
     def success(self) -> bool:
-        """Completed without a collision (and without leaving the road)."""
-        return self.is_completed and not self.collided and not self.off_road
+        """No failure: ran to the time limit without a collision and without leaving the road."""
+        return not self.failure
 
     @property
     def route_completion(self) -> float:
@@ -176,14 +185,16 @@ def closed_loop_summary(records: Iterable[EpisodeRecord | Mapping[str, Any]],
     """Aggregates of one group of episodes.
 
     Returns:
-        ``{"n", "collision": rate_with_interval, "success": rate_with_interval, "route_completion",
-        "progress_m", "efficiency", "comfort", "driving_score"}``; the last five are episode means (nan-skipping;
-        nan if no episode has a value).
+        ``{"n", "failure", "collision", "off_road", "success"`` (each :func:`rate_with_interval`),
+        ``"route_completion", "progress_m", "efficiency", "comfort", "driving_score"}``; the last five are episode
+        means (nan-skipping; nan if no episode has a value). failure ⊇ collision ∪ off_road; success = 1 − failure.
     """
     group = _as_records(records)
     n = len(group)
     return {"n": n,
+            "failure": rate_with_interval(sum(r.failure for r in group), n, z),
             "collision": rate_with_interval(sum(r.collided for r in group), n, z),
+            "off_road": rate_with_interval(sum(r.off_road for r in group), n, z),
             "success": rate_with_interval(sum(r.success for r in group), n, z),
             "route_completion": _mean(r.route_completion for r in group),
             "progress_m": _mean(r.progress_m for r in group),
@@ -200,21 +211,25 @@ def closed_loop_table(records: Iterable[EpisodeRecord | Mapping[str, Any]],
     Returns:
         ``{"scenarios": {name: closed_loop_summary, ...}`` (sorted by name), ``"adversarial"`` (all non-nominal
         episodes pooled), ``"all"``, ``"abilities"`` (:func:`scenario_abilities`), ``"collision_increase_factor"``
-        (adversarial / nominal collision rate, ``None`` when undefined)}.
+        (adversarial / nominal collision rate, ``None`` when undefined), ``"failure_increase_factor"`` (the same
+        for the failure rate)}.
     """
     group = _as_records(records)
     by_scenario = _by_scenario(group)
     adversarial = [r for r in group if r.scenario != nominal]
     nominal_group = by_scenario.get(nominal, [])
-    factor = float("nan")
+    factor = failure_factor = float("nan")
     if adversarial and nominal_group:
         factor = collision_increase_factor(np.mean([r.collided for r in adversarial]),
                                            np.mean([r.collided for r in nominal_group]))
+        failure_factor = collision_increase_factor(np.mean([r.failure for r in adversarial]),
+                                                   np.mean([r.failure for r in nominal_group]))
     table = {"scenarios": {name: closed_loop_summary(by_scenario[name], penalties, z) for name in sorted(by_scenario)},
              "adversarial": closed_loop_summary(adversarial, penalties, z),
              "all": closed_loop_summary(group, penalties, z),
              "abilities": scenario_abilities(group, exclude=(nominal,)),
-             "collision_increase_factor": factor}
+             "collision_increase_factor": factor,
+             "failure_increase_factor": failure_factor}
     return _json_safe(table)
 
 
