@@ -79,10 +79,15 @@ def track(reference: PlanReference, t: float, position: np.ndarray, heading: flo
         reference: the plan being followed.
         t: seconds since the decision.
         position: [2] world position, m. heading: rad. speed: m/s. length: vehicle length, m.
-        dt: simulation step, s (the reference is read half a step ahead to offset the explicit integration).
+        dt: simulation step, s. The feedforward velocity and acceleration are read half a step ahead (the
+            command holds over the whole step), but the position error compares the reference *now* with the
+            position *now*: reading it half a step ahead too is a constant lead of v·dt/2 (1.25 m at 25 m/s) that
+            the position loop turned into ≈ +1.25 m/s² after every replan.
     """
-    ref_p, ref_v, ref_a = reference.state(t + 0.5 * dt)
+    ref_p, ref_v_now, _ = reference.state(t)
+    _, ref_v, ref_a = reference.state(t + 0.5 * dt)
     ref_speed = float(np.hypot(ref_v[0], ref_v[1]))
+    ref_speed_now = float(np.hypot(ref_v_now[0], ref_v_now[1]))
     if ref_speed > 0.1:
         tangent = ref_v / ref_speed
     else:
@@ -91,10 +96,9 @@ def track(reference: PlanReference, t: float, position: np.ndarray, heading: flo
     error = ref_p - position
     along, cross = float(error @ tangent), float(error @ normal)
 
-    acceleration = float(ref_a @ tangent) + KP_SPEED * (ref_speed - speed) + KP_POSITION * along
+    acceleration = float(ref_a @ tangent) + KP_SPEED * (ref_speed_now - speed) + KP_POSITION * along
     acceleration = min(max(acceleration, -MAX_BRAKING), MAX_ACCELERATION)
-    if speed <= 0.0 and acceleration < 0.0:
-        acceleration = -speed / dt  # come to rest, never reverse
+    acceleration = max(acceleration, -max(speed, 0.0) / dt)  # come to rest within the step, never reverse
 
     # feedforward curvature of the reference, then a heading loop that also pulls in the cross-track error
     curvature = float(ref_v[0] * ref_a[1] - ref_v[1] * ref_a[0]) / max(ref_speed, 0.5) ** 3
