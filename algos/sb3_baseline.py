@@ -8,10 +8,13 @@ Two variants, both ``MlpPolicy`` on the flattened scene (:class:`focalad_rl.envs
   unit Gaussian explores around a plausible plan (straight ahead at 20 m/s) instead of the env's whole box;
 * "discrete": highway-env's ``DiscreteMetaAction`` (5 meta-actions: lane left, idle, lane right, faster, slower).
 
-Writes into the run directory ``model.zip`` (``PPO.save``), ``logs/progress.csv`` (SB3's logger) and
-``metrics.json`` (``{"baseline", "variant", "env_id", "timesteps", "wall_s", "steps_per_s", "train": {...},
-"model", "closed_loop": compare_closed_loop(...) or absent}``). The saved model is scored by the closed-loop
-protocol through :class:`focalad_rl.evaluation.policies.SB3Policy`. Training seeds: the vectorised envs are
+Writes into the run directory ``model.zip`` (``PPO.save``), the same policy as ``sb3_policy.safetensors`` +
+``sb3_policy.json`` (spaces, net_arch, activation, variant, the zip's sha256), ``logs/progress.csv`` (SB3's
+logger) and ``metrics.json`` (``{"baseline", "variant", "env_id", "timesteps", "wall_s", "steps_per_s",
+"train": {...}, "model", "policy_spec", "closed_loop": compare_closed_loop(...) or absent}``). Evaluation
+(:class:`focalad_rl.evaluation.policies.SB3Policy`) rebuilds the policy from the safetensors + JSON pair, so
+nothing is unpickled; ``model.zip`` is kept for SB3's own tools (``PPO.load`` unpickles it: trust it only
+because you made it). Training seeds: the vectorised envs are
 seeded ``seed … seed + n_envs - 1`` (inside the training range 0 … 99_999); later episodes continue each env's
 random stream.
 """
@@ -133,7 +136,8 @@ def make_vec_env(config: SB3BaselineConfig):
 
 
 def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[str, Any]:
-    """Train PPO from scratch, save ``out_dir/model.zip``, optionally score it closed loop; returns the metrics."""
+    """Train PPO from scratch, save ``out_dir/model.zip`` and its safe export (``sb3_policy.*``), optionally
+    score it closed loop; returns the metrics."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import configure
@@ -161,6 +165,9 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
         episodes = list(model.ep_info_buffer)  # SB3 keeps the last 100 Monitor episodes
         model_path = out_dir / MODEL_FILE
         model.save(model_path)
+        from focalad_rl.evaluation.policies import SB3Policy
+
+        spec_path = SB3Policy.export(model, out_dir, config.variant, zip_path=model_path)  # loads without pickle
     finally:
         vec.close()
     metrics: dict[str, Any] = {
@@ -170,15 +177,14 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
         "train": {"episodes_in_buffer": len(episodes),
                   "mean_return": _mean([e["r"] for e in episodes]),
                   "mean_length": _mean([e["l"] for e in episodes])},
-        "model": str(model_path), "config": asdict(config),
+        "model": str(model_path), "policy_spec": str(spec_path), "config": asdict(config),
     }
     if config.evaluate:
         from focalad_rl.evaluation.closed_loop import compare_closed_loop
-        from focalad_rl.evaluation.policies import SB3Policy
 
         e = config.eval
         metrics["closed_loop"] = compare_closed_loop(
-            [SB3Policy(model_path, config.variant, device=config.device)],
+            [SB3Policy(out_dir, config.variant, device=config.device)],
             episodes_per_scenario=e.episodes_per_scenario, seed_base=e.seed_base, difficulty=e.difficulty,
             duration=e.duration, workers=e.workers)
     return metrics
@@ -199,5 +205,6 @@ def run(args, config: SB3BaselineConfig, run_dir) -> int:
         for name, result in metrics["closed_loop"]["policies"].items():
             print(f"\n## {name} closed loop\n")
             print(format_closed_loop_table(result["table"]))
-    print(f"\nmodel: {metrics['model']}\nmetrics: {run_dir.metrics_path}")
+    print(f"\nmodel: {metrics['model']} (evaluate it with --baselines {run_dir.root}: loads "
+          f"{Path(metrics['policy_spec']).name} + weights, no pickle)\nmetrics: {run_dir.metrics_path}")
     return 0

@@ -3,7 +3,7 @@
     focalad-rl evaluate --checkpoint pretrained/focalad-highway --data data/highway \
         --open-loop nominal-val adversarial-val --out runs/evaluate/focalad
     focalad-rl evaluate --checkpoint pretrained/focalad-highway --closed-loop nominal adversarial \
-        --episodes 20 --baselines expert constant-velocity runs/sb3/x/model.zip --workers 2
+        --episodes 20 --baselines expert constant-velocity runs/sb3/x --workers 2
 
 Writes ``metrics.json`` ({"checkpoint", "open_loop": {split: flat metrics}, "closed_loop": the result of
 :func:`focalad_rl.evaluation.closed_loop.compare_closed_loop` — {"protocol", "policies": {name: {"env_config",
@@ -41,8 +41,11 @@ def add_arguments(parser) -> None:
                         help="closed-loop suites (nominal, adversarial)")
     parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
     parser.add_argument("--baselines", nargs="*", default=[], metavar="POLICY",
-                        help="also run: expert, constant-velocity, a checkpoint directory or an SB3 .zip; "
-                             "LABEL=POLICY names its row")
+                        help="also run: expert, constant-velocity, a checkpoint directory or an SB3 run "
+                             "directory (baseline-sb3's safe export); LABEL=POLICY names its row")
+    parser.add_argument("--trust-pickle", action="store_true",
+                        help="also load an SB3 .zip without a safe export via PPO.load, which unpickles it: "
+                             "a crafted file runs code on this machine; only for files you made yourself")
     parser.add_argument("--workers", type=int, help="closed-loop worker processes (overrides config)")
 
 
@@ -74,9 +77,9 @@ def print_tables(name: str, results: dict) -> None:
 
 
 def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: list[str],
-                                config: ClosedLoopConfig, device: str = "cpu") -> dict:
+                                config: ClosedLoopConfig, device: str = "cpu", trust_pickle: bool = False) -> dict:
     """The checkpoint and the baselines on the same held-out closed-loop episodes (``compare_closed_loop``);
-    the networks act on ``device`` (auto, cpu or cuda)."""
+    the networks act on ``device`` (auto, cpu or cuda); ``trust_pickle`` lets an SB3 .zip be unpickled."""
     from focalad_rl.checkpoint import read_checkpoint_info
     from focalad_rl.evaluation.closed_loop import compare_closed_loop, held_out_seeds, suite_scenarios
     from focalad_rl.evaluation.policies import FocalADPolicy, policy_from_spec
@@ -87,7 +90,7 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
         suite_scenarios(suites)
         held_out_seeds(config.episodes_per_scenario, config.seed_base)
         read_checkpoint_info(checkpoint)  # the policy loads lazily; a wrong path should fail before any episode
-        policies = [FocalADPolicy(checkpoint, device=device)] + [policy_from_spec(spec, device)
+        policies = [FocalADPolicy(checkpoint, device=device)] + [policy_from_spec(spec, device, trust_pickle)
                                                                   for spec in baselines]
     except ValueError as err:
         raise ConfigError(f"evaluate: {err}") from None
@@ -111,7 +114,8 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
         from focalad_rl.metrics.table import format_closed_loop_table
 
         closed = evaluate_closed_loop_suites(args.checkpoint, args.closed_loop, args.baselines,
-                                             config.closed_loop, config.device)
+                                             config.closed_loop, config.device,
+                                             trust_pickle=getattr(args, "trust_pickle", False))
         metrics["closed_loop"] = closed
         p = closed["protocol"]
         for name, result in closed["policies"].items():
