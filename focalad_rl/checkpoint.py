@@ -112,9 +112,30 @@ def load_checkpoint(directory: str | Path, map_location: str | torch.device = "c
         if value.shape != expected[key].shape:
             raise CheckpointError(f"{weights_path}: '{key}' has shape {list(value.shape)}, the architecture "
                                   f"expects {list(expected[key].shape)}")
+    for key, value in tensors.items():  # training never writes a NaN, so one here means a broken file
+        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            raise CheckpointError(f"{weights_path}: weight '{key}' has NaN/inf values; a broken checkpoint is "
+                                  "refused, not scored")
     model.load_state_dict(own)
     model.to(map_location).eval()
     return model, info, extra
+
+
+def check_finite_outputs(out, keys: tuple[str, ...], source: str) -> None:
+    """Raise :class:`CheckpointError` naming ``source`` when any of ``out[key]`` holds NaN/inf.
+
+    Args:
+        out: the model's output mapping (a TensorDict or dict of tensors, any batch shape).
+        keys: output names to check, e.g. ("plan_traj", "plan_logits").
+        source: what produced them, usually the checkpoint directory (and the split or episode).
+    """
+    for key in keys:
+        value = out[key]
+        finite = torch.isfinite(value)
+        if not bool(finite.all()):
+            first = [int(i) for i in (~finite).nonzero()[0]]
+            raise CheckpointError(f"{source}: model output '{key}' is not finite (NaN/inf at index {first}); the "
+                                  "checkpoint is broken and is not scored")
 
 
 def load_training_state(directory: str | Path) -> dict[str, Any]:

@@ -60,7 +60,8 @@ def evaluate_checkpoint(checkpoint: str, data: str, splits: list[str], config: E
     device = resolve_device(config.device)
     model, _, _ = load_checkpoint(checkpoint, map_location=device)
     return {split: evaluate_open_loop(model, open_split(data, split, verify=config.verify_data),
-                                      config.batch_size, device) for split in splits}
+                                      config.batch_size, device, source=f"{checkpoint} on {split}")
+            for split in splits}
 
 
 def print_tables(name: str, results: dict) -> None:

@@ -42,7 +42,8 @@ class RunDir:
         return save_config(config, self.root / "config.yaml")
 
     def write_metrics(self, metrics: dict[str, Any]) -> Path:
-        return write_json_atomic(self.metrics_path, metrics)
+        """metrics.json as strict JSON: NaN/inf become ``null`` (``json.dump`` would write bare ``NaN``)."""
+        return write_json_atomic(self.metrics_path, metrics, strict=True)
 
     def logger(self, exp_name: str = "run"):
         """A torchrl logger writing CSV under logs/ (TensorBoard instead when ``FOCALAD_LOGGER=tensorboard``)."""
@@ -66,18 +67,43 @@ def make_run_dir(command: str, name: str | None = None, out: str | Path | None =
     return RunDir(root)
 
 
-def write_json_atomic(path: str | Path, data: Any) -> Path:
-    """Write JSON through a temp file, fsync, rename: a crash never leaves half a file."""
+def write_json_atomic(path: str | Path, data: Any, strict: bool = False) -> Path:
+    """Write JSON through a temp file, fsync, rename: a crash never leaves half a file.
+
+    ``strict``: non-finite floats (also numpy scalars and arrays) are written as ``null`` and nothing else
+    non-standard can slip through (``allow_nan=False``), so any JSON reader, browsers included, parses it.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    if strict:
+        data = strict_json(data)
     with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=2, sort_keys=True, default=_json_default)
+        json.dump(data, fh, indent=2, sort_keys=True, default=_json_default, allow_nan=not strict)
         fh.write("\n")
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
     return path
+
+
+def strict_json(value: Any) -> Any:
+    """``value`` with every NaN/inf float (Python, numpy scalar or array element) replaced by ``None``."""
+    import math
+
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {k: strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return strict_json(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _json_default(obj: Any) -> Any:

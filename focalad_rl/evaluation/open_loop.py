@@ -9,6 +9,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
+from focalad_rl.checkpoint import check_finite_outputs
 from focalad_rl.losses.score import topk_hits
 from focalad_rl.metrics import planning_errors, planning_sums, scene_motion_sums
 from focalad_rl.model import FocalAD
@@ -16,14 +17,19 @@ from focalad_rl.model import FocalAD
 CRITICAL_THRESHOLD = 0.5  # critical label at or above which an agent counts as critical for top-k recall
 
 
+#: outputs the metrics read; any NaN/inf among them stops the evaluation (a broken model is never scored)
+SCORED_OUTPUTS = ("plan_traj", "plan_logits", "motion_traj", "motion_logits")
+
+
 @torch.inference_mode()
-def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str | torch.device = "cpu"
-                       ) -> dict[str, float]:
+def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str | torch.device = "cpu",
+                       source: str = "model") -> dict[str, float]:
     """Metrics of ``model`` on ``data`` (a contract TensorDict [S] or a ``ShardedSplit``).
 
     Returns a flat dict: ``planning.stp3.*`` and ``planning.uniad.*`` (l2_1s … collision_avg; L2 in m,
     collision as a fraction), ``motion.*`` (min_ade, min_fde m; miss_rate, epa), ``topk_recall`` and
-    ``samples``.
+    ``samples``. Raises :class:`focalad_rl.checkpoint.CheckpointError` naming ``source`` (e.g. the checkpoint
+    directory) when an output in :data:`SCORED_OUTPUTS` is NaN/inf.
     """
     model.eval()
     count = len(data) if not isinstance(data, TensorDict) else int(data.batch_size[0])
@@ -33,6 +39,7 @@ def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str 
         index = torch.arange(start, min(start + batch_size, count))
         batch: TensorDict = data[index].to(device)
         out = model(batch).to("cpu")
+        check_finite_outputs(out, SCORED_OUTPUTS, f"{source} (samples {start}-{start + len(index) - 1})")
         batch = batch.to("cpu")
         errors = planning_errors(out["plan_traj"][torch.arange(len(index)), out["plan_logits"].argmax(-1)],
                                  batch["ego_future"], batch["ego_future_valid"], batch["agents_future"],

@@ -119,6 +119,10 @@ class FocalADPolicy:
         scene = S.scene_from_observation(obs).unsqueeze(0).to(next(model.parameters()).device)
         with torch.no_grad():
             out = model(scene)
+        from focalad_rl.checkpoint import check_finite_outputs
+
+        # a NaN plan would be clipped into the box and driven: refuse it, naming the checkpoint
+        check_finite_outputs(out, ("plan_traj", "plan_logits"), f"{self.checkpoint} (closed loop)")
         best = int(out["plan_logits"][0].argmax())
         waypoints = out["plan_traj"][0, best].reshape(-1).cpu().numpy()
         box = trajectory_space()

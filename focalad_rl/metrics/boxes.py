@@ -41,7 +41,8 @@ def boxes_intersect(boxes_a: Any, boxes_b: Any, tolerance: float = TOUCH_TOLERAN
 
     Two convex polygons are disjoint iff some edge normal separates their projections; a rectangle has two
     distinct edge normals, so four axes decide it. Touching boxes (gap <= ``tolerance``) count as intersecting,
-    as in shapely's ``intersects``.
+    as in shapely's ``intersects``. A box with a NaN or infinite value intersects everything: a broken
+    prediction must never pass as collision-free.
 
     Args:
         boxes_a: [..., 5] x, y, heading, length, width (m, rad).
@@ -52,12 +53,15 @@ def boxes_intersect(boxes_a: Any, boxes_b: Any, tolerance: float = TOUCH_TOLERAN
         [...] bool, the broadcast of the two leading shapes.
     """
     a, b = as_float_array(boxes_a), as_float_array(boxes_b)
-    a_axes, b_axes = _unit_axes(a[..., 2]), _unit_axes(b[..., 2])  # [..., 2 axes, 2]
-    axes = np.concatenate(np.broadcast_arrays(a_axes, b_axes), axis=-2)  # [..., 4, 2]
-    offset = (b[..., :2] - a[..., :2])[..., None, :]
-    distance = np.abs(np.sum(offset * axes, axis=-1))  # centre gap projected on each axis
-    reach = _projected_half_extent(a, axes) + _projected_half_extent(b, axes)
-    return np.all(distance <= reach + tolerance, axis=-1)
+    with np.errstate(invalid="ignore"):  # inf * 0 in a broken box gives NaN; `broken` below decides those
+        a_axes, b_axes = _unit_axes(a[..., 2]), _unit_axes(b[..., 2])  # [..., 2 axes, 2]
+        axes = np.concatenate(np.broadcast_arrays(a_axes, b_axes), axis=-2)  # [..., 4, 2]
+        offset = (b[..., :2] - a[..., :2])[..., None, :]
+        distance = np.abs(np.sum(offset * axes, axis=-1))  # centre gap projected on each axis
+        reach = _projected_half_extent(a, axes) + _projected_half_extent(b, axes)
+    separated = np.any(distance > reach + tolerance, axis=-1)
+    broken = ~np.isfinite(a).all(axis=-1) | ~np.isfinite(b).all(axis=-1)  # NaN/inf: no gap can be trusted
+    return ~separated | broken
 
 
 def _unit_axes(heading: np.ndarray) -> np.ndarray:

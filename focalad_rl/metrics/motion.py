@@ -5,6 +5,9 @@ Predictions are K-mode trajectories (6 modes, 12 steps of 0.5 s) in the ego fram
 * minADE: min over modes of the mean displacement over the valid future steps.
 * minFDE: min over modes of the displacement at the last valid step.
 * MR (miss rate): an agent is missed when min over modes of (max over valid steps of the displacement) > 2 m.
+
+Non-finite predictions never pass: a NaN/inf displacement counts as a miss and never as an EPA true positive,
+and it makes minADE/minFDE NaN (so the sums show it) instead of vanishing.
 * EPA (end-to-end prediction accuracy, ViP3D / SparseDrive): predictions are matched to ground-truth agents by
   greedy centre distance (< 2 m, :mod:`focalad_rl.metrics.matching`); EPA = (N_traj_TP - 0.5 N_FP) / N_GT with
   N_traj_TP the matched pairs whose minFDE < 2 m and N_FP the unmatched predictions.
@@ -57,7 +60,7 @@ def motion_errors(pred: Any, gt_future: Any, gt_valid: Any, miss_threshold: floa
     worst = np.where(mask, displacement, 0.0).max(axis=-1)
     return {"min_ade": np.where(counted, ade.min(axis=-1), 0.0),
             "min_fde": np.where(counted, fde.min(axis=-1), 0.0),
-            "miss": counted & (worst.min(axis=-1) > miss_threshold),
+            "miss": counted & ~(worst.min(axis=-1) <= miss_threshold),  # NaN is a miss, never a hit
             "counted": counted}
 
 

@@ -165,14 +165,19 @@ class PlanningSums:
             collision_denominator: ``"all"`` divides plan collisions by every valid sample at that step, as
                 SparseDrive's code does; ``"gt_free"`` by the valid samples whose GT ego is collision-free.
         """
+        return {name: value for name, (value, _) in self._per_step_counted(collision_denominator).items()}
+
+    def _per_step_counted(self, collision_denominator: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """{name: (per-step mean [T], denominator [T])}: the denominator tells "nothing counted" (0) apart from
+        a NaN mean of real samples (a broken plan), which must not be averaged away."""
         if collision_denominator not in COLLISION_DENOMINATORS:
             raise ValueError(f"collision_denominator must be one of {COLLISION_DENOMINATORS}, "
                              f"got {collision_denominator!r}")
         collision_count = self.valid_count
         if collision_denominator == "gt_free":
             collision_count = self.valid_count - self.gt_collision_count
-        return {"l2": _ratio(self.l2_sum, self.valid_count),
-                "collision": _ratio(self.collision_count, collision_count)}
+        return {"l2": (_ratio(self.l2_sum, self.valid_count), np.asarray(self.valid_count)),
+                "collision": (_ratio(self.collision_count, collision_count), np.asarray(collision_count))}
 
     def metrics(self, convention: str = "stp3", collision_denominator: str = "all") -> dict[str, float]:
         """The flat metric dict ``l2_1s, l2_2s, l2_3s, l2_avg, collision_1s, ..., collision_avg``.
@@ -182,8 +187,8 @@ class PlanningSums:
         if convention not in CONVENTIONS:
             raise ValueError(f"convention must be one of {CONVENTIONS}, got {convention!r}")
         out: dict[str, float] = {}
-        for name, per_step in self.per_step(collision_denominator).items():
-            values = [_at_horizon(per_step, round(h / STEP_S), convention) for h in HORIZONS_S]
+        for name, (per_step, counts) in self._per_step_counted(collision_denominator).items():
+            values = [_at_horizon(per_step, counts, round(h / STEP_S), convention) for h in HORIZONS_S]
             for horizon, value in zip(HORIZONS_S, values):
                 out[f"{name}_{horizon}s"] = value
             out[f"{name}_avg"] = float(np.mean(values))  # nan if any horizon has no sample
@@ -214,11 +219,12 @@ def planning_metrics(plan: Any, ego_future: Any, ego_future_valid: Any, agents_f
     return planning_sums(errors).metrics(convention, collision_denominator)
 
 
-def _at_horizon(per_step: np.ndarray, steps: int, convention: str) -> float:
+def _at_horizon(per_step: np.ndarray, counts: np.ndarray, steps: int, convention: str) -> float:
     if convention == "uniad":
         return float(per_step[steps - 1])
-    counted = per_step[:steps][~np.isnan(per_step[:steps])]
-    # stp3: mean of per-step values up to the horizon, over the steps that have any sample counted
+    # stp3: mean of per-step values up to the horizon, over the steps that have any sample counted; a NaN of
+    # counted samples (a non-finite plan) stays NaN instead of being skipped like an empty step
+    counted = per_step[:steps][np.asarray(counts)[:steps] > 0]
     return float(counted.mean()) if counted.size else float("nan")
 
 
