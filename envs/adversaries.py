@@ -14,10 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from focalad_rl.envs.fast_vehicles import clip_value
+from focalad_rl.envs.road import TrafficVehicle
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ def sample_params(scenario: str, difficulty: float, rng: np.random.Generator,
     return params
 
 
-class ScriptedVehicle(IDMVehicle):
+class ScriptedVehicle(TrafficVehicle):
     """An IDM vehicle following a phase script; ``clock`` counts seconds since the episode start."""
 
     def __init__(self, road, position, heading=0.0, speed=0.0, *, ego=None, params=None, clock=0.0):
@@ -102,12 +102,8 @@ class ScriptedVehicle(IDMVehicle):
         self.phase = "wait"
         self.role = "adversary"
 
-    #: The kinematic integration ``Vehicle.step``; the fast simulation layer swaps in its bit-identical one.
-    integrate = Vehicle.step
-
     def step(self, dt: float) -> None:
-        self.timer += dt  # IDMVehicle.step: the lane-change timer, then Vehicle.step
-        self.integrate(dt)
+        super().step(dt)
         self.clock += dt
 
     def act(self, action=None) -> None:

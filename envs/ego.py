@@ -10,15 +10,15 @@ does one of two things every simulation step:
 from __future__ import annotations
 
 import numpy as np
-from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from focalad_rl.envs import expert
 from focalad_rl.envs.fast_vehicles import clip_value
+from focalad_rl.envs.road import TrafficVehicle
 from focalad_rl.envs.tracker import PlanReference, track
 
 
-class EgoVehicle(IDMVehicle):
+class EgoVehicle(TrafficVehicle):
     """The controlled vehicle of every suite scenario."""
 
     POLITENESS = 0.1
@@ -37,6 +37,10 @@ class EgoVehicle(IDMVehicle):
         """Start following ``waypoints_world`` [6, 2] (world frame, m, 0.5 s apart) from now."""
         self.reference = PlanReference(waypoints_world, self.position.copy(), self.velocity.copy())
         self.plan_elapsed = 0.0
+        # other drivers' lane-change logic reads target_lane_index: announce the lane the plan ends in
+        lane = self.road.network.get_closest_lane_index(np.asarray(waypoints_world[-1], dtype=float), self.heading)
+        if self.main_lanes is None or lane in self.main_lanes:
+            self.target_lane_index = lane
 
     def act(self, action=None) -> None:
         if self.crashed:
@@ -51,12 +55,8 @@ class EgoVehicle(IDMVehicle):
                                        self.speed, self.LENGTH, 1 / self.road_frequency)
         Vehicle.act(self, {"steering": steering, "acceleration": acceleration})
 
-    #: The kinematic integration ``Vehicle.step``; the fast simulation layer swaps in its bit-identical one.
-    integrate = Vehicle.step
-
     def step(self, dt: float) -> None:
-        self.timer += dt  # IDMVehicle.step: the lane-change timer, then Vehicle.step
-        self.integrate(dt)
+        super().step(dt)
         self.plan_elapsed += dt
 
     @property

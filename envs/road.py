@@ -17,6 +17,7 @@ import numpy as np
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.kinematics import Vehicle
 
 LANE_WIDTH = StraightLane.DEFAULT_WIDTH  # 4 m
 ROAD_LENGTH = 10_000.0  # m
@@ -24,6 +25,38 @@ MAIN_EDGE = ("0", "1")
 RAMP_EDGE = ("r0", "r1")
 MIN_SPAWN_GAP = 20.0  # m between bumpers of vehicles on the same lane at spawn
 DROP_MARGIN = 20.0  # m beyond the window before a vehicle is removed
+#: what a car entering behind the ego is assumed able to do: brake at SPAWN_BRAKING after SPAWN_REACTION; below
+#: highway-env's 6 m/s² IDM limit and with a reaction delay, because IDM ramps its braking up as the gap closes
+SPAWN_BRAKING = 5.0  # m/s²
+SPAWN_REACTION = 0.5  # s
+EGO_BRAKING = 9.0  # m/s², the hardest the ego can stop (tracker and expert limit)
+
+
+class TrafficVehicle(IDMVehicle):
+    """highway-env's IDM vehicle, except that its speed never goes below zero.
+
+    Stock IDM allows speeds down to ``MIN_SPEED`` = −40 m/s: a car stopped too close behind another reverses. The
+    step is the stock one (``integrate``, which the fast layer swaps for its bit-identical version) followed by the
+    floor; the position update uses the speed at the start of the step, so nothing ever moves backwards.
+    """
+
+    #: The kinematic integration ``Vehicle.step``; the fast simulation layer swaps in its bit-identical one.
+    integrate = Vehicle.step
+
+    def step(self, dt: float) -> None:
+        self.timer += dt  # IDMVehicle.step: the lane-change timer, then Vehicle.step
+        self.integrate(dt)
+        self.speed = max(self.speed, 0.0)
+
+
+def safe_entry_speed(gap: float, ego_speed: float) -> float:
+    """Highest speed (m/s) at which a car entering ``gap`` metres (bumper to bumper) behind the ego can still stop
+    behind it if the ego brakes to a standstill at once: reaction distance + its braking distance must fit in the
+    gap + the ego's own braking distance."""
+    room = max(gap, 0.0) + max(ego_speed, 0.0) ** 2 / (2 * EGO_BRAKING)
+    # v·t_r + v²/(2b) = room  →  v = b·(−t_r + sqrt(t_r² + 2·room/b))
+    b, t_r = SPAWN_BRAKING, SPAWN_REACTION
+    return float(b * (-t_r + np.sqrt(t_r**2 + 2 * room / b)))
 
 
 @dataclass(frozen=True)
@@ -64,7 +97,7 @@ def lane_is_free(road: Road, lane_index, x: float, gap: float = MIN_SPAWN_GAP) -
     return True
 
 
-def spawn_vehicle(road: Road, lane_index, x: float, speed: float, vehicle_class=IDMVehicle) -> IDMVehicle:
+def spawn_vehicle(road: Road, lane_index, x: float, speed: float, vehicle_class=TrafficVehicle) -> IDMVehicle:
     """Create (but do not add) a vehicle centred on ``lane_index`` at world ``x`` with a randomised IDM."""
     lane = road.network.get_lane(lane_index)
     s, _ = lane.local_coordinates(np.array([x, 0.0]))
@@ -83,7 +116,7 @@ def fill_window(road: Road, ego, count: int, lanes_count: int, ahead: float, beh
     ``keep_clear`` lists (lane, x_min, x_max) world stretches a scenario needs empty (e.g. between the ego and a
     braking lead). With ``edge_only`` new vehicles enter at the window's far edges (the steady state); otherwise anywhere.
     Vehicles entering ahead drive a little slower than the ego on average, those behind a little faster, so the
-    window stays populated where it matters.
+    window stays populated where it matters — but never faster than :func:`safe_entry_speed` for their gap.
     """
     background = [v for v in road.vehicles if getattr(v, "role", "background") == "background"]
     added = []
@@ -104,6 +137,9 @@ def fill_window(road: Road, ego, count: int, lanes_count: int, ahead: float, beh
             continue
         base = ego.speed if ego.speed > 5 else 25.0
         speed = float(np.clip(base + (rng.uniform(-6.0, 1.0) if front else rng.uniform(-1.0, 5.0)), 15.0, 32.0))
+        if not front:  # never a car that cannot stop behind the ego (25 m/s traffic behind a stopped ego could not)
+            gap = ego.position[0] - x - (ego.LENGTH + IDMVehicle.LENGTH) / 2
+            speed = min(speed, safe_entry_speed(gap, ego.speed))
         vehicle = spawn_vehicle(road, main_lane(lane), x, speed)
         vehicle.role = "background"
         if on_create is not None:

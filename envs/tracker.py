@@ -26,6 +26,7 @@ KP_LATERAL = 1.2  # 1/s: cross-track error → lateral speed command
 MAX_STEERING = math.pi / 3  # rad, as highway-env's ControlledVehicle
 MAX_ACCELERATION = 6.0  # m/s²
 MAX_BRAKING = 9.0  # m/s², a hard but physical emergency stop
+STAND_DISPLACEMENT = 0.5  # m: a plan whose end lies less than this far ahead means "stop here"
 
 
 class PlanReference:
@@ -84,6 +85,10 @@ def track(reference: PlanReference, t: float, position: np.ndarray, heading: flo
             position *now*: reading it half a step ahead too is a constant lead of v·dt/2 (1.25 m at 25 m/s) that
             the position loop turned into ≈ +1.25 m/s² after every replan.
     """
+    forward = np.array([math.cos(heading), math.sin(heading)])
+    if float((reference.points[-1] - reference.points[0]) @ forward) < STAND_DISPLACEMENT:
+        # a plan that stands or points backwards (the car never reverses): stop, holding the heading
+        return 0.0, -min(MAX_BRAKING, max(speed, 0.0) / dt)
     ref_p, ref_v_now, _ = reference.state(t)
     _, ref_v, ref_a = reference.state(t + 0.5 * dt)
     ref_speed = float(np.hypot(ref_v[0], ref_v[1]))
@@ -91,7 +96,7 @@ def track(reference: PlanReference, t: float, position: np.ndarray, heading: flo
     if ref_speed > 0.1:
         tangent = ref_v / ref_speed
     else:
-        tangent = np.array([math.cos(heading), math.sin(heading)])
+        tangent = forward
     normal = np.array([-tangent[1], tangent[0]])
     error = ref_p - position
     along, cross = float(error @ tangent), float(error @ normal)

@@ -47,16 +47,17 @@ BRAKING_TOLERANCE = 0.01
 @pytest.mark.parametrize("speed, deceleration", [(25.0, 3.0), (30.0, 6.0), (15.0, 1.0)])
 def test_replanned_braking_profile_is_tracked(speed, deceleration):
     env, obs = empty_road(speed, duration=15.0)
-    stop_decision = int(np.ceil(speed / deceleration / S.POLICY_DT))
-    for k in range(1, min(stop_decision, 30)):
-        obs, _, term, _, _ = env.step(braking_plan(obs, deceleration))
+    for k in range(1, 31):
+        obs, _, term, trunc, _ = env.step(braking_plan(obs, deceleration))
         planned = speed - deceleration * S.POLICY_DT * k
         error = env.unwrapped.vehicle.speed - planned
-        assert abs(error) <= BRAKING_TOLERANCE * (speed - planned) + 1e-6, f"at {k * S.POLICY_DT} s: {error:.3f}"
-    if stop_decision < 27:
-        for _ in range(3):
-            obs, _, term, _, _ = env.step(braking_plan(obs, deceleration))
-        assert not term and 0.0 <= env.unwrapped.vehicle.speed < 0.2, "it comes to rest and never reverses"
+        if planned >= 2.0:  # below, the plan's end is under 0.5 m ahead: the tracker stops (checked next)
+            assert abs(error) <= BRAKING_TOLERANCE * (speed - planned) + 1e-6, f"at {k * S.POLICY_DT} s: {error:.3f}"
+        if planned <= -deceleration * S.POLICY_DT or trunc:
+            break
+    assert not term
+    if planned < 0:
+        assert env.unwrapped.vehicle.speed == 0.0, "it comes to rest and never reverses"
 
 
 @pytest.mark.parametrize("seed", [2, 7])  # seeds in which the expert changes lanes
