@@ -33,6 +33,7 @@ from focalad_rl.algos.finetune_env import env_factories
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import ImitationPrior, auxiliary_imitation_loss, kl_to_prior
 from focalad_rl.config import ConfigError, param
+from focalad_rl.envs import SUITE_IDS
 from focalad_rl.runtime import resolve_device, seed_everything
 from focalad_rl.signals import GracefulStop, resume_command, stop_message
 
@@ -41,7 +42,7 @@ from focalad_rl.signals import GracefulStop, resume_command, stop_message
 class FinetuneConfig:
     """``focalad-rl finetune``: what to fine-tune on, and PPO's hyper-parameters."""
 
-    env_id: str = param("focalad/adversarial-v0", doc="the scenario mixture PPO trains in")
+    env_id: str = param("focalad/adversarial-v0", choices=SUITE_IDS, doc="the scenario mixture PPO trains in")
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty of the training episodes")
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
     ppo: PPOConfig = field(default_factory=PPOConfig)

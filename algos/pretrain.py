@@ -270,6 +270,7 @@ def _resume(last: Path, model, optimizer, schedule, device) -> tuple[int, int, l
         last = previous
     if not last.exists():
         raise ConfigError(f"--resume: no checkpoint at {last}")
+    _check_same_model(last, model.config)
     loaded, _, _ = load_checkpoint(last, map_location=device)
     model.load_state_dict(loaded.state_dict())
     state = load_training_state(last)
@@ -288,6 +289,24 @@ def _resume(last: Path, model, optimizer, schedule, device) -> tuple[int, int, l
     position = {"batch": batch, "bad_in_a_row": int(state.get("bad_in_a_row", 0)),
                 "skipped": {k: int(v) for k, v in state.get("skipped", {"loss": 0, "grad": 0}).items()}}
     return int(state["epoch"]), int(state["step"]), list(state.get("history", [])), position
+
+
+def _check_same_model(checkpoint: Path, config: ModelConfig) -> None:
+    """A resume must rebuild the checkpoint's architecture: one line naming the differing ``model.*`` keys
+    (instead of torch's size-mismatch traceback)."""
+    from focalad_rl.checkpoint import CONFIG, CheckpointError, read_checkpoint_info
+    from focalad_rl.config import load_config_dict
+
+    try:
+        saved = asdict(load_config_dict(ModelConfig, read_checkpoint_info(checkpoint)["model"]))
+    except ConfigError as err:
+        raise CheckpointError(f"{checkpoint / CONFIG}: {err}") from None
+    wanted = asdict(config)
+    differ = [k for k in wanted if saved.get(k) != wanted[k]]
+    if differ:
+        pairs = ", ".join(f"model.{k}={saved.get(k)!r} (this run: {wanted[k]!r})" for k in differ)
+        raise ConfigError(f"--resume: {checkpoint} was trained with {pairs}; resume with the run's own config "
+                          "(--config <run>/config.yaml) or start a new --out")
 
 
 def _warmup_cosine(warmup: int, total: int):

@@ -22,7 +22,7 @@ from focalad_rl.envs.actions import TrajectoryAction, check_trajectory
 from focalad_rl.envs.ego import EgoVehicle
 from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
-from focalad_rl.envs.params import check_env_config, default_env_config
+from focalad_rl.envs.params import check_config_type, check_env_config, default_env_config
 from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane
 
 EGO_START_X = 200.0  # m from the road's start, so the window behind the ego is on the road
@@ -50,6 +50,7 @@ class FocalADEnv(AbstractEnv):
         return config
 
     def configure(self, config: dict | None) -> None:
+        check_config_type(config)  # a list or a string would fail below with an AttributeError
         if config:
             for key in ("reward", "detection_noise", "expert_lapses"):
                 if isinstance(config.get(key), dict):  # partial nested dicts keep the other defaults
@@ -159,7 +160,7 @@ class FocalADEnv(AbstractEnv):
         if isinstance(ego, EgoVehicle):
             ego.driver, ego.enable_lane_change = "expert", False
         frames = int(self.config["simulation_frequency"] // self.config["policy_frequency"])
-        decisions = int(round(self.config["warmup"] * self.config["policy_frequency"]))
+        decisions = round(self.config["warmup"] * self.config["policy_frequency"])
         dt = 1.0 / self.config["simulation_frequency"]
         self._record(-decisions / self.config["policy_frequency"])
         for k in range(decisions):

@@ -8,6 +8,7 @@ value and the allowed range, so a typo never silently falls back to a default.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,7 +32,8 @@ class Spec:
             return
         if isinstance(self.default, bool):
             if not isinstance(value, bool):
-                raise ValueError(f"env config '{key}' expects true/false, got {value!r}")
+                # ValueError, not TypeError: every bad env config raises the one documented type
+                raise ValueError(f"env config '{key}' expects true/false, got {value!r}")  # noqa: TRY004
             return
         if isinstance(self.default, (int, float)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -112,8 +114,16 @@ def default_env_config() -> dict[str, Any]:
     return config
 
 
+def check_config_type(config: Any) -> None:
+    """``gym.make(..., config=X)``: X must be a mapping of keys (or ``None``); raise a one-line ``ValueError``."""
+    if config is not None and not isinstance(config, Mapping):
+        raise ValueError(f"env config must be a dict of keys (e.g. {{'difficulty': 0.7}}), got "
+                         f"{type(config).__name__} {config!r}"[:200])
+
+
 def check_env_config(config: dict[str, Any], extra_keys: set[str] = frozenset()) -> None:
     """Validate a full env config; raise ``ValueError`` naming the first bad key."""
+    check_config_type(config)
     for key, value in config.items():
         if key in ENV_SPECS:
             ENV_SPECS[key].check(key, value)

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
+import re
 import shutil
 from dataclasses import asdict
 from pathlib import Path
@@ -76,9 +78,14 @@ def read_checkpoint_info(directory: str | Path) -> dict[str, Any]:
         info = json.loads(path.read_text())
     except json.JSONDecodeError as err:
         raise CheckpointError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
-    if not isinstance(info, dict) or info.get("format") != FORMAT_VERSION or info.get("kind") != "focalad":
-        raise CheckpointError(f"{path}: not a focalad checkpoint of format {FORMAT_VERSION} "
-                              f"(format={info.get('format') if isinstance(info, dict) else None!r})")
+    if not isinstance(info, dict):
+        raise CheckpointError(f"{path}: not a checkpoint config (a JSON object), got {type(info).__name__}")
+    if info.get("kind") != "focalad":
+        raise CheckpointError(f"{path}: kind {info.get('kind')!r} is not 'focalad', so this is not a FocalAD "
+                              "checkpoint")
+    if info.get("format") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: checkpoint format {info.get('format')!r} is not supported (this version "
+                              f"reads format {FORMAT_VERSION})")
     return info
 
 
@@ -145,6 +152,15 @@ def load_training_state(directory: str | Path) -> dict[str, Any]:
         raise CheckpointError(f"{path}: no training state to resume from")
     try:
         return torch.load(path, map_location="cpu", weights_only=True)  # refuses pickled code
-    except Exception as err:  # torch raises several types for damaged or hostile files
-        raise CheckpointError(f"{path}: unreadable training state ({type(err).__name__}: "
-                              f"{str(err).splitlines()[0][:200]})") from None
+    except pickle.UnpicklingError:  # weights_only met a Python object (or opcode) beyond tensors and plain data
+        raise CheckpointError(f"{path}: refused: not plain tensor data (loading it would unpickle Python objects, "
+                              "which can run code), so it was not loaded") from None
+    except Exception as err:  # noqa: BLE001  (torch raises many types for a damaged file; all get one line)
+        raise CheckpointError(f"{path}: unreadable training state, damaged or truncated ({type(err).__name__}: "
+                              f"{_first_sentence(str(err))})") from None
+
+
+def _first_sentence(text: str, limit: int = 120) -> str:
+    """The first sentence of a library message, without ANSI escapes or line breaks, at most ``limit`` chars."""
+    plain = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", text).replace("\n", " ").replace("\t", " ")
+    return plain.split(". ", 1)[0].strip()[:limit]

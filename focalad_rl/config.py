@@ -6,9 +6,9 @@ Every schema is a (nested) dataclass. A field may carry bounds and choices throu
     class PPOConfig:
         lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam learning rate")
 
-:func:`load_config` reads YAML with ``yaml.safe_load`` (no object construction), applies overrides such as
-``ppo.lr=1e-5`` and checks every key, type and range. Any problem raises :class:`ConfigError` whose message names
-the key, the value and the source (file or ``--set``).
+:func:`load_config` reads UTF-8 YAML with a ``yaml.SafeLoader`` (no object construction) that refuses
+duplicate keys, applies overrides such as ``ppo.lr=1e-5`` and checks every key, type and range. Any problem
+raises :class:`ConfigError` whose message names the key, the value and the source (file or ``--set``).
 """
 
 from __future__ import annotations
@@ -51,7 +51,16 @@ def load_config(schema: type[T], path: str | Path | None = None, overrides: list
         if not path.is_file():
             raise ConfigError(f"{path}: config file not found")
         try:
-            loaded = yaml.safe_load(path.read_text())
+            text = path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ConfigError(f"{path}: not UTF-8 text (byte 0x{err.object[err.start]:02x} at offset "
+                              f"{err.start}); save the config as UTF-8") from None
+        except OSError as err:
+            raise ConfigError(f"{path}: cannot read the config ({err.strerror})") from None
+        try:
+            loaded = safe_load_unique(text)
+        except DuplicateKeyError as err:
+            raise ConfigError(f"{path}: {err}") from None
         except yaml.YAMLError as err:
             mark = getattr(err, "problem_mark", None)
             at = f" at line {mark.line + 1}" if mark is not None else ""
@@ -65,6 +74,36 @@ def load_config(schema: type[T], path: str | Path | None = None, overrides: list
         key, value = _parse_override(item)
         _merge_override(schema, data, key.split("."), value, full_key=key)
     return _build(schema, data, prefix="", source=source if not overrides else f"{source} + --set")
+
+
+class DuplicateKeyError(yaml.YAMLError):
+    """A mapping names the same key twice (YAML says keys are unique; PyYAML silently keeps the last)."""
+
+
+class _UniqueKeySafeLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` (no object construction) that refuses duplicate keys in any mapping."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            first_line: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue  # `<<: *anchor` merges are meant to be overridden
+                key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
+                try:
+                    if key in first_line:
+                        raise DuplicateKeyError(f"duplicate key '{key}' at lines {first_line[key]} and {line} "
+                                                "(the first one's values would be lost)")
+                    first_line[key] = line
+                except TypeError:
+                    continue  # an unhashable key: SafeLoader reports it below
+        return super().construct_mapping(node, deep=deep)
+
+
+def safe_load_unique(text: str) -> Any:
+    """``yaml.safe_load`` raising :class:`DuplicateKeyError` (with both line numbers) on a repeated key."""
+    return yaml.load(text, Loader=_UniqueKeySafeLoader)  # a SafeLoader subclass: no object construction
 
 
 def load_config_dict(schema: type[T], data: dict[str, Any], source: str = "dict") -> T:
@@ -85,7 +124,9 @@ def _parse_override(item: str) -> tuple[str, Any]:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. ppo.lr=1e-5")
     key, raw = item.split("=", 1)
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = safe_load_unique(raw) if raw.strip() else ""
+    except DuplicateKeyError as err:
+        raise ConfigError(f"--set {item!r}: {err}") from None
     except yaml.YAMLError:
         value = raw
     return key.strip(), value
@@ -192,9 +233,8 @@ def _coerce(hint: Any, value: Any, field: dataclasses.Field, key: str, source: s
         value = float(value)
         if not math.isfinite(value):
             raise ConfigError(f"{source}: key '{key}' must be finite, got {value!r}")
-    elif hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{source}: key '{key}' expects a string, got {value!r}")
+    elif hint is str and not isinstance(value, str):
+        raise ConfigError(f"{source}: key '{key}' expects a string, got {value!r}")
     _check_bounds(value, field, key, source)
     return value
 
@@ -214,11 +254,11 @@ def _check_bounds(value: Any, field: dataclasses.Field, key: str, source: str) -
     for v in values:
         if choices is not None and v not in choices:
             raise ConfigError(f"{source}: key '{key}' = {v!r} is not one of {', '.join(map(str, choices))}")
-        if isinstance(v, (int, float)) and not isinstance(v, bool):
-            if (low is not None and v < low) or (high is not None and v > high):
-                lo = "-inf" if low is None else low
-                hi = "inf" if high is None else high
-                raise ConfigError(f"{source}: key '{key}' = {v!r} is out of range [{lo}, {hi}]")
+        numeric = isinstance(v, (int, float)) and not isinstance(v, bool)
+        if numeric and ((low is not None and v < low) or (high is not None and v > high)):
+            lo = "-inf" if low is None else low
+            hi = "inf" if high is None else high
+            raise ConfigError(f"{source}: key '{key}' = {v!r} is out of range [{lo}, {hi}]")
 
 
 _NO_BOUNDS = dataclasses.field(metadata={})

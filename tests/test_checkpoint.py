@@ -45,7 +45,7 @@ def test_corrupt_and_foreign_files_get_one_clear_error(tmp_path):
     with pytest.raises(CheckpointError, match="unreadable safetensors"):
         load_checkpoint(tmp_path / "ck")
     (tmp_path / "ck" / "config.json").write_text('{"format": 99, "kind": "focalad"}')
-    with pytest.raises(CheckpointError, match="not a focalad checkpoint of format 1"):
+    with pytest.raises(CheckpointError, match="format 99 is not supported"):
         load_checkpoint(tmp_path / "ck")
     with pytest.raises(CheckpointError, match="config not found"):
         load_checkpoint(tmp_path / "nowhere")
