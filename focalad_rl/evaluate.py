@@ -41,7 +41,8 @@ def add_arguments(parser) -> None:
                         help="closed-loop suites (nominal, adversarial)")
     parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
     parser.add_argument("--baselines", nargs="*", default=[], metavar="POLICY",
-                        help="also run: expert, constant-velocity, a checkpoint directory or an SB3 run "
+                        help="also run: expert, lookahead-expert, idm-planner, idm-mobil-planner, constant-velocity, "
+                             "a checkpoint directory or an SB3 run "
                              "directory (baseline-sb3's safe export); LABEL=POLICY names its row")
     parser.add_argument("--trust-pickle", action="store_true",
                         help="also load an SB3 .zip without a safe export via PPO.load, which unpickles it: "

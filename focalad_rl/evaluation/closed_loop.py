@@ -186,8 +186,10 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
     obs, info = env.reset(seed=job.seed)
     speeds, traffic = [], []
     terminated = truncated = False
+    privileged = getattr(policy, "privileged", False)  # e.g. the lookahead expert copies the simulator
     while not (terminated or truncated):
-        obs, _, terminated, truncated, info = env.step(policy.act(obs))
+        action = policy.act(obs, env) if privileged else policy.act(obs)
+        obs, _, terminated, truncated, info = env.step(action)
         speeds.append(float(info["speed"]))
         traffic.append(float(info["traffic_speed"]))
     base = env.unwrapped

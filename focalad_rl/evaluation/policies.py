@@ -11,6 +11,10 @@ adapter                     env_config                                   action
 :class:`ExpertPolicy`       ``{"ego_driver": "expert"}``                  ignored (the privileged IDM/MOBIL expert
                                                                          drives inside the simulator)
 :class:`ConstantVelocity`   ``{}``                                       [12] lane keeping at the current speed
+:class:`IDMPlannerPolicy`   ``{}``                                       [12] IDM (+ optional MOBIL) from the
+                                                                         observation alone
+:class:`LookaheadExpertPo…  ``{}``                                       [12] the expert's path in a copy of the
+                                                                         simulator (privileged: act(obs, env))
 :class:`FocalADPolicy`      ``{}``                                       [12] argmax plan mode's waypoints
 :class:`SB3Policy`          ``{}`` or ``{"action": DiscreteMetaAction}``  [12] waypoints, or a meta-action index
 ==========================  ===========================================  ===========================================
@@ -352,11 +356,53 @@ def _space_from_json(data: dict[str, Any], key: str):
     raise ValueError(f"{key} {data!r} is not a Box (float32/64) or Discrete space")
 
 
-BASELINE_NAMES = ("expert", "constant-velocity")
+class IDMPlannerPolicy:
+    """The rule-based :class:`focalad_rl.envs.idm_planner.IDMPlanner` (observation only; the bar every learned
+    planner must clear). ``lane_change=True`` adds MOBIL lane changes (row ``idm-mobil-planner``)."""
+
+    def __init__(self, lane_change: bool = False):
+        self.lane_change = lane_change
+        self.name = "idm-mobil-planner" if lane_change else "idm-planner"
+        self.env_config: dict[str, Any] = {}
+        self._planner = None
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        if self._planner is None:
+            from focalad_rl.envs.idm_planner import IDMPlanner
+
+            self._planner = IDMPlanner(lane_change=self.lane_change)
+        return self._planner.plan(obs)
+
+
+class LookaheadExpertPolicy:
+    """The privileged :class:`focalad_rl.envs.lookahead.LookaheadExpert`: plans by letting the expert drive a copy
+    of the simulator, through the same 2 Hz waypoint interface. ``privileged`` tells the evaluator to pass the
+    env: ``act(obs, env)``."""
+
+    name = "lookahead-expert"
+    privileged = True
+
+    def __init__(self):
+        self.env_config: dict[str, Any] = {}
+        self._planner = None
+
+    def act(self, obs: dict[str, np.ndarray], env=None) -> np.ndarray:
+        if env is None:
+            raise ValueError("lookahead-expert is privileged: act(obs, env) needs the running env")
+        if self._planner is None:
+            from focalad_rl.envs.lookahead import LookaheadExpert
+
+            self._planner = LookaheadExpert()
+        return self._planner.plan(env)
+
+
+#: the reference rows every closed-loop table carries, by name
+REFERENCE_POLICIES = ("expert", "lookahead-expert", "idm-planner", "constant-velocity")
+BASELINE_NAMES = (*REFERENCE_POLICIES, "idm-mobil-planner")
 
 
 def policy_from_spec(spec: str, device: str = "cpu", trust_pickle: bool = False) -> EvaluablePolicy:
-    """A policy from a command-line word: "expert", "constant-velocity", a checkpoint directory or an SB3
+    """A policy from a command-line word: a name of :data:`BASELINE_NAMES`, a checkpoint directory or an SB3
     run directory / .zip (a .zip only with its safe export beside it, or ``trust_pickle``, see
     :class:`SB3Policy`); networks act on ``device``. ``LABEL=WORD`` names the policy's row ``LABEL`` (e.g.
     ``ppo-s1=runs/finetune/s1/checkpoints/last``, whose directory name alone would be "last")."""
@@ -369,6 +415,10 @@ def policy_from_spec(spec: str, device: str = "cpu", trust_pickle: bool = False)
         return ExpertPolicy()
     if spec == "constant-velocity":
         return ConstantVelocity()
+    if spec in ("idm-planner", "idm-mobil-planner"):
+        return IDMPlannerPolicy(lane_change=spec == "idm-mobil-planner")
+    if spec == "lookahead-expert":
+        return LookaheadExpertPolicy()
     path = Path(spec)
     if SB3Policy.handles(path):
         return SB3Policy(path, device=device, trust_pickle=trust_pickle)
