@@ -20,6 +20,7 @@ curriculum, but not the simulators' mid-episode state, so it is not bit-identica
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -75,6 +76,10 @@ def run(args, config: FinetuneConfig, run_dir) -> int:
                            f"iteration {metrics['iterations']} ({metrics['frames']} frames)",
                            resume_command("finetune", run_dir.root, "--init", str(args.init))), file=sys.stderr)
         return metrics["exit_code"]
+    if metrics.get("already_finished"):
+        print(f"finetune: {run_dir.root} already finished {metrics['frames']} frames; nothing to resume, "
+              f"{run_dir.metrics_path} kept")
+        return 0
     print(f"finetune: {metrics['frames']} frames in {metrics['wall_s']:.0f} s "
           f"({metrics['frames_per_s']:.1f} frames/s); checkpoint {run_dir.checkpoints / 'last'}")
     return 0
@@ -136,8 +141,12 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
         frames_done, iteration, history = int(state["frames"]), int(state["iteration"]), list(state["history"])
         print(f"finetune: resuming at {frames_done} frames (iteration {iteration}) from {last}")
     remaining = ppo.total_frames - frames_done
+    if remaining <= 0 and resume and run_dir.metrics_path.is_file():
+        # the resume landed on a finished checkpoint: keep its metrics.json (real speed), do not rewrite it
+        return {**json.loads(run_dir.metrics_path.read_text()), "already_finished": True}
     if remaining <= 0:
-        raise ConfigError(f"finetune: the run already has {frames_done} >= total_frames={ppo.total_frames}")
+        raise ConfigError(f"finetune: the run already has {frames_done} >= total_frames={ppo.total_frames}; "
+                          "raise ppo.total_frames to train on")
     factories = env_factories(config.env_id, {"difficulty": config.difficulty, "duration": config.duration},
                               ppo.num_envs, model.config.plan_modes, curriculum=asdict(ppo.curriculum),
                               frames_done=frames_done, total_frames=ppo.total_frames)

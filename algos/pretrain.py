@@ -23,6 +23,7 @@ Dropout draws differ from a one-process run (each rank seeds its own masks), so 
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -106,7 +107,12 @@ def run(args, config: PretrainConfig, run_dir) -> int:
                            f"epoch {metrics['epoch'] + 1} batch {metrics['batch']} (step {metrics['steps']})",
                            again), file=sys.stderr)
         return metrics["exit_code"]
-    print(f"pretrain: done in {metrics['wall_s']:.0f} s; checkpoint {run_dir.checkpoints / 'last'}")
+    if metrics.get("already_finished"):
+        print(f"pretrain: {run_dir.root} already finished {metrics['epochs']} epochs; nothing to resume, "
+              f"{run_dir.metrics_path} kept")
+        return 0
+    took = f"{metrics['wall_s']:.0f} s" if metrics["wall_s"] is not None else "no new steps"
+    print(f"pretrain: done ({took}); checkpoint {run_dir.checkpoints / 'last'}")
     for split in config.val_splits:
         m = metrics["val"][split]
         print(f"  {split}: L2 avg {m['planning.stp3.l2_avg']:.3f} m, collision avg "
@@ -236,10 +242,15 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
                 return {"stopped": stop.signal_name, "exit_code": stop.exit_code, "epoch": epoch + 1,
                         "batch": 0, "steps": step, "skipped": dict(skipped)}
 
+    if resume and samples_seen == 0 and run_dir.metrics_path.is_file():
+        # the resume landed on a finished checkpoint: its metrics.json has the real loss and speed, keep it
+        return {**json.loads(run_dir.metrics_path.read_text()), "already_finished": True}
     wall = time.perf_counter() - started
     final = history[-1]["val"] if history else {}
-    metrics = {"command": "pretrain", "epochs": config.optim.epochs, "steps": step, "wall_s": wall,
-               "train_samples": len(train), "samples_per_s": samples_seen / wall if wall > 0 else 0.0,
+    measured = samples_seen > 0  # else nothing ran here: no speed to report (None, not a fake 0)
+    metrics = {"command": "pretrain", "epochs": config.optim.epochs, "steps": step,
+               "wall_s": wall if measured else None, "train_samples": len(train),
+               "samples_per_s": samples_seen / wall if measured and wall > 0 else None,
                "val": final, "history": history, "model": asdict(config.model), "seed": config.seed,
                "skipped_steps": sum(skipped.values()), "skipped": skipped, "train_loss": last_loss,
                "processes": distributed.world_size()}

@@ -77,6 +77,10 @@ def _sub_parser(name: str, module) -> argparse.ArgumentParser:
     parser.add_argument("--name", help="run name under runs/<command>/ (default: a timestamp)")
     if module is not None and hasattr(module, "add_arguments"):
         module.add_arguments(parser)
+    if any(action.dest == "resume" for action in parser._actions):  # resumable: never clobber a run silently
+        parser.add_argument("--overwrite", action="store_true",
+                            help="replace the run already in --out (its checkpoints, logs and metrics.json) "
+                                 "instead of refusing; without it, continue that run with --resume")
     if _has_device(getattr(module, "CONFIG", None)):
         parser.add_argument("--device", choices=DEVICE_CHOICES, help="override config device")
     return parser
@@ -96,6 +100,17 @@ def _device(args, config):
     if getattr(args, "device", None):
         config.device = args.device
     return resolve_device(config.device)
+
+
+def _refuse_overwrite(name: str, args, clear: bool) -> None:
+    """A resumable command's ``--out`` / ``--name`` that already holds a run: refuse, or clear it with
+    ``--overwrite`` (``clear``: rank 0 only)."""
+    if not hasattr(args, "overwrite") or not (args.out or args.name):
+        return  # a timestamped run directory is new
+    from focalad_rl.runs import refuse_overwrite
+
+    root = args.out if args.out else f"runs/{name}/{args.name}"
+    refuse_overwrite(name, root, resume=getattr(args, "resume", False), overwrite=args.overwrite, clear=clear)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -127,7 +142,13 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"focalad-rl {name}: runs as one process; of the subcommands only pretrain "
                               f"runs under torchrun (WORLD_SIZE={distributed.env_world_size()})")
         with distributed.process_group(device):
-            run_dir = distributed.from_main(lambda: make_run_dir(name, args.name, args.out))  # rank 0's dir
+            _refuse_overwrite(name, args, clear=False)  # every rank checks before rank 0 clears anything
+
+            def make():
+                _refuse_overwrite(name, args, clear=True)
+                return make_run_dir(name, args.name, args.out)
+
+            run_dir = distributed.from_main(make)  # rank 0's dir
             if config is not None and distributed.is_main():
                 run_dir.save_config(config)
             return int(module.run(args, config, run_dir) or 0)

@@ -58,6 +58,38 @@ class RunDir:
         return get_logger(backend, logger_name=str(self.logs), experiment_name=exp_name)
 
 
+def existing_run(root: str | Path) -> list[str]:
+    """What a run directory already holds that a fresh run would overwrite: ``metrics.json`` and
+    ``checkpoints/last*`` (relative paths, sorted); empty for a new or empty directory."""
+    root = Path(root)
+    found = ["metrics.json"] if (root / "metrics.json").is_file() else []
+    checkpoints = root / "checkpoints"
+    if checkpoints.is_dir():
+        found += [f"checkpoints/{p.name}" for p in sorted(checkpoints.iterdir()) if p.name.startswith("last")]
+    return found
+
+
+def refuse_overwrite(command: str, root: str | Path, resume: bool, overwrite: bool, clear: bool = True) -> None:
+    """Before a resumable command writes into ``root``: a fresh run (no ``--resume``) never silently replaces
+    an earlier one. Raises ``ConfigError`` (one line) unless ``overwrite``; then, when ``clear``, removes the old
+    checkpoints, logs and metrics first (so a stale metrics.json can never pass for the new run's)."""
+    import shutil
+
+    from focalad_rl.config import ConfigError
+
+    found = existing_run(root)
+    if resume or not found:
+        return
+    if not overwrite:
+        raise ConfigError(f"focalad-rl {command}: {root} already holds a run ({', '.join(found)}); continue it "
+                          "with --resume, or pass --overwrite to replace it")
+    if not clear:
+        return
+    Path(root, "metrics.json").unlink(missing_ok=True)
+    for sub in ("checkpoints", "logs"):
+        shutil.rmtree(Path(root, sub), ignore_errors=True)
+
+
 def make_run_dir(command: str, name: str | None = None, out: str | Path | None = None) -> RunDir:
     """Create ``out`` or ``runs/<command>/<name or timestamp>`` and return it."""
     root = Path(out) if out is not None else Path("runs") / command / (name or time.strftime("%Y%m%d-%H%M%S"))
