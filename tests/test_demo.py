@@ -53,7 +53,8 @@ def test_quick_demo_end_to_end_on_a_tiny_checkpoint(tmp_path, capsys):
     report = out / "report"
     assert f"report: {report / 'index.html'}" in printed
     m = json.loads((report / "metrics.json").read_text())
-    assert m["order"] == ["before", "after", "shipped-ppo", "expert", "constant-velocity"]
+    assert m["order"] == ["before", "after", "shipped-ppo", "expert", "lookahead-expert", "idm-planner",
+                          "constant-velocity"]  # every closed-loop table carries the four references
     assert m["policies"]["before"]["source"] == str(pretrained)
     assert m["policies"]["after"]["source"] == str(out / "finetune" / "checkpoints" / "last")
     assert m["training"]["run"] == str(out / "finetune")

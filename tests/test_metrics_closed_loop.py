@@ -201,7 +201,7 @@ def test_scenario_abilities_can_include_nominal():
 def test_closed_loop_table_formatting():
     text = format_closed_loop_table(closed_loop_table(_records()))
     lines = text.splitlines()
-    assert lines[0].startswith("| Scenario | n | Collision (%) [95% CI]")
+    assert lines[0].startswith("| Scenario | n | Failure (%) [95% CI] | Collision (%) [95% CI] | Off-road (%)")
     nominal = next(line for line in lines if line.startswith("| nominal"))
     low, high = wilson_interval(1, 4)
     assert f"25.0 [{100 * low:.1f}, {100 * high:.1f}]" in nominal

@@ -1,6 +1,6 @@
 """``focalad-rl report`` on two tiny checkpoints with tiny budgets: every file, numbers that match
-metrics.json, cache reuse, findings and episode pairing on hand-made inputs, and the HTML rendered in headless
-Chromium."""
+metrics.json, cache reuse, the headline first, episode pairing on hand-made inputs, training curves with every
+logged point, and the HTML rendered in headless Chromium (the findings' rules: tests/test_report_findings.py)."""
 
 from __future__ import annotations
 
@@ -14,15 +14,14 @@ import torch
 
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
-from focalad_rl.metrics.closed_loop import rate_with_interval
 from focalad_rl.model import FocalAD, ModelConfig
-from focalad_rl.report.curves import read_training_curves
-from focalad_rl.report.findings import closed_loop_findings
+from focalad_rl.report.curves import missing_curves, plotted_curves, read_training_curves
 from focalad_rl.report.qualitative import contrasting_episodes
+from focalad_rl.report.results import REFERENCES
 
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)
 BUDGET = ["--set", "closed_loop.episodes_per_scenario=1", "--set", "closed_loop.duration=3.0",
-          "--set", "threads=1", "--set", "qualitative.scale=0.5", "--set", "qualitative.strip_frames=2"]
+          "--set", "threads=1", "--set", "qualitative.pixels_per_m=4", "--set", "qualitative.strip_frames=2"]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 #: the documented way to check a report in a real browser (also in the README of issue 6's report)
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -46,6 +45,8 @@ def workspace(tmp_path_factory):
     (logs / "episode_return.csv").write_text("16,nan\n32,1.5\n32,1.25\n48,2.0\n")
     (logs / "collision_rate.csv").write_text("16,nan\n32,0.5\n48,0.0\n")
     (logs / "kl_prior.csv").write_text("16,0.0\n32,0.01\n48,0.02\n")
+    (logs / "explained_variance.csv").write_text("16,nan\n32,nan\n48,nan\n")  # never finite: said, not drawn
+    (logs / "warmup.csv").write_text("16,1.0\n32,0.0\n48,0.0\n")
     assert main(report_args(root, root / "out")) == 0
     return {"root": root, "out": root / "out"}
 
@@ -58,11 +59,12 @@ def report_args(root, out) -> list[str]:
 
 def test_report_writes_every_file(workspace):
     out = workspace["out"]
-    for name in ("metrics.json", "report.md", "index.html", "config.yaml", "figures/increase_rate.png",
+    for name in ("metrics.json", "report.md", "index.html", "config.yaml", "figures/headline.png",
                  "figures/training_curves.png"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     m = json.loads((out / "metrics.json").read_text())
-    assert m["order"] == ["before", "after", "expert", "constant-velocity"]
+    assert m["order"] == ["before", "after", *REFERENCES]
+    assert {"expert", "constant-velocity"} <= set(REFERENCES)
     assert set(m["open_loop"]) == {"before", "after"} and set(m["open_loop"]["before"]) == {"nominal-val",
                                                                                           "adversarial-val"}
     seeds = {name: [(r["scenario"], r["seed"]) for r in p["records"]] for name, p in
@@ -70,11 +72,13 @@ def test_report_writes_every_file(workspace):
     assert len(set(map(tuple, seeds.values()))) == 1 and len(seeds["before"]) == 6  # same episodes for all
     assert m["training"]["source"] == "csv" and m["training"]["curves"]["episode_return"] == [[32.0, 1.25],
                                                                                            [48.0, 2.0]]
+    assert m["training"]["curves"]["explained_variance"] == []
     assert m["qualitative"], "a contrasting or example episode is shown"
     for case in m["qualitative"]:
         assert case["replay_matches"], case
         assert all((out / path).is_file() for path in case["files"].values())
-    assert m["cache"]["misses"] == {"open_loop": 4, "closed_loop": 4} and not m["cache"]["hits"]
+        assert set(case["files"]) == {"animation", "strip"}
+    assert m["cache"]["misses"] == {"open_loop": 4, "closed_loop": len(m["order"])} and not m["cache"]["hits"]
     json.loads((out / "metrics.json").read_text(), parse_constant=_reject)  # strict JSON, no NaN
 
 
@@ -88,21 +92,23 @@ def test_numbers_in_report_match_metrics_json(workspace):
             low, high = f["before_ci"]
             assert f"{100 * f['before']:.0f}% [{100 * low:.0f}, {100 * high:.0f}]" in f["text"]
             assert f"{100 * f['after']:.0f}% [{100 * f['after_ci'][0]:.0f}" in f["text"]
-    assert [f["id"] for f in m["findings"]][:2] == ["closed_loop.adversarial.collision",
-                                                   "closed_loop.nominal.collision"]
+    assert [f["id"] for f in m["findings"]][:2] == ["closed_loop.adversarial.failure",
+                                                   "closed_loop.nominal.failure"]
+    assert m["headline"] in report and _html_text(m["headline"]) in page
     tables = {name: p["table"] for name, p in m["closed_loop"]["policies"].items()}
-    rows = _table_rows(report, "| Scenario | n | before collision")
+    rows = _table_rows(report, "| Scenario | n | before failure")
+    parts = _table_rows(report, "| Scenario | n | before collision / off-road")
     for scenario in m["closed_loop"]["protocol"]["scenarios"]:
-        cells = rows[scenario]
-        for name, cell in zip(m["order"], cells[1:]):
-            entry = tables[name]["scenarios"][scenario]["collision"]
-            assert cell == _rate(entry), (scenario, name)
+        for name, cell, part in zip(m["order"], rows[scenario][1:], parts[scenario][1:]):
+            entry = tables[name]["scenarios"][scenario]
+            assert cell == _rate(entry["failure"]), (scenario, name)
             assert f"<td class=\"num\">{cell}</td>" in page
+            assert part == f"{100 * entry['collision']['rate']:.1f} / {100 * entry['off_road']['rate']:.1f}"
     planning = _table_rows(report, "| Method | L2 (m) [stp3] 1s")  # first one: nominal-val
     before = m["open_loop"]["before"]["nominal-val"]
     horizons = ("1s", "2s", "3s", "avg")
     assert planning["before"][:4] == [f"{before[f'planning.stp3.l2_{h}']:.2f}" for h in horizons]
-    assert "L2 (m) [uniad] 1s" in report and "Col. (%) [stp3] avg" in report
+    assert "L2 (m) [uniad] 1s" in report
     abilities = _table_rows(report, "| Policy | yield to a cut-in")
     assert abilities["after"][-1] == f"{100 * tables['after']['abilities']['mean']:.1f}"
 
@@ -119,7 +125,8 @@ def test_second_report_reuses_the_cache(workspace, monkeypatch):
     first = json.loads((workspace["out"] / "metrics.json").read_text())
     assert main(report_args(workspace["root"], workspace["root"] / "again")) == 0
     again = json.loads((workspace["root"] / "again" / "metrics.json").read_text())
-    assert again["cache"]["hits"] == {"open_loop": 4, "closed_loop": 4} and not again["cache"]["misses"]
+    assert again["cache"]["hits"] == {"open_loop": 4, "closed_loop": len(first["order"])}
+    assert not again["cache"]["misses"]
     assert again["findings"] == first["findings"] and again["closed_loop"] == first["closed_loop"]
     assert again["timing_s"]["closed_loop"] < first["timing_s"]["closed_loop"]
 
@@ -137,43 +144,36 @@ def test_bad_baseline_is_one_line_error(workspace, capsys):
     assert "no split 'test'" in capsys.readouterr().err
 
 
-def test_findings_read_as_sentences_with_intervals_and_flag_regressions():
-    def table(nominal: tuple[int, int], adversarial: tuple[int, int]) -> dict:
-        rates = {k: rate_with_interval(*v) for k, v in (("nominal", nominal), ("adversarial", adversarial))}
-        group = {"n": adversarial[1], "collision": rates["adversarial"], "success": rate_with_interval(
-            adversarial[1] - adversarial[0], adversarial[1]), "driving_score": 0.5}
-        return {"scenarios": {"nominal": {"n": nominal[1], "collision": rates["nominal"]}},
-                "adversarial": group,
-                "collision_increase_factor": rates["adversarial"]["rate"] / rates["nominal"]["rate"]}
-
-    pairs = closed_loop_findings(table((2, 100), (30, 100)), table((5, 100), (12, 100)))
-    findings = {f["id"]: f for f in pairs}
-    fell = findings["closed_loop.adversarial.collision"]
-    assert fell["text"] == ("Adversarial collision rate fell from 30% [22, 40] to 12% [7, 20] "
-                            "(\u221218 pp, \u221260%).")
-    assert fell["change"] == "improvement" and fell["conclusive"] is True
-    rose = findings["closed_loop.nominal.collision"]
-    assert rose["change"] == "regression"
-    assert rose["text"].startswith("Regression: Nominal collision rate rose")
-    assert "(+3 pp, +150%); the 95% intervals overlap." in rose["text"] and rose["conclusive"] is False
-    # with the episodes themselves the collision findings carry McNemar's exact test on the changed episodes
-    outcomes = {"before": [True] * 6 + [False] * 4, "after": [False] * 6 + [True] + [False] * 3}
-    records = {who: [{"scenario": "cut-in", "seed": i, "collided": hit} for i, hit in enumerate(hits)]
-               for who, hits in outcomes.items()}
-    paired = closed_loop_findings(table((2, 100), (6, 10)), table((5, 100), (1, 10)), records["before"],
-                                  records["after"])[0]
-    assert paired["paired"] == {"episodes": 10, "fixed": 6, "newly_collide": 1,
-                                "p_value": pytest.approx(0.125)}  # 2 * (1 + 7) / 2**7
-    assert paired["text"].endswith("(\u221250 pp, \u221283%); paired over 10 episodes: 6 no longer collide, "
-                                   "1 newly collide, exact McNemar p = 0.12.")
-    assert paired["conclusive"] is False
-    assert findings["closed_loop.collision_increase_factor"]["text"].startswith(
-        "The collision increase factor (adversarial / nominal) fell from 15.00x to 2.40x (\u221284%)")
+def test_report_opens_with_the_headline_and_says_what_it_left_out(workspace):
+    out = workspace["out"]
+    m = json.loads((out / "metrics.json").read_text())
+    report = (out / "report.md").read_text()
+    sections = [line for line in report.splitlines() if line.startswith("## ")]
+    assert sections[:3] == ["## Headline", "## Replayed episodes: what the planner saw and did",
+                            "## Findings: before → after"]
+    headline = report.split("## Headline")[1].split("## ")[0]
+    assert f"**{m['headline']}**" in headline and "(figures/headline.png)" in headline
+    assert m["headline"].startswith("Failure rate")
+    # the tiny planners never collide open loop: the all-zero panel and columns are replaced by a line
+    zero = all(not r[split]["planning.stp3.collision_avg"] for r in m["open_loop"].values() for split in r)
+    if zero:
+        assert "open_loop" not in _drawn_panels(m) and "No open-loop IncreaseRate panel" in report
+        assert "Planning collision is 0 at every horizon for every policy on this split" in report
+    assert "Not drawn, no finite value logged: explained variance of the critic." in report
+    animation = m["qualitative"][0]
+    width, height = animation["frame_size"]
+    assert width >= 2 * 2 * 15 * 4 and height >= (65 + 20) * 4, "two ego views of 30 m x 85 m at 4 px/m"
 
 
-def test_contrasting_episodes_pair_by_scenario_and_seed():
-    def rec(scenario, seed, collided):
-        return {"scenario": scenario, "seed": seed, "episode": seed - 500, "collided": collided}
+def _drawn_panels(m: dict) -> list[str]:
+    from focalad_rl.report.figures import empty_panel
+
+    return [p for p, rows in m["increase_rate"].items() if not empty_panel(rows)]
+
+
+def test_contrasting_episodes_pair_by_scenario_and_seed_on_failure():
+    def rec(scenario, seed, failed):
+        return {"scenario": scenario, "seed": seed, "episode": seed - 500, "collided": False, "failure": failed}
 
     before = [rec("cut-in", 500, True), rec("cut-in", 501, False), rec("merge", 500, True),
               rec("nominal", 500, True)]
@@ -193,6 +193,12 @@ def test_training_curves_fall_back_to_metrics_history(tmp_path):
     (tmp_path / "metrics.json").write_text(json.dumps({"history": history}))
     curves = read_training_curves(tmp_path)
     assert curves["source"] == "metrics.json" and curves["curves"]["episode_return"] == [[32.0, 2.0]]
+    assert [name for name, _ in plotted_curves(curves)] == ["episode_return", "collision_rate", "kl_prior"]
+    assert missing_curves(curves) == ["explained variance of the critic"]  # not logged: said, not drawn
+    history[1]["failure_rate"] = 0.25  # a run that logs failure: its panel replaces the collision one
+    (tmp_path / "metrics.json").write_text(json.dumps({"history": history}))
+    curves = read_training_curves(tmp_path)
+    assert [name for name, _ in plotted_curves(curves)] == ["episode_return", "failure_rate", "kl_prior"]
     with pytest.raises(FileNotFoundError, match="finetune run directory"):
         read_training_curves(tmp_path / "nothing")
 
@@ -210,6 +216,10 @@ def test_index_html_renders_in_headless_chromium(workspace, tmp_path):
     dom = subprocess.run([*command, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=60,
                          check=True).stdout
     assert dom.count("<table") == source.count("<table") >= 8
+    first = re.search(r'<img src="data:image/png;base64,[^"]+" alt="([^"]+)"', dom)
+    assert first and first.group(1).startswith("Failure rate per scenario"), "the headline figure comes first"
+    assert 'class="lead"' in dom.split("<img")[0], "the headline sentence sits above the first picture"
+    assert "data:image/gif;base64," in dom, "the replayed episode is an animation"
     decoded = re.search(r'data-images-decoded="(\d+)"', dom)
     assert decoded and int(decoded.group(1)) == len(images), "every embedded image decoded in the browser"
     shot = tmp_path / "page.png"

@@ -18,7 +18,7 @@ MISSING = "–"
 
 
 def format_planning_table(rows: Mapping[str, Mapping[str, float]], style: str = "markdown", digits: int = 2,
-                          convention: str | None = None) -> str:
+                          convention: str | None = None, collision: bool = True) -> str:
     """Methods as rows, L2 (m) and collision (%) at 1 s, 2 s, 3 s and Avg as columns.
 
     Args:
@@ -26,15 +26,16 @@ def format_planning_table(rows: Mapping[str, Mapping[str, float]], style: str = 
         style: "markdown" or "text".
         digits: decimals.
         convention: if given ("stp3" / "uniad"), named in the header so the two are never mixed up.
+        collision: False leaves the collision columns out (e.g. when every value is 0; say so beside it).
     """
     tag = f" [{convention}]" if convention else ""
     horizons = [f"{h}s" for h in HORIZONS_S] + ["avg"]
     header = (["Method"] + [f"L2 (m){tag} {h}" for h in horizons]
-              + [f"Col. (%){tag} {h}" for h in horizons])
+              + ([f"Col. (%){tag} {h}" for h in horizons] if collision else []))
     body = []
     for name, m in rows.items():
         body.append([name] + [_number(m.get(f"l2_{h}"), digits) for h in horizons]
-                    + [_number(_percent(m.get(f"collision_{h}")), digits) for h in horizons])
+                    + ([_number(_percent(m.get(f"collision_{h}")), digits) for h in horizons] if collision else []))
     return _render(header, body, style)
 
 
@@ -49,25 +50,34 @@ def format_motion_table(rows: Mapping[str, Mapping[str, float]], style: str = "m
 def format_closed_loop_table(table: Mapping[str, Any], style: str = "markdown", digits: int = 1) -> str:
     """Per-scenario closed-loop table from :func:`focalad_rl.metrics.closed_loop_table`.
 
-    Rows: each scenario, then "adversarial" (pooled non-nominal) and "all". A last line gives the collision
-    increase factor and the mean ability.
+    Rows: each scenario, then "adversarial" (pooled non-nominal) and "all". Columns: failure first (the
+    headline: any ending but the time limit), then its parts collision and off-road, each in percent with a 95 %
+    Wilson interval, then route completion, efficiency, comfort, driving score (success = 100 − failure, so it
+    is not repeated). A last line gives the failure and collision increase factors and the mean ability.
     """
-    header = ["Scenario", "n", "Collision (%) [95% CI]", "Success (%) [95% CI]", "Route compl. (%)",
-              "Efficiency (%)", "Comfort (%)", "DS"]
+    header = ["Scenario", "n", "Failure (%) [95% CI]", "Collision (%) [95% CI]", "Off-road (%) [95% CI]",
+              "Route compl. (%)", "Efficiency (%)", "Comfort (%)", "DS"]
     groups = list(table["scenarios"].items()) + [("adversarial", table["adversarial"]), ("all", table["all"])]
-    body = [[name, str(s["n"]), _rate(s["collision"], digits), _rate(s["success"], digits),
-             _number(_percent(s["route_completion"]), digits), _number(_percent(s["efficiency"]), digits),
-             _number(_percent(s["comfort"]), digits), _number(_percent(s["driving_score"]), digits)]
+    body = [[name, str(s["n"]), _rate(s.get("failure"), digits), _rate(s["collision"], digits),
+             _rate(s.get("off_road"), digits), _number(_percent(s["route_completion"]), digits),
+             _number(_percent(s["efficiency"]), digits), _number(_percent(s["comfort"]), digits),
+             _number(_percent(s["driving_score"]), digits)]
             for name, s in groups if s["n"]]
-    factor = table.get("collision_increase_factor")
     ability = table.get("abilities", {}).get("mean")
-    footer = (f"Collision increase factor (adversarial / nominal): "
-              f"{_number(factor, 2)}{'x' if _finite(factor) else ''}; mean ability: "
+    footer = (f"Failure increase factor (adversarial / nominal): {_factor(table.get('failure_increase_factor'))}; "
+              f"Collision increase factor (adversarial / nominal): "
+              f"{_factor(table.get('collision_increase_factor'))}; mean ability: "
               f"{_number(_percent(ability), digits)}{' %' if _finite(ability) else ''}")
     return _render(header, body, style) + "\n\n" + footer
 
 
-def _rate(entry: Mapping[str, Any], digits: int) -> str:
+def _factor(value: float | None) -> str:
+    return f"{_number(value, 2)}{'x' if _finite(value) else ''}"
+
+
+def _rate(entry: Mapping[str, Any] | None, digits: int) -> str:
+    if entry is None:  # a table written before the rate existed
+        return MISSING
     low, high = entry["ci"]
     return f"{_number(_percent(entry['rate']), digits)} [{_number(_percent(low), digits)}, " \
            f"{_number(_percent(high), digits)}]"

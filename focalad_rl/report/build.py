@@ -20,10 +20,12 @@ metrics.json::
      "open_loop": {name: {split: flat metrics (planning.stp3.*, planning.uniad.*, motion.*, topk_recall)}},
      "closed_loop": {"protocol", "policies": {name: {"env_config", "table", "records", "wall_s"}}},
      "findings": [finding, ...],                                      # see focalad_rl.report.findings
+     "headline": one sentence: what changed significantly (findings.headline_sentence),
      "increase_rate": {"closed_loop" | "open_loop": {name: {"nominal", "adversarial", "factor"}}},
      "training": {"run", "source", "curves": {name: [[frames, value], ...]}} | null,
-     "qualitative": [case with "files", "replay_collided", "replay_matches"], "qualitative_note",
-     "figures": {"increase_rate": path, "training_curves": path}, "cache": {...}, "timing_s": {...}}
+     "qualitative": [case with "files", "replay_failed", "replay_endings", "replay_matches"], "qualitative_note",
+     "figures": {"headline", "increase_rate", "training_curves": path (each only when drawn)}, "cache": {...},
+     "timing_s": {...}}
 
 Strict JSON (no NaN): undefined values are ``null``.
 """
@@ -144,7 +146,7 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     read back from metrics.json."""
     from focalad_rl.evaluate import EvaluateConfig
     from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
-    from focalad_rl.report.findings import closed_loop_findings, open_loop_findings
+    from focalad_rl.report.findings import closed_loop_findings, headline_sentence, open_loop_findings
     from focalad_rl.report.results import closed_loop_results, open_loop_results
     from focalad_rl.runs import write_json_atomic
 
@@ -185,22 +187,27 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     findings = closed_loop_findings(tables["before"], tables["after"], records["before"], records["after"])
     if metrics["open_loop"]:
         findings += open_loop_findings(metrics["open_loop"]["before"], metrics["open_loop"]["after"])
-    metrics["findings"] = findings
+    metrics["findings"] = strict_json(findings)
+    metrics["headline"] = headline_sentence(findings)
     metrics["increase_rate"] = increase_rates(tables, metrics["open_loop"])
 
-    figures = out / "figures"
-    if metrics["increase_rate"]:
-        from focalad_rl.report.figures import increase_rate_figure
+    from focalad_rl.report.figures import headline_figure, increase_rate_figure, training_curves_figure
 
-        increase_rate_figure(metrics["increase_rate"], figures / "increase_rate.png")
+    figures = out / "figures"
+    shutil.rmtree(figures, ignore_errors=True)  # a figure an earlier build drew and this one does not is stale
+    significant = {f["id"].split(".")[1]: f["test"]["p_value"] for f in findings
+                   if f["id"].startswith("closed_loop.") and f["id"].endswith(".failure") and f["significant"]}
+    roles = {s.name: s.role for s in specs}
+    headline_figure(closed, metrics["order"], roles, significant, figures / "headline.png")
+    metrics["figures"]["headline"] = "figures/headline.png"
+    if metrics["increase_rate"] and increase_rate_figure(metrics["increase_rate"], figures / "increase_rate.png"):
         metrics["figures"]["increase_rate"] = "figures/increase_rate.png"
     if run:
         from focalad_rl.report.curves import read_training_curves
-        from focalad_rl.report.figures import training_curves_figure
 
         metrics["training"] = read_training_curves(run)
-        training_curves_figure(metrics["training"], figures / "training_curves.png")
-        metrics["figures"]["training_curves"] = "figures/training_curves.png"
+        if training_curves_figure(metrics["training"], figures / "training_curves.png"):
+            metrics["figures"]["training_curves"] = "figures/training_curves.png"
 
     t = time.perf_counter()
     metrics["qualitative"], metrics["qualitative_note"] = _qualitative(closed, specs, config, out)
@@ -229,17 +236,18 @@ def write_documents(metrics_path: str | Path) -> dict[str, Any]:
 
 
 def increase_rates(tables: dict[str, dict], open_loop: dict[str, dict]) -> dict[str, dict[str, dict]]:
-    """Nominal vs adversarial collision rates and their ratio per policy (the paper's Fig. IncreaseRate).
+    """Nominal vs adversarial rates and their ratio per policy (the paper's Fig. IncreaseRate).
 
-    Closed loop: the nominal scenario vs the pooled adversarial episodes; open loop: the stp3 planning
-    collision average on nominal-val vs adversarial-val. Panels without both halves are left out.
+    Closed loop: the failure rate (the headline rate) of the nominal scenario vs the pooled adversarial
+    episodes; open loop: the stp3 planning collision average on nominal-val vs adversarial-val (open loop has no
+    failure). Panels without both halves are left out.
     """
     from focalad_rl.metrics.closed_loop import collision_increase_factor
 
     out: dict[str, dict[str, dict]] = {}
-    closed = {name: {"nominal": t["scenarios"]["nominal"]["collision"]["rate"],
-                     "adversarial": t["adversarial"]["collision"]["rate"],
-                     "factor": t["collision_increase_factor"]}
+    closed = {name: {"nominal": t["scenarios"]["nominal"]["failure"]["rate"],
+                     "adversarial": t["adversarial"]["failure"]["rate"],
+                     "factor": t["failure_increase_factor"]}
               for name, t in tables.items() if "nominal" in t["scenarios"] and t["adversarial"]["n"]}
     if closed:
         out["closed_loop"] = closed
@@ -260,10 +268,9 @@ def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: Report
     records = {name: p["records"] for name, p in closed["policies"].items()}
     cases = contrasting_episodes(records["before"], records["after"], q.max_per_kind, q.fallback_example)
     target = out / "figures" / "qualitative"
-    shutil.rmtree(target, ignore_errors=True)  # files of an earlier build in this folder would be stale
     if not cases:
         why = ("qualitative.max_per_kind is 0" if q.max_per_kind == 0 else
-               "no episode differs between before and after in collision outcome (fallback_example is off)")
+               "no episode differs between before and after in failure outcome (fallback_example is off)")
         return [], f"No qualitative episodes: {why}."
     _stage("qualitative", f"replaying {len(cases)} episode(s)")
     sources = {s.name: s.source for s in specs[:2]}
@@ -272,12 +279,13 @@ def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: Report
                for case in cases]
     kinds = {c["kind"] for c in cases}
     if kinds == {"example"}:
-        note = ("No episode differs between before and after in collision outcome; one example episode is "
+        note = ("No episode differs between before and after in failure outcome; one example episode is "
                 "shown so the plan, motions and ELAI links can still be inspected.")
     else:
-        fixed, regressed = (sum(c["kind"] == kind for c in cases) for kind in ("fixed", "regressed"))
-        note = (f"{fixed} episode(s) where before collided and after did not, {regressed} where after "
-                f"collided and before did not (at most {q.max_per_kind} of each shown).")
+        pairs = contrasting_episodes(records["before"], records["after"], 10 ** 9, False)
+        fixed, regressed = (sum(c["kind"] == kind for c in pairs) for kind in ("fixed", "regressed"))
+        note = (f"{fixed} episode(s) where before failed and after did not, {regressed} where after failed "
+                f"and before did not; at most {q.max_per_kind} of each are replayed here.")
     return written, note
 
 

@@ -25,7 +25,7 @@ from typing import Any
 
 from focalad_rl.runs import write_json_atomic
 
-CACHE_VERSION = 1  # bump when the layout of a cached value changes
+CACHE_VERSION = 2  # bump when the layout of a cached value changes (2: failure / off-road rates and flags)
 _CHUNK = 1 << 20
 
 

@@ -30,9 +30,15 @@ th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; }
 th { background: #f2f2f2; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 li.regression { color: #b00020; font-weight: 600; }
+li.improvement { color: #1b5e20; font-weight: 600; }
+li.no-significant-change, li.undefined { color: #444; }
 p.note, figcaption { color: #555; font-size: 0.85em; }
 img { max-width: 100%; height: auto; }
 figure { margin: 1em 0; }
+figure.animation { display: inline-block; vertical-align: top; margin: 0.5em 1.5em 0.5em 0; max-width: 46em; }
+figure.animation img { image-rendering: auto; border: 1px solid #ddd; }
+p.lead { font-size: 1.15em; font-weight: 600; background: #f4f7fb; border-left: 4px solid #1f5fbf;
+         padding: 0.6em 0.9em; }
 """
 SELF_CHECK = """
 window.addEventListener("load", function () {
@@ -60,19 +66,23 @@ def _block(block: dict[str, Any], root: Path) -> str:
     kind = block["type"]
     if kind == "paragraph":
         return f"<p>{html.escape(block['text'])}</p>"
+    if kind == "lead":
+        return f'<p class="lead">{html.escape(block["text"])}</p>'
     if kind == "list":
         return "<ul>" + "".join(f"<li>{html.escape(item)}</li>" for item in block["items"]) + "</ul>"
     if kind == "findings":
         if not block["items"]:
             return "<p>No before/after comparison was possible.</p>"
-        items = [f'<li class="{f["change"]}">{html.escape(f["text"])}</li>' for f in block["items"]]
+        items = [f'<li class="{f["change"].replace(" ", "-")}">{html.escape(f["text"])}</li>'
+                 for f in block["items"]]
         return '<ul class="findings">' + "".join(items) + "</ul>"
     if kind == "table":
         note = f'<p class="note">{html.escape(block["note"])}</p>' if block.get("note") else ""
         return f"<h3>{html.escape(block['title'])}</h3>" + table_html(block["markdown"]) + note
-    if kind == "image":
+    if kind in ("image", "animation"):
         caption = html.escape(block["caption"])
-        return (f'<figure><img src="{data_uri(root / block["path"])}" alt="{caption}">'
+        css = ' class="animation"' if kind == "animation" else ""
+        return (f'<figure{css}><img src="{data_uri(root / block["path"])}" alt="{caption}">'
                 f"<figcaption>{caption}</figcaption></figure>")
     raise ValueError(f"unknown report block type {kind!r}")
 

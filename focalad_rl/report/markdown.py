@@ -23,6 +23,8 @@ def _block(block: dict[str, Any]) -> list[str]:
     kind = block["type"]
     if kind == "paragraph":
         return [block["text"]]
+    if kind == "lead":
+        return [f"**{block['text']}**"]
     if kind == "list":
         return [f"- {item}" for item in block["items"]]
     if kind == "findings":
@@ -33,6 +35,6 @@ def _block(block: dict[str, Any]) -> list[str]:
     if kind == "table":
         lines = [f"**{block['title']}**", "", block["markdown"]]
         return lines + (["", block["note"]] if block.get("note") else [])
-    if kind == "image":
+    if kind in ("image", "animation"):
         return [f"![{block['caption']}]({block['path']})", "", f"*{block['caption']}*"]
     raise ValueError(f"unknown report block type {kind!r}")

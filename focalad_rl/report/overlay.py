@@ -1,30 +1,29 @@
-"""What FocalAD saw and planned, drawn on a rendered frame: the ego plan, each agent's most likely predicted
-motion, and ELAI's top-k links with their α weights.
+"""What FocalAD saw and planned, drawn on an ego-view frame: the ego plan, each agent's most likely predicted
+motion, and ELAI's top-k links, numbered by rank, with their α weights.
 
-The model works in the decision-time ego frame (x forward, y left, m); the viewer draws highway-env's world
+The model works in the decision-time ego frame (x forward, y left, m); the frame is drawn in highway-env's world
 frame. :func:`step_evidence` keeps the ego-frame outputs plus the ego's world pose, and :func:`draw_evidence`
-converts with :func:`focalad_rl.scene.ego_to_world`, then the viewer's ``sim_surface.pos2pix`` (world m →
-pixel), which is only valid right after the frame it belongs to was rendered (the viewer re-centres on the
-ego).
+converts with :func:`focalad_rl.scene.ego_to_world`, then the canvas's world → pixel map
+(:class:`focalad_rl.envs.render.EgoCanvas`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from focalad_rl.envs.render import PLAN_COLOR
+from focalad_rl.envs.render import PLAN_COLOR, EgoCanvas, font
 from focalad_rl.scene import ego_to_world
 
-MOTION_COLOR = (150, 60, 200)
-LINK_COLOR = (245, 190, 0)
-LABEL_BACKGROUND = (255, 255, 255)
-LABEL_COLOR = (0, 0, 0)
-# the default PIL font has no Greek glyphs, so the label spells alpha as "a"
-LEGEND = ("blue: ego plan | purple: predicted motion (top mode) | amber: ELAI top-k link, label a = alpha, "
-          "width ~ a")
+MOTION_COLOR = (170, 110, 215)  # light purple: the motions are context, the plan and links the subject
+MOTION_STEPS = 6  # draw the first 3 s of each 6 s motion, the plan's horizon (longer lines fill the lanes)
+LINK_COLOR = (245, 180, 0)
+LINK_OUTLINE = (110, 70, 0)  # a dark rim keeps the amber link visible on the light road
+LEGEND = ("blue: ego plan (3 s)  ·  purple: each agent's predicted motion (top mode, first 3 s)  ·  amber: ELAI "
+          "top-k link, numbered by rank, width ∝ α (a badge on the edge: the car is out of view that way)  ·  "
+          "green: ego, red: adversary, orange: the cars that set the trap, grey-blue: traffic; a red cross: "
+          "crashed")
 
 
 @dataclass(frozen=True)
@@ -48,6 +47,17 @@ class StepEvidence:
     links: tuple[tuple[int, float], ...]
 
 
+@dataclass(frozen=True)
+class DrawnLink:
+    """One top-k link as drawn: its rank (1 = best), α, the role of the vehicle it points at, and where that
+    vehicle is: ``ahead_m`` along the ego's heading (negative: behind), m."""
+
+    rank: int
+    alpha: float
+    role: str
+    ahead_m: float
+
+
 def step_evidence(obs: dict[str, np.ndarray], output, ego_xy: np.ndarray, ego_heading: float) -> StepEvidence:
     """Pick what to draw from one unbatched FocalAD output TensorDict (batch [1]) for observation ``obs``."""
     plan_mode = int(output["plan_logits"][0].argmax())
@@ -62,38 +72,48 @@ def step_evidence(obs: dict[str, np.ndarray], output, ego_xy: np.ndarray, ego_he
                         motion=motion.numpy().astype(np.float64), links=links)
 
 
-def draw_evidence(frame: np.ndarray, pos2pix: Callable[[float, float], tuple[int, int]],
-                  evidence: StepEvidence, caption: str = "") -> np.ndarray:
-    """``frame`` [H, W, 3] uint8 with the motions, ELAI links (labelled α), plan, a caption and the legend."""
-    from PIL import Image, ImageDraw
+def draw_evidence(canvas: EgoCanvas, evidence: StepEvidence) -> list[DrawnLink]:
+    """Draw the motions, the ELAI links (rank badges) and the plan on ``canvas``; return the links drawn.
 
-    image = Image.fromarray(frame)
-    draw = ImageDraw.Draw(image)
+    Line widths are in output pixels times ``canvas.unit``: motions 1.5 px, plan 3 px, a link 2 + 6α px.
+    """
+    u = canvas.unit
 
-    def pixels(points_ego: np.ndarray) -> list[tuple[int, int]]:
-        world = ego_to_world(points_ego, evidence.ego_xy, evidence.ego_heading)
-        return [tuple(round(c) for c in pos2pix(float(x), float(y))) for x, y in world]
+    def world(points_ego: np.ndarray) -> list[tuple[float, float]]:
+        return canvas.pixels(ego_to_world(points_ego, evidence.ego_xy, evidence.ego_heading))
 
     for slot in np.flatnonzero(evidence.agent_present):
-        path = pixels(np.concatenate([evidence.agent_xy[slot:slot + 1], evidence.motion[slot]]))
-        draw.line(path, fill=MOTION_COLOR, width=1)
-    ego_px = pixels(np.zeros((1, 2)))[0]
-    for slot, alpha in evidence.links:
-        target = pixels(evidence.agent_xy[slot:slot + 1])[0]
-        draw.line([ego_px, target], fill=LINK_COLOR, width=1 + round(6 * alpha))
-        _label(draw, target, f"a={alpha:.2f}")
-    plan = pixels(np.concatenate([np.zeros((1, 2)), evidence.plan]))
-    draw.line(plan, fill=PLAN_COLOR, width=2)
+        path = world(np.concatenate([evidence.agent_xy[slot:slot + 1], evidence.motion[slot, :MOTION_STEPS]]))
+        canvas.draw.line(path, fill=MOTION_COLOR, width=max(1, round(1.5 * u)), joint="curve")
+    ego_px = world(np.zeros((1, 2)))[0]
+    targets = [world(evidence.agent_xy[slot:slot + 1])[0] for slot, _ in evidence.links]
+    for (slot, alpha), target in zip(evidence.links, targets):
+        width = round((2 + 6 * alpha) * u)
+        canvas.draw.line([ego_px, target], fill=LINK_OUTLINE, width=width + 2 * u)
+        canvas.draw.line([ego_px, target], fill=LINK_COLOR, width=width)
+    plan = world(np.concatenate([np.zeros((1, 2)), evidence.plan]))
+    canvas.draw.line(plan, fill=PLAN_COLOR, width=3 * u, joint="curve")
     for px, py in plan[1:]:
-        draw.ellipse([px - 2, py - 2, px + 2, py + 2], fill=PLAN_COLOR)
-    if caption:
-        _label(draw, (4, 4), caption, anchor_top_left=True)
-    _label(draw, (4, image.height - 14), LEGEND, anchor_top_left=True)
-    return np.asarray(image)
+        canvas.draw.ellipse([px - 3 * u, py - 3 * u, px + 3 * u, py + 3 * u], fill=PLAN_COLOR)
+    drawn = []
+    badge_font = font(11 * u)
+    r = 8 * u
+    for rank, ((slot, alpha), (tx, ty)) in enumerate(zip(evidence.links, targets), start=1):
+        bx, by = tx + 1.9 * canvas.scale, ty - 1.6 * canvas.scale  # beside the car's front corner, not on it
+        # a car out of view keeps its badge on the edge it lies beyond
+        bx = min(max(bx, r + u), canvas.image.width - r - u)
+        by = min(max(by, r + u), canvas.image.height - r - u)
+        canvas.draw.ellipse([bx - r, by - r, bx + r, by + r], fill=(255, 255, 255), outline=LINK_OUTLINE, width=2 * u)
+        canvas.draw.text((bx, by), str(rank), fill=(0, 0, 0), font=badge_font, anchor="mm")
+        world_xy = ego_to_world(evidence.agent_xy[slot:slot + 1], evidence.ego_xy, evidence.ego_heading)[0]
+        drawn.append(DrawnLink(rank, alpha, _role_at(canvas, world_xy), float(evidence.agent_xy[slot, 0])))
+    return drawn
 
 
-def _label(draw, xy: tuple[int, int], text: str, anchor_top_left: bool = False) -> None:
-    x, y = xy if anchor_top_left else (xy[0] + 4, xy[1] - 14)  # beside the agent, not on top of it
-    box = draw.textbbox((x, y), text)
-    draw.rectangle([box[0] - 1, box[1] - 1, box[2] + 1, box[3] + 1], fill=LABEL_BACKGROUND)
-    draw.text((x, y), text, fill=LABEL_COLOR)
+def _role_at(canvas: EgoCanvas, world_xy: np.ndarray) -> str:
+    """The role of the drawn vehicle nearest ``world_xy`` (within 2 m, else "?"): which car ELAI picked."""
+    if not canvas.vehicles:
+        return "?"
+    distances = [float(np.hypot(*(xy - world_xy))) for xy, _, _ in canvas.vehicles]
+    best = int(np.argmin(distances))
+    return canvas.vehicles[best][1] if distances[best] < 2.0 else "?"

@@ -3,7 +3,8 @@
 A report compares *roles*: "before" (the pretrained checkpoint), "after" (the fine-tuned one), any number of
 named baselines (FocalAD checkpoints or SB3 .zip files) and the references (the privileged expert and constant
 velocity, which bound the range: the expert should rarely crash, constant velocity shows the adversaries'
-bite). Open loop scores the FocalAD checkpoints on dataset splits; closed loop drives every policy through the
+bite; the lookahead expert and the IDM planner, where the evaluation package provides them, say what is
+solvable through the same interface and what a rule-based planner manages). Open loop scores the FocalAD checkpoints on dataset splits; closed loop drives every policy through the
 same held-out episodes (:func:`focalad_rl.evaluation.closed_loop.compare_closed_loop`), and only the policies
 the cache does not already hold are run.
 """
@@ -19,7 +20,18 @@ from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
 from focalad_rl.report.cache import EvaluationCache, checkpoint_fingerprint, dataset_fingerprint, file_sha256
 
 ROLES = ("before", "after", "baseline", "reference")
-REFERENCES = ("expert", "constant-velocity")
+#: the reference rows every closed-loop table carries, in report order, kept to those the evaluation package can
+#: build by name (``focalad_rl.evaluation.policies.BASELINE_NAMES``)
+REFERENCE_ORDER = ("expert", "lookahead-expert", "idm-planner", "constant-velocity")
+
+
+def _available_references() -> tuple[str, ...]:
+    from focalad_rl.evaluation.policies import BASELINE_NAMES
+
+    return tuple(name for name in REFERENCE_ORDER if name in BASELINE_NAMES)
+
+
+REFERENCES = _available_references()
 
 
 @dataclass(frozen=True)
@@ -29,7 +41,7 @@ class PolicySpec:
     Attributes:
         name: row label in every table and key in metrics.json.
         role: one of :data:`ROLES`.
-        kind: "focalad" (checkpoint directory), "sb3" (.zip) or "reference" (expert / constant-velocity).
+        kind: "focalad" (checkpoint directory), "sb3" (.zip) or "reference" (one of :data:`REFERENCES`).
         source: the checkpoint directory, the .zip path, or the reference's name.
     """
 
@@ -63,13 +75,9 @@ class PolicySpec:
 
     def evaluable(self):
         """The closed-loop adapter (:mod:`focalad_rl.evaluation.policies`), named ``self.name``."""
-        from focalad_rl.evaluation.policies import ConstantVelocity, ExpertPolicy, FocalADPolicy, SB3Policy
+        from focalad_rl.evaluation.policies import policy_from_spec
 
-        if self.kind == "focalad":
-            return FocalADPolicy(self.source, name=self.name)
-        if self.kind == "sb3":
-            return SB3Policy(self.source, name=self.name)
-        policy = ExpertPolicy() if self.source == "expert" else ConstantVelocity()
+        policy = policy_from_spec(self.source)  # the same rule as `evaluate --baselines`
         policy.name = self.name  # the references keep their own names unless the report renames them
         return policy
 
