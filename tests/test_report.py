@@ -131,6 +131,22 @@ def test_second_report_reuses_the_cache(workspace, monkeypatch):
     assert again["timing_s"]["closed_loop"] < first["timing_s"]["closed_loop"]
 
 
+def test_after_seeds_make_open_loop_findings_use_the_seed_spread(workspace):
+    root = workspace["root"]
+    # a second "training seed" identical to before: the after seeds' range then holds before's value
+    assert main([*report_args(root, root / "seeds"), "--after-seed", str(root / "before")]) == 0
+    m = json.loads((root / "seeds" / "metrics.json").read_text())
+    assert m["order"][:3] == ["before", "after", "after-seed1"]
+    assert "after-seed1" in m["open_loop"] and "after-seed1" not in m["closed_loop"]["policies"]
+    opened = [f for f in m["findings"] if f["section"] == "open loop"]
+    assert opened and all(f["test"]["name"] == "seed spread" and f["test"]["seeds"] == [1, 2] for f in opened)
+    assert all(f["change"] in ("no significant change", "undefined") for f in opened)
+    l2 = next(f for f in opened if f["id"] == "open_loop.nominal-val.l2_avg")
+    before, after = (m["open_loop"][n]["nominal-val"]["planning.stp3.l2_avg"] for n in ("before", "after"))
+    assert l2["after"] == pytest.approx((before + after) / 2) and "within the seed spread" in l2["text"]
+    assert "| after-seed1 |" in (root / "seeds" / "report.md").read_text()
+
+
 def test_bad_baseline_is_one_line_error(workspace, capsys):
     root = workspace["root"]
     assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--baseline",

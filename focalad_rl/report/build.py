@@ -15,7 +15,8 @@
 metrics.json::
 
     {"format": 1, "title", "command", "order": [policy names in report order],
-     "policies": {name: {"role", "kind", "source", "fingerprint"}},   # before, after, baselines, references
+     "policies": {name: {"role", "kind", "source", "fingerprint"}},   # before, after, after-seed<i>,
+                                                                      # baselines, references
      "data": {"root", "manifest_sha256", "splits"} | null,
      "open_loop": {name: {split: flat metrics (planning.stp3.*, planning.uniad.*, motion.*, topk_recall)}},
      "closed_loop": {"protocol", "policies": {name: {"env_config", "table", "records", "wall_s"}}},
@@ -83,6 +84,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--after", required=True, help="checkpoint after fine-tuning")
     parser.add_argument("--baseline", action="append", default=[], metavar="NAME=CKPT",
                         help="also compare NAME: a checkpoint directory or an SB3 .zip (repeatable)")
+    parser.add_argument("--after-seed", action="append", default=[], metavar="CKPT",
+                        help="the same fine-tune from another training seed: scored open loop (rows after-seed1, "
+                             "...), so open-loop findings need the change beyond the seed spread (repeatable)")
     parser.add_argument("--data", help="dataset root for the open-loop tables (omitted: closed loop only)")
     parser.add_argument("--run", help="fine-tuning run directory, for the training curves")
     parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
@@ -108,42 +112,51 @@ def run(args, config: ReportConfig, run_dir) -> int:
             empty.rmdir()
     command = shlex.join(["focalad-rl", "report", "--before", args.before, "--after", args.after,
                           *[f"--baseline={b}" for b in args.baseline],
+                          *[f"--after-seed={b}" for b in args.after_seed],
                           *(["--data", args.data] if args.data else []),
                           *(["--run", args.run] if args.run else []), "--out", str(run_dir.root),
                           *(["--config", args.config] if args.config else []),
                           *[f"--set={o}" for o in args.overrides]])
     metrics = build_report(args.before, args.after, baselines, args.data, args.run, run_dir.root, config,
-                           command)
+                           command, after_seeds=args.after_seed)
     for finding in metrics["findings"][:4]:
         print(f"  {finding['text']}")
     print(f"report: {run_dir.root / 'index.html'} (also report.md, metrics.json)")
     return 0
 
 
-def policy_specs(before: str, after: str, baselines: dict[str, str], references: list[str]
-                 ) -> list[PolicySpec]:
+def policy_specs(before: str, after: str, baselines: dict[str, str], references: list[str],
+                 after_seeds: list[str] = ()) -> list[PolicySpec]:
     """The compared policies in report order; one-line ConfigError for a bad name or path."""
     try:
         specs = [PolicySpec.from_source("before", "before", before),
                  PolicySpec.from_source("after", "after", after)]
+        specs += [PolicySpec.from_source(f"after-seed{i}", "after-seed", source)
+                  for i, source in enumerate(after_seeds, start=1)]
         for name, source in baselines.items():
-            if name in RESERVED_NAMES:
+            if name in RESERVED_NAMES or name.startswith("after-seed"):
                 raise ValueError(f"--baseline name {name!r} is reserved ({', '.join(RESERVED_NAMES)})")
             specs.append(PolicySpec.from_source(name, "baseline", source))
         specs += [PolicySpec.from_source(name, "reference", name) for name in references]
     except ValueError as err:
         raise ConfigError(f"report: {err}") from None
-    for spec in specs[:2]:
-        if spec.kind != "focalad":
+    for spec in specs:
+        if spec.role in ("before", "after", "after-seed") and spec.kind != "focalad":
             raise ConfigError(f"report: --{spec.name} must be a FocalAD checkpoint directory, got "
                               f"{spec.source}")
     return specs
 
 
 def build_report(before: str, after: str, baselines: dict[str, str], data: str | None, run: str | None,
-                 out: str | Path, config: ReportConfig, command: str = "") -> dict[str, Any]:
+                 out: str | Path, config: ReportConfig, command: str = "", after_seeds: list[str] = ()
+                 ) -> dict[str, Any]:
     """Evaluate, write metrics.json, figures, report.md and index.html under ``out``; return the metrics as
-    read back from metrics.json."""
+    read back from metrics.json.
+
+    ``after_seeds``: checkpoints of the same fine-tune from other training seeds; they are scored open loop only
+    (closed-loop findings pair "after"'s own episodes with "before"'s) and make the open-loop findings compare
+    "before" with the spread of all the after seeds.
+    """
     from focalad_rl.evaluate import EvaluateConfig
     from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
     from focalad_rl.report.findings import closed_loop_findings, headline_sentence, open_loop_findings
@@ -152,7 +165,7 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    specs = policy_specs(before, after, baselines, config.references)
+    specs = policy_specs(before, after, baselines, config.references, list(after_seeds))
     cache = EvaluationCache(config.cache_dir, enabled=config.cache)
     timing: dict[str, float] = {}
     started = time.perf_counter()
@@ -178,7 +191,8 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     _stage("closed loop", f"{len(specs)} policies, {config.closed_loop.episodes_per_scenario} episodes per "
                           "scenario")
     t = time.perf_counter()
-    closed = closed_loop_results(specs, list(config.suites), config.closed_loop, cache)
+    closed = closed_loop_results([s for s in specs if s.role != "after-seed"], list(config.suites),
+                                 config.closed_loop, cache)
     timing["closed_loop"] = time.perf_counter() - t
     metrics["closed_loop"] = closed
     tables = {name: p["table"] for name, p in closed["policies"].items()}
@@ -186,7 +200,9 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     records = {name: p["records"] for name, p in closed["policies"].items()}
     findings = closed_loop_findings(tables["before"], tables["after"], records["before"], records["after"])
     if metrics["open_loop"]:
-        findings += open_loop_findings(metrics["open_loop"]["before"], metrics["open_loop"]["after"])
+        seeds = [metrics["open_loop"][s.name] for s in specs if s.role == "after-seed"]
+        after_open = [metrics["open_loop"]["after"], *seeds] if seeds else metrics["open_loop"]["after"]
+        findings += open_loop_findings(metrics["open_loop"]["before"], after_open)
     metrics["findings"] = strict_json(findings)
     metrics["headline"] = headline_sentence(findings)
     metrics["increase_rate"] = increase_rates(tables, metrics["open_loop"])

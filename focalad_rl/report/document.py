@@ -109,11 +109,22 @@ def _findings(m: dict[str, Any]) -> dict[str, Any]:
             "the seed spread when several training seeds are given, otherwise beyond a practical threshold "
             f"({thresholds}; about one to two seed standard deviations in docs/results/ablation.md). Rates "
             "carry 95% Wilson intervals; pp = percentage points.")
-    return {"title": "Findings: before → after", "blocks": [
-        {"type": "paragraph", "text": f"before = {m['policies']['before']['source']}, after = "
-                                      f"{m['policies']['after']['source']}. {head}"},
-        {"type": "paragraph", "text": rule},
-        {"type": "findings", "items": findings}]}
+    seeds = [n for n in m["order"] if m["policies"][n]["role"] == "after-seed"]
+    if seeds:
+        rule += (f" Open loop here compares before with after and {len(seeds)} more training seed(s) of it "
+                 f"({', '.join(seeds)}).")
+    blocks = [{"type": "paragraph", "text": f"before = {m['policies']['before']['source']}, after = "
+                                            f"{m['policies']['after']['source']}. {head}"},
+              {"type": "paragraph", "text": rule}]
+    significant = [f for f in findings if f["significant"]]
+    rest = [f for f in findings if not f["significant"]]
+    if significant:  # the few that mean something first, then the rest
+        blocks += [{"type": "paragraph", "text": "Significant:"}, {"type": "findings", "items": significant}]
+        if rest:
+            blocks.append({"type": "paragraph", "text": "No significant change (or not comparable):"})
+    if rest or not significant:
+        blocks.append({"type": "findings", "items": rest})
+    return {"title": "Findings: before → after", "blocks": blocks}
 
 
 def _closed_loop(m: dict[str, Any]) -> dict[str, Any]:

@@ -19,7 +19,7 @@ import focalad_rl
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
 from focalad_rl.report.cache import EvaluationCache, checkpoint_fingerprint, dataset_fingerprint, file_sha256
 
-ROLES = ("before", "after", "baseline", "reference")
+ROLES = ("before", "after", "after-seed", "baseline", "reference")
 #: the reference rows every closed-loop table carries, in report order, kept to those the evaluation package can
 #: build by name (``focalad_rl.evaluation.policies.BASELINE_NAMES``)
 REFERENCE_ORDER = ("expert", "lookahead-expert", "idm-planner", "constant-velocity")
