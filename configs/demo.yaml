@@ -10,7 +10,7 @@ workers: 2                              # processes for collection and closed lo
 threads: 2                              # torch CPU threads
 device: auto                            # fine-tuning and open loop: auto = cuda when available
 num_envs: 2                             # parallel fine-tuning envs
-cache_dir: reports/.cache               # a rerun reuses the cached evaluation of the shipped checkpoints
+cache_dir: cache                        # inside the run directory; a rerun into the same --out reuses it
 progress: true
 budgets:
   full:                                 # at most 10 minutes on 2 CPU cores

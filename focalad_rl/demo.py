@@ -11,7 +11,10 @@
 
 Budgets live in :class:`DemoConfig` (``configs/demo.yaml``): ``budgets.full`` is sized for at most 10 minutes
 on 2 CPU cores, ``budgets.quick`` (``--quick``) for at most 3. Outputs go under the run directory
-(``runs/demo/<timestamp>/`` or ``--out``): ``data/``, ``finetune/``, ``report/``.
+(``runs/demo/<timestamp>/`` or ``--out``): ``data/``, ``finetune/``, ``report/`` and the evaluation cache
+``cache/``. The demo runs from any directory: a relative ``pretrained`` / ``baselines`` path is looked up in the
+working directory first, then in the repository the package was installed from (where ``pretrained/`` ships);
+a relative ``cache_dir`` lies inside the run directory.
 """
 
 from __future__ import annotations
@@ -96,7 +99,8 @@ class DemoConfig:
     device: str = param("auto", choices=("auto", "cpu", "cuda"),
                         doc="fine-tuning and open-loop device; auto = cuda when available")
     num_envs: int = param(2, low=1, high=64, doc="parallel fine-tuning envs")
-    cache_dir: str = param("reports/.cache", doc="report evaluation cache (a rerun reuses 'before')")
+    cache_dir: str = param("cache", doc="report evaluation cache, relative to the run directory (a rerun "
+                                        "into the same --out reuses 'before')")
     progress: bool = param(True, doc="progress bars for collection and fine-tuning")
     budgets: Budgets = field(default_factory=Budgets)
 
@@ -115,6 +119,9 @@ def run(args, config: DemoConfig, run_dir) -> int:
     budget = config.budgets.quick if config.quick else config.budgets.full
     print(f"focalad-rl demo{' --quick' if config.quick else ''}: collect → fine-tune → evaluate → report, "
           f"about {budget.minutes:g} minutes at most on 2 CPU cores. Outputs: {run_dir.root}", flush=True)
+    config.pretrained = str(shipped_path(config.pretrained))
+    config.baselines = {name: str(shipped_path(path)) for name, path in config.baselines.items()}
+    config.cache_dir = str(Path(run_dir.root) / config.cache_dir)  # absolute stays absolute
     problem = missing_checkpoint(config.pretrained)
     if problem:
         print(MISSING_CHECKPOINT.format(path=config.pretrained, why=problem), file=sys.stderr)
@@ -141,6 +148,20 @@ def run(args, config: DemoConfig, run_dir) -> int:
     print(f"report: {root / 'report' / 'index.html'} (also report.md and metrics.json beside it)")
     progress.finish()
     return 0
+
+
+#: the repository the package runs from (an editable install): ``pretrained/`` ships there
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def shipped_path(path: str | Path) -> Path:
+    """``path`` as given when absolute or present under the working directory; else the same relative path
+    inside :data:`REPO_ROOT` when that exists (the shipped checkpoints, from any working directory); else
+    ``path`` unchanged, so the "missing" message names what was asked for."""
+    path = Path(path)
+    if path.is_absolute() or path.exists() or not (REPO_ROOT / path).exists():
+        return path
+    return REPO_ROOT / path
 
 
 def missing_checkpoint(path: str | Path) -> str | None:
@@ -202,9 +223,12 @@ def write_report(config: DemoConfig, budget: Budget, data: Path, finetuned: Path
     report.closed_loop.duration = budget.closed_loop_duration
     report.closed_loop.workers = config.workers
     report.closed_loop.seed_base += config.seed
+    from focalad_rl.runtime import headless_display
+
     command = f"focalad-rl demo{' --quick' if config.quick else ''} (report stage)"
-    return build_report(config.pretrained, str(finetuned), baselines, str(data), str(finetuned.parent.parent),
-                        out, report, command)
+    with headless_display():  # the replayed episodes render through pygame/SDL
+        return build_report(config.pretrained, str(finetuned), baselines, str(data),
+                            str(finetuned.parent.parent), out, report, command)
 
 
 class StageProgress:

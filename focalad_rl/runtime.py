@@ -1,8 +1,14 @@
-"""Process-wide run settings: seeds, CPU threads, and the ``--device auto|cpu|cuda`` choice."""
+"""Process-wide run settings: seeds, CPU threads, the ``--device auto|cpu|cuda`` choice, a quiet headless
+display for rendering."""
 
 from __future__ import annotations
 
+import os
 import random
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -28,3 +34,25 @@ def resolve_device(name: str) -> torch.device:
     if name not in ("cpu", "cuda"):
         raise ConfigError(f"device '{name}' is not one of auto, cpu, cuda")
     return torch.device(name)
+
+
+@contextmanager
+def headless_display() -> Iterator[None]:
+    """Around code that renders with pygame/SDL (highway-env's viewer): when ``XDG_RUNTIME_DIR`` is unset or not
+    a directory, point it at a private temporary one (0700) for the duration, so SDL's display init does not
+    print "error: XDG_RUNTIME_DIR is invalid or not set in the environment" on a headless machine. The frames
+    are unchanged; a valid ``XDG_RUNTIME_DIR`` is left alone."""
+    current = os.environ.get("XDG_RUNTIME_DIR")
+    if current and os.path.isdir(current):
+        yield
+        return
+    private = tempfile.mkdtemp(prefix="focalad-xdg-")  # mkdtemp makes it 0700, as the XDG spec asks
+    os.environ["XDG_RUNTIME_DIR"] = private
+    try:
+        yield
+    finally:
+        if current is None:
+            os.environ.pop("XDG_RUNTIME_DIR", None)
+        else:
+            os.environ["XDG_RUNTIME_DIR"] = current
+        shutil.rmtree(private, ignore_errors=True)
