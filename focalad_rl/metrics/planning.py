@@ -1,4 +1,5 @@
-"""Open-loop planning metrics: L2 and collision rate at 1 s, 2 s and 3 s, following SparseDrive's protocol.
+"""Open-loop planning metrics: L2 and collision rate at 1 s, 2 s and 3 s, following SparseDrive's protocol
+except for the ego yaw of the collision boxes (see "Ego yaw" below).
 
 Inputs are in the scene contract's ego frame (x forward, y left, metres) at 0.5 s steps, so the plan's 6 steps
 cover 3 s and "at 1 s" means step index 1 (the second step).
@@ -13,9 +14,26 @@ In both, ``*_avg`` is the mean of the 1 s, 2 s and 3 s values. Collision rates a
 paper prints them as percentages (``focalad_rl.metrics.table`` multiplies by 100).
 
 Collision, per step: the ego box (SparseDrive's 4.084 m x 1.85 m, centre 0.5 m ahead of the trajectory point
-along its yaw, yaw from the trajectory's own differences) intersects the ground-truth box of any valid agent at
-that step. A plan collision counts only where the ground-truth ego trajectory, boxed the same way, is itself
-free at that step (SparseDrive masks the others out, since the GT boxes there are annotation noise).
+along its yaw) intersects the ground-truth box of any valid agent at that step. A plan collision counts only
+where the ground-truth ego trajectory, boxed the same way, is itself free at that step (SparseDrive masks the
+others out, since the GT boxes there are annotation noise). A non-finite plan point collides (never passes).
+
+Ego yaw (where this module differs from SparseDrive's ``get_yaw`` in ``planning_eval.py``). Both take the yaw
+of point t from the trajectory itself, with the ego's current position (the origin) before point 0:
+
+* here, :func:`yaw_from_trajectory`: *backward* differences, yaw_t = atan2(p_t - p_{t-1}); a step shorter than
+  :data:`MIN_STEP_FOR_YAW_M` (0.01 m) keeps the previous step's yaw, and the yaw before the first point is
+  straight ahead (0);
+* SparseDrive: *central* differences, yaw_t = atan2(p_{t+1} - p_{t-1}) for t < T-1, the backward difference
+  for the last point; and if the first and last points are less than 0.5 m apart, every yaw is straight ahead.
+  There is no per-step threshold, so a stopped tail inside a longer trajectory gets atan2(0, 0) = 0 in its
+  frame, whose straight ahead is +y: the box turns sideways.
+
+They agree exactly on straight paths at constant heading and for the last point. On a curve the backward
+yaw lags the central one by about half a step: for a smooth 3.5 m lane change over 3 s the yaws differ by at
+most 1.1° at 25 m/s and 2.8° at 10 m/s (points 1, 2, 4 and 5 of 6 differ; 3 and 6 agree). On stopping
+plans the rules differ as described. So collision rates here are comparable with SparseDrive's in kind, not
+bit for bit; L2 does not depend on the yaw at all.
 
 Exact dataset aggregation: :func:`planning_errors` gives per-sample per-step arrays, :func:`planning_sums`
 turns them into per-step sums and counts (a :class:`PlanningSums`, which adds with ``+`` across batches), and
