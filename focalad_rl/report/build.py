@@ -5,10 +5,12 @@
         --run runs/finetune/x --out reports/x
 
 1. evaluate (or reuse from the cache, :mod:`focalad_rl.report.cache`): open loop on the dataset splits for
-   every FocalAD checkpoint; closed loop for every policy plus the expert and constant-velocity references on
-   the same held-out episodes;
-2. compare before and after (:mod:`focalad_rl.report.findings`), read the training curves of ``--run``, replay
-   the episodes where the two part ways (:mod:`focalad_rl.report.qualitative`), draw the figures;
+   every FocalAD checkpoint; closed loop for every policy plus the references (expert, lookahead-expert,
+   idm-planner, constant-velocity, as far as the evaluation package provides them) on the same held-out
+   episodes;
+2. compare before and after (:mod:`focalad_rl.report.findings`: a change only when significant), read the
+   training curves of ``--run``, replay the episodes where the two part ways in failure
+   (:mod:`focalad_rl.report.qualitative`), draw the figures (the headline failure rates first);
 3. write ``metrics.json`` (everything the report shows), then build ``report.md`` and a self-contained
    ``index.html`` from the metrics.json just written, so every printed number is read from it.
 
