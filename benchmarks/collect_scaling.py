@@ -24,6 +24,7 @@ import statistics
 import time
 
 import torch
+from _common import repo_path
 
 
 def measure(backend: str, workers: int, envs_per_worker: int, steps: int, batches: int, init: str) -> dict:
@@ -69,6 +70,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--init", default="pretrained/focalad-highway")
     args = parser.parse_args()
+    args.init = repo_path(args.init)  # the shipped checkpoint from any working directory
     torch.set_num_threads(1)  # the driver only waits; leave the cores to the workers
 
     backends = [b for b in args.backends.split(",") if b]
