@@ -1,14 +1,15 @@
 """Do the adversaries bite, and can a careful driver survive them?
 
-For every adversarial scenario, over the same held-out seeds: the collision rate of a constant-velocity
-lane-keeping ego (should be high: the adversary bites) and of the privileged expert (should be low: the
-scenario is solvable), with 95% Wilson intervals, plus whether the expert survived each episode.
+For every adversarial scenario, over the same held-out seeds: the failure rate (any ending but the time limit:
+collision, off-road, other) and the collision rate of a constant-velocity lane-keeping ego (should be high: the
+adversary bites), of the rule-based IDM planner (observation only) and of the privileged expert (should be low:
+the scenario is solvable), with 95% Wilson intervals, plus the per-episode records.
 
     python benchmarks/scenario_bite.py --seeds 50 --out docs/results/scenario_bite.json
 
 Prints one JSON line per scenario and a summary line; ``--out`` keeps the raw per-episode records.
-Targets (issue 3): constant velocity collides in >= 50% of cut-in and sudden-brake episodes; the expert avoids
-collision in >= 90% of every adversarial scenario's episodes.
+Targets (issue 3, now on failures): constant velocity fails >= 50% of cut-in and sudden-brake episodes; the
+expert fails <= 10% of every adversarial scenario's episodes.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from pathlib import Path
 
 SCENARIOS = ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
 SEED_BASE = 900_000  # disjoint from every training/validation seed range
+DRIVERS = ("constant-velocity", "idm-planner", "expert")
 
 
 def run_episode(job: tuple[str, str, int, float]) -> dict:
@@ -28,6 +30,7 @@ def run_episode(job: tuple[str, str, int, float]) -> dict:
     import gymnasium as gym
 
     import focalad_rl.envs  # noqa: F401  (registers the ids in spawned workers)
+    from focalad_rl.envs.idm_planner import IDMPlanner
     from focalad_rl.envs.policies import constant_velocity_plan, null_action
 
     env = gym.make(f"focalad/{scenario}-v0", config={"ego_driver": "expert" if driver == "expert" else "policy",
@@ -35,12 +38,16 @@ def run_episode(job: tuple[str, str, int, float]) -> dict:
     obs, info = env.reset(seed=seed)
     done, steps = False, 0
     while not done:
-        action = null_action() if driver == "expert" else constant_velocity_plan(obs)
+        if driver == "expert":
+            action = null_action()
+        else:
+            action = IDMPlanner().plan(obs) if driver == "idm-planner" else constant_velocity_plan(obs)
         obs, _, term, trunc, info = env.step(action)
         steps += 1
         done = term or trunc
-    return {"scenario": scenario, "driver": driver, "seed": seed, "collided": bool(info["crashed"]),
-            "steps": steps, "adversary": info["adversary"]}
+    return {"scenario": scenario, "driver": driver, "seed": seed, "failed": bool(term or not trunc),
+            "collided": bool(info["crashed"]), "off_road": not bool(info["on_road"]), "steps": steps,
+            "adversary": info["adversary"]}
 
 
 def main() -> None:
@@ -53,8 +60,7 @@ def main() -> None:
 
     from focalad_rl.metrics import wilson_interval
 
-    jobs = [(s, d, SEED_BASE + i, args.difficulty) for s in SCENARIOS for d in ("constant-velocity", "expert")
-            for i in range(args.seeds)]
+    jobs = [(s, d, SEED_BASE + i, args.difficulty) for s in SCENARIOS for d in DRIVERS for i in range(args.seeds)]
     start = time.perf_counter()
     with mp.get_context("spawn").Pool(args.workers) as pool:
         records = pool.map(run_episode, jobs, chunksize=4)
@@ -63,12 +69,14 @@ def main() -> None:
     summary = {}
     for scenario in SCENARIOS:
         row = {"scenario": scenario, "seeds": args.seeds, "difficulty": args.difficulty}
-        for driver in ("constant-velocity", "expert"):
-            hits = [r["collided"] for r in records if r["scenario"] == scenario and r["driver"] == driver]
-            low, high = wilson_interval(sum(hits), len(hits))
-            row[driver] = {"collision_rate": sum(hits) / len(hits), "ci95": [low, high], "n": len(hits)}
-        row["bites"] = row["constant-velocity"]["collision_rate"] >= 0.5
-        row["solvable"] = row["expert"]["collision_rate"] <= 0.1
+        for driver in DRIVERS:
+            mine = [r for r in records if r["scenario"] == scenario and r["driver"] == driver]
+            failed, collided = sum(r["failed"] for r in mine), sum(r["collided"] for r in mine)
+            row[driver] = {"failure_rate": failed / len(mine), "failure_ci95": list(wilson_interval(failed, len(mine))),
+                           "collision_rate": collided / len(mine),
+                           "collision_ci95": list(wilson_interval(collided, len(mine))), "n": len(mine)}
+        row["bites"] = row["constant-velocity"]["failure_rate"] >= 0.5
+        row["solvable"] = row["expert"]["failure_rate"] <= 0.1
         summary[scenario] = row
         print(json.dumps(row))
     total = {"benchmark": "scenario_bite", "wall_s": round(wall, 1), "episodes": len(records),

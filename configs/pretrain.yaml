@@ -10,7 +10,7 @@ model:
   encoder_layers: 2
   decoder_layers: 0
   dropout: 0.1
-  ego_history: false     # current ego state only: with its past the planner copies its own motion (docs/results/copycat.md)
+  ego_history: false     # current ego state only: with its past the planner copies its own motion (docs/results/superseded-2026-12-15/copycat.md)
   use_elai: true
   top_k: 5
   gamma: 1.0

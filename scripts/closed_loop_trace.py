@@ -1,5 +1,5 @@
 """Trace one closed-loop episode decision by decision: ego speed and measured acceleration, the lead vehicle, and
-what the policy planned. The diagnosis tool behind docs/results/copycat.md.
+what the policy planned. The diagnosis tool behind docs/results/superseded-2026-12-15/copycat.md.
 
     .venv/bin/python scripts/closed_loop_trace.py --policy pretrained/focalad-highway --scenario nominal --seed 500000
     .venv/bin/python scripts/closed_loop_trace.py --policy expert --scenario nominal --seed 500000

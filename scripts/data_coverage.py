@@ -1,5 +1,5 @@
 """How much of a training split shows the expert close behind a leader or braking: the coverage that decides
-whether an imitation planner can learn car following (docs/results/copycat.md).
+whether an imitation planner can learn car following (docs/results/superseded-2026-12-15/copycat.md).
 
     .venv/bin/python scripts/data_coverage.py data/highway data/highway-mixed --split nominal-train
 

@@ -1,7 +1,7 @@
-"""Before / after / baselines closed-loop table for docs/results/finetune.md, from committed evaluate outputs.
+"""Closed-loop tables (before / after / references) from committed evaluate outputs, e.g. docs/results/closed_loop_d0.5.md.
 
-    .venv/bin/python scripts/finetune_results.py docs/results/closed_loop_before.json \
-        docs/results/closed_loop_after.json --ppo docs/results/finetune_run.json --out docs/results/finetune.md
+    .venv/bin/python scripts/finetune_results.py docs/results/closed_loop_d0.5.json --out docs/results/closed_loop_d0.5.md \
+        --title "..." --paired focalad-highway:focalad-highway-ppo [--ppo RUN/metrics.json]
 
 Every input is a ``focalad-rl evaluate --closed-loop`` metrics.json (policies played the same held-out seeds,
 checked here) or a fine-tune run's metrics.json. Rates are percentages with 95% Wilson intervals.
@@ -29,30 +29,40 @@ def main() -> None:
     parser.add_argument("--ppo", type=Path, action="append", default=[], help="fine-tune metrics.json (repeat)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--commands", nargs="*", default=[], help="the commands that produced the inputs")
+    parser.add_argument("--title", default="PPO fine-tuning: before / after / baselines (closed loop)")
+    parser.add_argument("--paired", nargs="*", default=[], metavar="A:B",
+                        help="policy pairs to compare episode by episode (exact McNemar on failure)")
     args = parser.parse_args()
 
-    policies, seeds = {}, None
+    policies, seeds, difficulty = {}, None, None
     for path in args.evaluations:
         block = json.loads(path.read_text())["closed_loop"]
         these = block["protocol"]["seeds"]
-        if seeds is not None and these != seeds:
-            raise SystemExit(f"{path}: played other seeds than {args.evaluations[0]}; not comparable")
-        seeds = these
+        if seeds is not None and (these != seeds or block["protocol"]["difficulty"] != difficulty):
+            raise SystemExit(f"{path}: played other seeds or difficulty than {args.evaluations[0]}; not comparable")
+        seeds, difficulty = these, block["protocol"]["difficulty"]
         policies.update(block["policies"])
     scenarios = sorted(next(iter(policies.values()))["table"]["scenarios"])
 
-    lines = ["# PPO fine-tuning: before / after / baselines (closed loop)", "",
+    lines = [f"# {args.title}", "",
              "Held-out seeds (disjoint from training), the same episodes for every policy: "
-             + ", ".join(f"{s}: {len(v)}" for s, v in seeds.items()) + ".", ""]
+             + ", ".join(f"{s}: {len(v)}" for s, v in seeds.items()) + f"; difficulty {difficulty}.", ""]
     if args.commands:
         lines += ["Commands:", ""] + [f"    {c}" for c in args.commands] + [""]
-    lines += ["## Collision rate (%) per scenario, 95% Wilson interval", "",
-              "| policy | " + " | ".join(scenarios) + " | adversarial pooled | increase factor |",
-              "|---|" + "---:|" * (len(scenarios) + 2)]
-    for name, p in policies.items():
-        t = p["table"]
-        lines.append(f"| {name} | " + " | ".join(pct(t["scenarios"][s]["collision"]) for s in scenarios)
-                     + f" | {pct(t['adversarial']['collision'])} | {num(t['collision_increase_factor'])} |")
+    for metric, title in (("failure", "Failure rate (%) per scenario (any ending but the time limit)"),
+                          ("collision", "Collision rate (%) per scenario"),
+                          ("off_road", "Off-road rate (%) per scenario")):
+        lines += [f"## {title}, 95% Wilson interval", "",
+                  "| policy | " + " | ".join(scenarios) + " | adversarial pooled |",
+                  "|---|" + "---:|" * (len(scenarios) + 1)]
+        for name, p in policies.items():
+            t = p["table"]
+            lines.append(f"| {name} | " + " | ".join(pct(t["scenarios"][s][metric]) for s in scenarios)
+                         + f" | {pct(t['adversarial'][metric])} |")
+        lines.append("")
+    lines += ["Failure increase factor (adversarial / nominal): "
+              + ", ".join(f"{name} {num(p['table'].get('failure_increase_factor'))}" for name, p in policies.items())
+              + "."]
     lines += ["", "## Pooled adversarial episodes", "",
               "| policy | success (%) | route completion | progress (m) | efficiency | comfort | driving score |",
               "|---|---:|---:|---:|---:|---:|---:|"]
@@ -60,11 +70,24 @@ def main() -> None:
         a = p["table"]["adversarial"]
         lines.append(f"| {name} | {pct(a['success'])} | {num(a['route_completion'])} | {num(a['progress_m'], 0)} | "
                      f"{num(a['efficiency'])} | {num(a['comfort'])} | {num(a['driving_score'])} |")
-    lines += ["", "## Nominal episodes", "", "| policy | collision (%) | progress (m) | driving score |",
+    lines += ["", "## Nominal episodes", "", "| policy | failure (%) | progress (m) | driving score |",
               "|---|---:|---:|---:|"]
     for name, p in policies.items():
         n = p["table"]["scenarios"]["nominal"]
-        lines.append(f"| {name} | {pct(n['collision'])} | {num(n['progress_m'], 0)} | {num(n['driving_score'])} |")
+        lines.append(f"| {name} | {pct(n['failure'])} | {num(n['progress_m'], 0)} | {num(n['driving_score'])} |")
+    if args.paired:
+        from focalad_rl.report.findings import paired_outcomes
+
+        lines += ["", "## Paired failure differences (exact McNemar on the same episodes, significant at p < 0.05)",
+                  "", "| A → B | episodes | A failed, B not | B failed, A not | p | significant |", "|---|---:|---:|---:|---:|---|"]
+        for pair in args.paired:
+            a, b = pair.split(":")
+            for group, keep in (("adversarial", lambda r: r["scenario"] != "nominal"),
+                                ("nominal", lambda r: r["scenario"] == "nominal")):
+                test = paired_outcomes([r for r in policies[a]["records"] if keep(r)],
+                                       [r for r in policies[b]["records"] if keep(r)], "failure")
+                lines.append(f"| {a} → {b}, {group} | {test['episodes']} | {test['fixed']} | {test['broken']} | "
+                             f"{test['p_value']:.3g} | {'yes' if test['p_value'] < 0.05 else 'no'} |")
     for path in args.ppo:
         run = json.loads(path.read_text())
         last = run["history"][-1]

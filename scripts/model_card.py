@@ -63,21 +63,28 @@ def main() -> None:
         block = json.loads(path.read_text())["closed_loop"]
         proto = block["protocol"]
         scenarios = sorted(next(iter(block["policies"].values()))["table"]["scenarios"])
-        lines += ["## Closed-loop collision rate (%)", "",
-                  f"{proto['episodes_per_scenario']} held-out episodes per scenario (seeds {proto['seed_base']}+, "
-                  f"difficulty {proto['difficulty']}, {proto['duration']} s), 95% Wilson intervals. Raw: `{path}`.",
-                  "", "| policy | " + " | ".join(scenarios) + " |", "|---|" + "---:|" * len(scenarios)]
+        lines += [f"## Closed-loop failure rate (%), difficulty {proto['difficulty']}", "",
+                  (f"{proto['episodes_per_scenario']} held-out episodes per scenario (seeds {proto['seed_base']}+, "
+                   f"difficulty {proto['difficulty']}, {proto['duration']} s), 95% Wilson intervals. Failure = any "
+                   "ending but the time limit (collision, off-road, other); the last column gives collisions / "
+                   f"off-road endings over all episodes. Raw: `{path}`."),
+                  "", "| policy | " + " | ".join(scenarios) + " | adversarial pooled | collisions / off-road |",
+                  "|---|" + "---:|" * (len(scenarios) + 2)]
         for name, policy in block["policies"].items():
-            cells = []
-            for scenario in scenarios:
-                c = policy["table"]["scenarios"][scenario]["collision"]
-                cells.append(f"{100 * c['rate']:.0f} [{100 * c['ci'][0]:.0f}, {100 * c['ci'][1]:.0f}]")
+            table = policy["table"]
+            cells = [_rate(table["scenarios"][scenario]["failure"]) for scenario in scenarios]
+            cells.append(_rate(table["adversarial"]["failure"]))
+            cells.append(f"{table['all']['collision']['events']} / {table['all']['off_road']['events']}")
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
         lines.append("")
     if args.notes:
         lines += ["## Notes", "", args.notes, ""]
     (args.checkpoint / "README.md").write_text("\n".join(lines))
     print(args.checkpoint / "README.md")
+
+
+def _rate(r: dict) -> str:
+    return f"{100 * r['rate']:.0f} [{100 * r['ci'][0]:.0f}, {100 * r['ci'][1]:.0f}]"
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
 """Does a planner brake for a close leader on its own training data, and which part fails: the modes or the
-mode classifier? (docs/results/copycat.md)
+mode classifier? (docs/results/superseded-2026-12-15/copycat.md)
 
     .venv/bin/python scripts/plan_mode_diagnosis.py pretrained/focalad-highway data/highway-lapses
 

@@ -1,15 +1,15 @@
 """Across-seed summary of closed-loop evaluations: mean, range and pooled Wilson interval per policy group.
 
-    .venv/bin/python scripts/seed_summary.py docs/results/closed_loop_before.json docs/results/closed_loop_after.json \
-        docs/results/sb3_discrete.json:s0 docs/results/sb3_discrete_s1.json:s1 docs/results/sb3_discrete_s2.json:s2 \
-        docs/results/sb3_trajectory.json:s0 \
+    .venv/bin/python scripts/seed_summary.py BEFORE.json AFTER_SEEDS.json SB3.json:s0 SB3_S1.json:s1 \
         --reference focalad-highway --out docs/results/finetune_seeds.md
+
+(the last use, on results measured before the tracker fix: docs/results/superseded-2026-12-15/finetune_seeds.md)
 
 Inputs are ``focalad-rl evaluate --closed-loop`` (or ``baseline-sb3``) metrics.json files whose policies played
 the same held-out seeds (checked). A policy named ``<group>-s<k>`` is training seed k of ``<group>``; any other
 name is a group of one (``FILE:sK`` on the command line appends ``-sK`` to a file's unseeded names). Per group:
-the pooled adversarial and the nominal collision rate of each seed, their mean and [min, max] over seeds, the Wilson interval of all the group's episodes pooled, progress and driving
-score means, and the change of the adversarial collision rate against ``--reference`` (per seed, then the mean).
+the pooled adversarial and the nominal failure rate (any ending but the time limit) of each seed, their mean and [min, max] over seeds, the Wilson interval of all the group's episodes pooled, progress and driving
+score means, and the change of the adversarial failure rate against ``--reference`` (per seed, then the mean).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import json
 import re
 from pathlib import Path
 
+from focalad_rl.metrics.closed_loop import EpisodeRecord
 from focalad_rl.metrics.intervals import wilson_interval
 
 SEED_SUFFIX = re.compile(r"^(?P<group>.+)-s(?P<seed>\d+)$")
@@ -59,8 +60,8 @@ def rates(policy: dict) -> dict[str, float]:
     adversarial = [r for r in records if r["scenario"] != "nominal"]
     nominal = [r for r in records if r["scenario"] == "nominal"]
     table = policy["table"]
-    return {"adv_events": sum(bool(r["collided"]) for r in adversarial), "adv_n": len(adversarial),
-            "nom_events": sum(bool(r["collided"]) for r in nominal), "nom_n": len(nominal),
+    return {"adv_events": sum(EpisodeRecord.from_dict(r).failure for r in adversarial), "adv_n": len(adversarial),
+            "nom_events": sum(EpisodeRecord.from_dict(r).failure for r in nominal), "nom_n": len(nominal),
             "adv_progress": table["adversarial"]["progress_m"], "adv_score": table["adversarial"]["driving_score"],
             "nom_progress": table["scenarios"]["nominal"]["progress_m"]}
 
@@ -75,7 +76,7 @@ def spread(values: list[float], digits: int = 1, scale: float = 1.0) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("evaluations", nargs="+", help="metrics.json files, optionally FILE:sK (see load_policies)")
-    parser.add_argument("--reference", help="group the adversarial collision change is measured against")
+    parser.add_argument("--reference", help="group the adversarial failure change is measured against")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--commands", nargs="*", default=[], help="the commands that produced the inputs")
     args = parser.parse_args()
@@ -95,8 +96,8 @@ def main() -> None:
              "of the group. Rates in %.", ""]
     if args.commands:
         lines += ["Commands:", ""] + [f"    {c}" for c in args.commands] + [""]
-    lines += ["| policy | seeds | adversarial collision | pooled [95% CI] | change vs "
-              f"{args.reference or '–'} | nominal collision | adversarial progress (m) | nominal progress (m) | "
+    lines += ["| policy | seeds | adversarial failure | pooled [95% CI] | change vs "
+              f"{args.reference or '–'} | nominal failure | adversarial progress (m) | nominal progress (m) | "
               "adversarial driving score |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, runs in groups.items():
         adv = [r["adv_events"] / r["adv_n"] for r in runs]

@@ -25,7 +25,7 @@ from focalad_rl.metrics.closed_loop import EpisodeRecord
 from focalad_rl.model import FocalAD, ModelConfig
 
 RECORD_KEYS = {"scenario", "seed", "collided", "progress_m", "route_m", "mean_speed", "traffic_speed",
-               "comfort_fraction", "off_road", "completed", "infractions", "episode", "extra"}
+               "comfort_fraction", "off_road", "completed", "failure", "infractions", "episode", "extra"}
 ALL_SCENARIOS = ["nominal", "cut-in", "sudden-brake", "tailgate", "blind-spot", "merge"]
 
 
@@ -53,6 +53,7 @@ def test_records_have_every_field_and_sane_values(baselines):
             assert 0.0 <= r["comfort_fraction"] <= 1.0
             assert r["mean_speed"] > 0.0 and r["traffic_speed"] > 0.0
             assert r["completed"] == (not r["collided"] and not r["off_road"])
+            assert r["failure"] == (not r["completed"])
             assert r["extra"]["steps"] >= 1
     json.dumps(baselines, allow_nan=False)  # strict JSON: metrics.json must open in a browser
 

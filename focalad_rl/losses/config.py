@@ -19,7 +19,7 @@ class LossConfig:
     plan_cls: float = param(0.5, low=0.0, doc="weight of the plan mode classification")
     plan_cls_temperature: float = param(0.0, low=0.0, high=100.0,
                                         doc="m; 0 = plan-mode CE to the winner, > 0 = CE to softmax(-ADE / T) "
-                                            "over the modes (docs/results/copycat.md)")
+                                            "over the modes (docs/results/superseded-2026-12-15/copycat.md)")
     score: float = param(0.0, low=0.0, doc="weight of the BCE of sigmoid(scores) vs the critical labels (0 = off)")
     regression: str = param("smooth_l1", choices=("smooth_l1", "l2"), doc="per-step position loss")
     smooth_l1_beta: float = param(1.0, low=1e-6, doc="m, where smooth-L1 turns from quadratic to linear")

@@ -1,0 +1,84 @@
+"""The README's generated result tables, from committed files under docs/results/ (no number typed by hand).
+
+    .venv/bin/python scripts/readme_results.py            # print the blocks
+    .venv/bin/python scripts/readme_results.py --write    # replace them in README.md
+
+Each block sits between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` in README.md;
+tests/test_readme_results.py checks that the README holds exactly what this script generates.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+README = ROOT / "README.md"
+#: row order of the closed-loop table: the shipped planners, then the references (best first)
+ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "sb3-discrete", "sb3-trajectory",
+        "idm-planner", "lookahead-expert", "expert", "constant-velocity")
+
+
+def pct(rate: float, ci) -> str:
+    return f"{100 * rate:.1f}% [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]"
+
+
+def closed_loop_block() -> str:
+    tables = {d: json.loads((RESULTS / f"closed_loop_d{d}.json").read_text())["closed_loop"] for d in ("0.5", "1.0")}
+    names = [n for n in ROWS if all(n in t["policies"] for t in tables.values())]
+    lines = ["| policy | nominal, d 0.5 | adversarial, d 0.5 | nominal, d 1.0 | adversarial, d 1.0 |",
+             "|---|---:|---:|---:|---:|"]
+    for name in names:
+        cells = []
+        for t in tables.values():
+            table = t["policies"][name]["table"]
+            for group in (table["scenarios"]["nominal"], table["adversarial"]):
+                cells.append(pct(group["failure"]["rate"], group["failure"]["ci"]))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def bite_block() -> str:
+    summary = json.loads((RESULTS / "scenario_bite.json").read_text())["summary"]
+    lines = ["| scenario | constant velocity fails | idm-planner fails | privileged expert fails |",
+             "|---|---:|---:|---:|"]
+    for scenario, row in summary.items():
+        cells = [pct(row[d]["failure_rate"], row[d]["failure_ci95"]) for d in ("constant-velocity", "idm-planner",
+                                                                              "expert")]
+        lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+BLOCKS = {"closed-loop": closed_loop_block, "bite": bite_block}
+
+
+def block_pattern(name: str) -> re.Pattern:
+    return re.compile(rf"<!-- results:{name} -->.*?<!-- /results:{name} -->", re.DOTALL)
+
+
+def marked(name: str, block: str) -> str:
+    return f"<!-- results:{name} -->\n{block}\n<!-- /results:{name} -->"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--write", action="store_true", help="replace the blocks in README.md")
+    args = parser.parse_args()
+    text = README.read_text()
+    for name, make in BLOCKS.items():
+        block = make()
+        if args.write:
+            text, count = block_pattern(name).subn(lambda m, n=name, b=block: marked(n, b), text)
+            if count != 1:
+                raise SystemExit(f"README.md: expected one '<!-- results:{name} -->' block, found {count}")
+        else:
+            print(marked(name, block) + "\n")
+    if args.write:
+        README.write_text(text)
+
+
+if __name__ == "__main__":
+    main()
