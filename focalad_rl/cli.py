@@ -1,4 +1,4 @@
-"""The ``focalad-rl`` command: ``collect | pretrain | finetune | evaluate | report | demo | bench``.
+"""The ``focalad-rl`` command: ``collect | pretrain | finetune | evaluate | mine | report | demo | bench``.
 
 Each subcommand lives in its own module exposing ``CONFIG`` (a config dataclass, optional),
 ``add_arguments(parser)`` (optional) and ``run(args, config, run_dir) -> int``. Only the chosen subcommand's
@@ -34,6 +34,7 @@ COMMANDS: dict[str, Command] = {
     "pretrain": Command("focalad_rl.algos.pretrain", "imitation pretraining of FocalAD (motion + FLA + plan)", 4),
     "finetune": Command("focalad_rl.algos.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior", 5),
     "evaluate": Command("focalad_rl.evaluate", "open-loop and closed-loop metrics of a checkpoint", 4),
+    "mine": Command("focalad_rl.mine", "search adversary parameters for certified failures of a policy", 14),
     "report": Command("focalad_rl.report.build", "before-and-after robustness report", 6),
     "demo": Command("focalad_rl.demo", "the main job on the shipped defaults (what `make demo` runs)", 6),
     "bench": Command("focalad_rl.bench", "run the speed benchmarks under benchmarks/", 3),
@@ -73,7 +74,9 @@ def _sub_parser(name: str, module) -> argparse.ArgumentParser:
     parser.add_argument("--config", metavar="FILE", help="YAML config file (defaults apply to missing keys)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="dotted override, e.g. --set ppo.lr=1e-5 (repeatable)")
-    parser.add_argument("--out", metavar="DIR", help=f"run directory (default runs/{name}/<name>)")
+    parser.add_argument("--out", metavar="DIR", help=f"run directory (default runs/{name}/<name>)"
+                        if not getattr(module, "OUT_IS_FILE", False) else "output file (the run directory is "
+                        f"runs/{name}/<name>)")
     parser.add_argument("--name", help="run name under runs/<command>/ (default: a timestamp)")
     if module is not None and hasattr(module, "add_arguments"):
         module.add_arguments(parser)
@@ -146,7 +149,8 @@ def main(argv: list[str] | None = None) -> int:
 
             def make():
                 _refuse_overwrite(name, args, clear=True)
-                return make_run_dir(name, args.name, args.out)
+                # a module whose --out names its output file keeps its run directory under runs/<command>/
+                return make_run_dir(name, args.name, None if getattr(module, "OUT_IS_FILE", False) else args.out)
 
             run_dir = distributed.from_main(make)  # rank 0's dir
             if config is not None and distributed.is_main():

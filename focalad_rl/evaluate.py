@@ -38,7 +38,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--data", default="data/highway", help="dataset root for --open-loop")
     parser.add_argument("--open-loop", nargs="*", default=[], metavar="SPLIT", help="dataset splits to score")
     parser.add_argument("--closed-loop", nargs="*", default=[], metavar="SUITE",
-                        help="closed-loop suites (nominal, adversarial)")
+                        help="closed-loop suites (nominal, adversarial), or one mined scenario file (hard.json of "
+                             "focalad-rl mine) to replay")
     parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
     parser.add_argument("--baselines", nargs="*", default=[], metavar="POLICY",
                         help="also run: expert, lookahead-expert, idm-planner, idm-mobil-planner, constant-velocity, "
@@ -85,17 +86,25 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
     from focalad_rl.checkpoint import read_checkpoint_info
     from focalad_rl.evaluation.closed_loop import compare_closed_loop, held_out_seeds, suite_scenarios
     from focalad_rl.evaluation.policies import FocalADPolicy, policy_from_spec
+    from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 
+    files = [s for s in suites if s.endswith(".json")]  # a mined scenario file (focalad-rl mine) is replayed
     try:  # bad words on the command line: one line, not a traceback; errors while driving stay tracebacks
         if config.episodes_per_scenario < 1 or config.workers < 1:
             raise ValueError("--episodes and --workers must be at least 1")
-        suite_scenarios(suites)
-        held_out_seeds(config.episodes_per_scenario, config.seed_base)
+        if files and len(suites) > 1:
+            raise ValueError(f"--closed-loop {files[0]}: a scenario file is replayed alone, not with other suites")
+        mined = load_scenario_file(files[0]) if files else None
+        if not files:
+            suite_scenarios(suites)
+            held_out_seeds(config.episodes_per_scenario, config.seed_base)
         read_checkpoint_info(checkpoint)  # the policy loads lazily; a wrong path should fail before any episode
         policies = [FocalADPolicy(checkpoint, device=device)] + [policy_from_spec(spec, device, trust_pickle)
                                                                   for spec in baselines]
     except ValueError as err:
         raise ConfigError(f"evaluate: {err}") from None
+    if mined is not None:
+        return replay(policies, mined, config.workers, source=files[0])
     return compare_closed_loop(policies, suites, config.episodes_per_scenario, config.seed_base,
                                config.difficulty, config.duration, config.workers)
 
@@ -121,6 +130,12 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
         metrics["closed_loop"] = closed
         p = closed["protocol"]
         for name, result in closed["policies"].items():
+            if "scenario_file" in p:
+                print(f"\n## {name} on the {p['episodes']} mined scenarios of {p['scenario_file']} (mined against "
+                      f"{p['mined_against'].get('name')}; {'transfer' if result['transfer'] else 'adaptive'})\n")
+                if result["table"]:
+                    print(format_closed_loop_table(result["table"]))
+                continue
             print(f"\n## {name} closed loop ({p['episodes_per_scenario']} episodes per scenario, seeds "
                   f"{p['seed_base']}+, difficulty {p['difficulty']}, {p['duration']} s)\n")
             print(format_closed_loop_table(result["table"]))

@@ -106,7 +106,9 @@ def test_suites_and_seed_ranges():
     with pytest.raises(ValueError, match="training"):
         held_out_seeds(10, seed_base=99_995)
     with pytest.raises(ValueError, match="scenario benchmark"):
-        held_out_seeds(500_000)
+        held_out_seeds(10, seed_base=899_995)
+    with pytest.raises(ValueError, match="mining"):
+        held_out_seeds(500_000)  # evaluation seeds never reach the adversary-mining ranges
     with pytest.raises(ValueError, match="unique"):
         compare_closed_loop([ExpertPolicy(), ExpertPolicy()], episodes_per_scenario=1)
 

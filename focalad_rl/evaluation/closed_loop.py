@@ -2,7 +2,8 @@
 
 Protocol. A suite is a list of scenario types ("nominal" → focalad/nominal-v0; "adversarial" → each of the five
 adversarial scenario ids separately). Episode i of every scenario uses seed ``seed_base + i`` (default 500_000:
-disjoint from training 0 … 99_999, dataset validation 100_000 … 299_999 and the scenario benchmark 900_000+),
+disjoint from training 0 … 99_999, dataset validation 100_000 … 299_999, adversary mining 600_000 … 799_999
+and the scenario benchmark 900_000+),
 and every compared policy plays exactly those (scenario, seed) pairs, so differences are paired.
 
 Per episode an :class:`~focalad_rl.metrics.closed_loop.EpisodeRecord`:
@@ -49,6 +50,7 @@ SUITES: dict[str, tuple[str, ...]] = {
 HELD_OUT_SEED_BASE = 500_000
 #: seed ranges other parts of the project use; held-out evaluation seeds must avoid all of them
 RESERVED_SEEDS = {"training": (0, 100_000), "dataset validation": (100_000, 300_000),
+                  "mining (held-out)": (600_000, 700_000), "mining for training": (700_000, 800_000),
                   "scenario benchmark": (900_000, 10**12)}
 ROUTE = "speed_limit x duration"
 
@@ -74,6 +76,8 @@ class EpisodeJob:
     episode: int
     difficulty: float
     duration: float
+    #: adversary parameters fixed by name, ((name, value), ...): a mined draw; () = drawn at ``difficulty``
+    adversary: tuple[tuple[str, float], ...] = ()
 
 
 def suite_scenarios(suites: Sequence[str]) -> list[str]:
@@ -183,7 +187,10 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
     config = {**policy.env_config, "difficulty": job.difficulty, "duration": job.duration}
     env = _env(job.scenario, config)
     start = time.perf_counter()
-    obs, info = env.reset(seed=job.seed)
+    overrides = dict(job.adversary)
+    # a cached env keeps its config: set the adversary when this job has one or the last job left one
+    options = {"config": {"adversary": overrides}} if overrides or env.unwrapped.config["adversary"] else None
+    obs, info = env.reset(seed=job.seed, options=options)
     speeds, traffic = [], []
     terminated = truncated = False
     privileged = getattr(policy, "privileged", False)  # e.g. the lookahead expert copies the simulator

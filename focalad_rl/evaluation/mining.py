@@ -1,0 +1,165 @@
+"""Adversary mining: search a scenario's adversary parameters for draws the policy under test fails while a safe
+driver exists (CAT / Challenger style), and the attack success rate (ASR) at a fixed budget.
+
+A *base episode* is (scenario, seed): the seed fixes the road, the ego's lane and the background traffic. A
+*draw* fixes every adversary parameter of that scenario by name (``envs/adversaries.py`` ranges), so replaying
+(scenario, seed, parameters) reproduces the episode exactly: the env draws the same random numbers whatever the
+parameter values (``sample_params`` always consumes its RNG), and ``reset(seed)`` rebuilds the simulator, which
+is what "search in copies of the simulator" needs. Search: random search, ``budget`` candidates per base
+episode, candidate ``j`` uniform over each parameter's full range from ``np.random.default_rng([seed, j,
+scenario index, SALT])``, so a run is reproducible and two policies mined on the same base seeds see the same
+candidates (the adaptive comparison is paired).
+
+A draw is *kept* only when the policy fails it (any ending but the time limit) **and** the certificate, the
+:class:`~focalad_rl.envs.lookahead.LookaheadExpert` through the same 2 Hz interface, survives it (Challenger
+discards scenes no safe driver passes). The search of a base episode stops at its first kept draw; the
+**attack success rate at budget B** is the share of base episodes with a kept draw, per scenario and pooled,
+with 95 % Wilson intervals. ``certify_all`` plays every candidate with both drivers (calibration: how often
+the certificate itself fails the draws the search looks at).
+
+Base seeds come from the reserved mining ranges of :data:`~focalad_rl.evaluation.closed_loop.RESERVED_SEEDS`:
+``held-out`` (600_000 … 699_999) for evaluation sets, ``training`` (700_000 … 799_999) for pools mined during
+fine-tuning, both disjoint from training, validation and closed-loop evaluation seeds.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from focalad_rl.evaluation.closed_loop import EpisodeJob, _init_worker, run_episode
+from focalad_rl.evaluation.policies import EvaluablePolicy, LookaheadExpertPolicy
+from focalad_rl.metrics.intervals import wilson_interval
+
+SEED_RANGES = {"held-out": (600_000, 700_000), "training": (700_000, 800_000)}  # [low, high)
+SALT = 0x5EA6C4  # separates the candidate stream from every other use of the base seed
+CERTIFICATE = "lookahead-expert"
+
+
+@dataclass(frozen=True)
+class MineJob:
+    """The search of one base episode: scenario, seed, budget B, episode duration (s), certify every draw."""
+
+    scenario: str
+    seed: int
+    budget: int
+    duration: float
+    certify_all: bool = False
+
+
+def seed_range_of(seeds: Sequence[int]) -> str:
+    """Name of the mining range holding every seed; one-line ``ValueError`` otherwise."""
+    low, high = min(seeds), max(seeds)
+    for name, (a, b) in SEED_RANGES.items():
+        if a <= low and high < b:
+            return name
+    ranges = ", ".join(f"{n} {a}:{b}" for n, (a, b) in SEED_RANGES.items())
+    raise ValueError(f"mining base seeds {low} … {high} must lie inside one mining range ({ranges}), disjoint "
+                     "from training and evaluation seeds")
+
+
+def parse_seed_range(text: str) -> list[int]:
+    """``"A:B"`` → ``[A, …, B - 1]`` (one-line ``ValueError`` naming the text and the mining ranges)."""
+    low, sep, high = text.partition(":")
+    try:
+        seeds = list(range(int(low), int(high))) if sep else []
+    except ValueError:
+        seeds = []
+    if not seeds:
+        raise ValueError(f"--base-seeds {text!r} must be A:B with integers A < B (e.g. 600000:600010)")
+    seed_range_of(seeds)
+    return seeds
+
+
+def candidate_params(scenario: str, seed: int, draw: int) -> dict[str, float]:
+    """Draw ``draw`` of base episode (``scenario``, ``seed``): every parameter uniform over its range."""
+    from focalad_rl.envs.adversaries import PARAMS
+    from focalad_rl.scene import SCENARIOS
+
+    rng = np.random.default_rng([int(seed), int(draw), SCENARIOS.index(scenario), SALT])
+    out = {}
+    for name, spec in PARAMS[scenario].items():
+        low, high = spec.bounds
+        out[name] = round(float(low + rng.random() * (high - low)), 6)  # rounded: the file stores what ran
+    return out
+
+
+def _episode(policy: int, job: MineJob, params: dict[str, float]):
+    return run_episode(EpisodeJob(policy, job.scenario, job.seed, 0, 0.5, job.duration, tuple(params.items())))
+
+
+def _outcome(record) -> dict[str, Any]:
+    return {"failure": bool(record.failure), "collided": bool(record.collided), "off_road": bool(record.off_road),
+            "progress_m": round(float(record.progress_m), 4), "steps": int(record.extra["steps"])}
+
+
+def mine_base(job: MineJob) -> dict[str, Any]:
+    """Search one base episode with the pool's policies ``[policy, certificate]`` (worker function).
+
+    Returns ``{"scenario", "seed", "found", "draws": [{"draw", "adversary", "policy": outcome, "certificate":
+    outcome or None, "kept", "wall_s"}, ...]}``; an outcome is ``{"failure", "collided", "off_road",
+    "progress_m", "steps"}``.
+    """
+    from focalad_rl.evaluation import closed_loop
+
+    self_certifying = isinstance(closed_loop._POLICIES[0], LookaheadExpertPolicy)  # deterministic: same result
+    draws, found = [], False
+    for j in range(job.budget):
+        start = time.perf_counter()
+        params = candidate_params(job.scenario, job.seed, j)
+        mine = _outcome(_episode(0, job, params))
+        certificate = None
+        if mine["failure"] or job.certify_all:
+            certificate = mine if self_certifying else _outcome(_episode(1, job, params))
+        kept = bool(mine["failure"] and not certificate["failure"])
+        draws.append({"draw": j, "adversary": params, "policy": mine, "certificate": certificate, "kept": kept,
+                      "wall_s": round(time.perf_counter() - start, 3)})
+        found = found or kept
+        if found and not job.certify_all:
+            break
+    return {"scenario": job.scenario, "seed": job.seed, "found": found, "draws": draws}
+
+
+def attack_success_table(bases: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """ASR per scenario and pooled (key ``"pooled"``): ``{"found", "n", "rate", "ci95": [low, high]}``, plus the
+    certificate's failures among the draws it played (``"certificate_failed"``, ``"certified_draws"``)."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for base in bases:
+        groups.setdefault(base["scenario"], []).append(base)
+    groups = {**dict(sorted(groups.items())), "pooled": list(bases)}
+    table = {}
+    for name, group in groups.items():
+        found = sum(b["found"] for b in group)
+        played = [d["certificate"] for b in group for d in b["draws"] if d["certificate"] is not None]
+        table[name] = {"found": found, "n": len(group), "rate": found / len(group) if group else 0.0,
+                       "ci95": list(wilson_interval(found, len(group))),
+                       "certificate_failed": sum(c["failure"] for c in played), "certified_draws": len(played),
+                       "draws": sum(len(b["draws"]) for b in group)}
+    return table
+
+
+def mine(policy: EvaluablePolicy, scenarios: Sequence[str], seeds: Sequence[int], budget: int = 8,
+         duration: float = 15.0, workers: int = 1, certify_all: bool = False) -> dict[str, Any]:
+    """Mine every (scenario, seed) base episode against ``policy``.
+
+    Returns ``{"bases": [mine_base result, ...], "asr": attack_success_table, "wall_s"}`` (bases in scenario,
+    then seed order).
+    """
+    if budget < 1:
+        raise ValueError(f"mining budget = {budget} must be at least 1")
+    seed_range_of(seeds)
+    jobs = [MineJob(s, int(seed), int(budget), float(duration), certify_all) for s in scenarios for seed in seeds]
+    policies = [policy, LookaheadExpertPolicy()]
+    start = time.perf_counter()
+    if workers <= 1:
+        _init_worker(policies)
+        bases = [mine_base(job) for job in jobs]
+    else:
+        with mp.get_context("spawn").Pool(workers, initializer=_init_worker, initargs=(policies,)) as pool:
+            bases = pool.map(mine_base, jobs, chunksize=1)  # one base per task: search lengths vary a lot
+    return {"bases": bases, "asr": attack_success_table(bases), "wall_s": round(time.perf_counter() - start, 2)}

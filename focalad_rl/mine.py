@@ -1,0 +1,82 @@
+"""``focalad-rl mine``: search adversary parameters for certified failures of a policy and write a scenario file.
+
+    focalad-rl mine --policy pretrained/focalad-highway --scenarios adversarial --base-seeds 600000:600010 \
+        --budget 8 --workers 2 --out hard.json
+
+``--policy`` is anything ``evaluate --baselines`` accepts (a name such as ``idm-planner``, a checkpoint directory,
+an SB3 run directory). ``--scenarios`` takes suite words (``adversarial``) or scenario names. ``--base-seeds A:B``
+plays seeds A … B-1 of every scenario; they must lie in a mining range (held-out 600000:700000 for evaluation
+sets, training 700000:800000 for fine-tuning pools). ``--out`` is the scenario file (JSON, format in
+:mod:`focalad_rl.evaluation.scenario_file`); the run directory (``runs/mine/<name>``) gets a copy as
+``metrics.json``. Prints the attack success rate per scenario with 95 % Wilson intervals.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from focalad_rl.config import ConfigError
+
+#: ``--out`` names the scenario file, not the run directory (see focalad_rl/cli.py)
+OUT_IS_FILE = True
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--policy", required=True, help="policy to attack: a name, checkpoint or SB3 run directory")
+    parser.add_argument("--scenarios", nargs="+", default=["adversarial"], metavar="SCENARIO",
+                        help="adversarial scenarios to mine ('adversarial' = all five)")
+    parser.add_argument("--base-seeds", required=True, metavar="A:B", help="base seeds A … B-1 per scenario")
+    parser.add_argument("--budget", type=int, default=8, help="candidate draws per base episode (B)")
+    parser.add_argument("--duration", type=float, default=15.0, help="s per episode")
+    parser.add_argument("--workers", type=int, default=1, help="processes (one base episode per task)")
+    parser.add_argument("--certify-all", action="store_true",
+                        help="play every draw with the certificate too and search the whole budget (calibration)")
+    parser.add_argument("--device", dest="policy_device", default="cpu", choices=("auto", "cpu", "cuda"),
+                        help="device of a network policy")
+
+
+def format_asr_table(asr: dict) -> str:
+    """Markdown: attack success rate (%) per scenario with its 95 % Wilson interval and the certificate's
+    failures among the draws it played."""
+    lines = ["| scenario | attack success (%) | base episodes | draws | certificate failed |", "|---|---:|---:|---:|---:|"]
+    for name, row in asr.items():
+        low, high = row["ci95"]
+        lines.append(f"| {name} | {100 * row['rate']:.1f} [{100 * low:.1f}, {100 * high:.1f}] | {row['n']} | "
+                     f"{row['draws']} | {row['certificate_failed']}/{row['certified_draws']} |")
+    return "\n".join(lines)
+
+
+def run(args, config, run_dir) -> int:
+    from focalad_rl.evaluation.closed_loop import suite_scenarios
+    from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
+    from focalad_rl.evaluation.policies import policy_from_spec
+    from focalad_rl.evaluation.scenario_file import scenario_file
+    from focalad_rl.runs import write_json_atomic
+    from focalad_rl.scene import SCENARIOS
+
+    try:  # bad words on the command line: one line, not a traceback
+        scenarios = suite_scenarios(args.scenarios)
+        if "nominal" in scenarios:
+            raise ValueError("--scenarios: nominal has no adversary to mine (use adversarial or "
+                             f"{', '.join(s for s in SCENARIOS if s != 'nominal')})")
+        seeds = parse_seed_range(args.base_seeds)
+        if args.budget < 1 or args.workers < 1:
+            raise ValueError(f"--budget ({args.budget}) and --workers ({args.workers}) must be at least 1")
+        if not 1.0 <= args.duration <= 300.0:
+            raise ValueError(f"--duration {args.duration} is out of range [1, 300] s")
+        policy = policy_from_spec(args.policy, args.policy_device)
+    except ValueError as err:
+        raise ConfigError(f"mine: {err}") from None
+    result = mine(policy, scenarios, seeds, args.budget, args.duration, args.workers, args.certify_all)
+    search = {"method": "random", "budget": args.budget, "seed_range": seed_range_of(seeds),
+              "base_seeds": [seeds[0], seeds[-1] + 1], "scenarios": scenarios, "duration": args.duration,
+              "certify_all": bool(args.certify_all)}
+    data = scenario_file(policy, args.policy, result, search)
+    out = Path(args.out) if args.out else run_dir.path / "hard.json"
+    write_json_atomic(out, data, strict=True)
+    run_dir.write_metrics(data)
+    print(f"## attack success rate of {policy.name} at budget {args.budget} ({len(seeds)} base seeds per "
+          f"scenario, {data['search']['seed_range']} range, certificate {data['certificate']})\n")
+    print(format_asr_table(data["asr"]))
+    print(f"\n{len(data['scenarios'])} certified scenarios in {out} ({result['wall_s']:.0f} s)")
+    return 0
