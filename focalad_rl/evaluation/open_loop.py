@@ -10,6 +10,7 @@ import torch
 from tensordict import TensorDict
 
 from focalad_rl.checkpoint import check_finite_outputs
+from focalad_rl.lane_relation import in_lane_leader
 from focalad_rl.losses.score import topk_hits
 from focalad_rl.metrics import planning_errors, planning_sums, scene_motion_sums
 from focalad_rl.model import FocalAD
@@ -27,14 +28,14 @@ def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str 
     """Metrics of ``model`` on ``data`` (a contract TensorDict [S] or a ``ShardedSplit``).
 
     Returns a flat dict: ``planning.stp3.*`` and ``planning.uniad.*`` (l2_1s … collision_avg; L2 in m,
-    collision as a fraction), ``motion.*`` (min_ade, min_fde m; miss_rate, epa), ``topk_recall`` and
-    ``samples``. Raises :class:`focalad_rl.checkpoint.CheckpointError` naming ``source`` (e.g. the checkpoint
+    collision as a fraction), ``motion.*`` (min_ade, min_fde m; miss_rate, epa), ``topk_recall`` (critical
+    agents), ``leader_recall`` (the in-lane leader within 60 m) and ``samples``. Raises :class:`focalad_rl.checkpoint.CheckpointError` naming ``source`` (e.g. the checkpoint
     directory) when an output in :data:`SCORED_OUTPUTS` is NaN/inf.
     """
     model.eval()
     count = len(data) if not isinstance(data, TensorDict) else int(data.batch_size[0])
     plan_total = motion_total = None
-    hits = critical = 0.0
+    hits = critical = leader_hits = leaders = 0.0
     for start in range(0, count, batch_size):
         index = torch.arange(start, min(start + batch_size, count))
         batch: TensorDict = data[index].to(device)
@@ -52,6 +53,10 @@ def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str 
         motion_total = motion if motion_total is None else motion_total + motion
         h, c = topk_hits(out["topk_index"], out["topk_valid"], batch["critical"], CRITICAL_THRESHOLD)
         hits, critical = hits + float(h), critical + float(c)
+        leader = in_lane_leader(batch["agents"][:, :, -1], batch["agents_valid"][:, :, -1], batch["ego_status"],
+                                batch["ego_hist"][:, -1, 6])
+        h, c = topk_hits(out["topk_index"], out["topk_valid"], leader.float(), CRITICAL_THRESHOLD)
+        leader_hits, leaders = leader_hits + float(h), leaders + float(c)
     if plan_total is None:
         raise ValueError("open-loop evaluation got an empty dataset")
     result: dict[str, float] = {"samples": float(count)}
@@ -62,4 +67,8 @@ def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str 
         result[f"motion.{key}"] = float(value)
     result["topk_recall"] = hits / critical if critical > 0 else float("nan")
     result["critical_agents"] = critical
+    # ELAI's top-k recall of the in-lane leader within 60 m (issue #13's guard; nan for the no-ELAI baseline's
+    # placeholder picks would be misleading, so it reads 0 there: topk_valid is all false)
+    result["leader_recall"] = leader_hits / leaders if leaders > 0 else float("nan")
+    result["leaders"] = leaders
     return result

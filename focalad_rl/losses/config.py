@@ -21,6 +21,8 @@ class LossConfig:
                                         doc="m; 0 = plan-mode CE to the winner, > 0 = CE to softmax(-ADE / T) "
                                             "over the modes (docs/results/superseded-2026-12-15/copycat.md)")
     score: float = param(0.0, low=0.0, doc="weight of the BCE of sigmoid(scores) vs the critical labels (0 = off)")
+    score_target: str = param("critical", choices=("critical", "critical_or_leader"),
+                              doc="score supervision target: the criticality labels, or those plus the in-lane leader")
     regression: str = param("smooth_l1", choices=("smooth_l1", "l2"), doc="per-step position loss")
     smooth_l1_beta: float = param(1.0, low=1e-6, doc="m, where smooth-L1 turns from quadratic to linear")
     detach_fla_weights: bool = param(True, doc="stop FLA gradients into the scores (see losses/fla.py)")

@@ -7,6 +7,7 @@ from collections.abc import Callable
 import torch
 from tensordict import TensorDict
 
+from focalad_rl.lane_relation import in_lane_leader
 from focalad_rl.losses.config import LossConfig
 from focalad_rl.losses.fla import fla_loss
 from focalad_rl.losses.score import score_bce
@@ -18,6 +19,18 @@ LOSS_KEYS = ("total", "motion", "motion_cls", "fla", "plan", "plan_cls", "score"
 
 #: which entry count normalises each mean term (the order of the counts given to ``count_mean``)
 _COUNTED_BY = {"motion": 0, "motion_cls": 0, "plan": 1, "plan_cls": 1, "fla": 2}
+
+
+def score_target(scene: TensorDict, target: str) -> torch.Tensor:
+    """[B, N] in [0, 1]: the ``critical`` labels, or with ``"critical_or_leader"`` also 1 for the in-lane leader
+    (:func:`focalad_rl.lane_relation.in_lane_leader`): the car the expert follows is rarely "critical" in nominal
+    data (a 1.5 s gap scores 0.25), so without it ELAI had no signal to select its leader."""
+    critical = scene.get("critical")
+    if target == "critical":
+        return critical
+    agents_now, ego_now = scene.get("agents")[..., -1, :], scene.get("ego_hist")[..., -1, :]
+    leader = in_lane_leader(agents_now, scene.get("agents_valid")[..., -1], scene.get("ego_status"), ego_now[..., 6])
+    return torch.maximum(critical.to(agents_now.dtype), leader.to(agents_now.dtype))
 
 
 def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | None = None,
@@ -72,10 +85,10 @@ def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | N
         scale = counts / count_mean(counts).clamp_min(1e-12)  # 0 where this rank has no entries (term 0 too)
         losses = {k: v * scale[_COUNTED_BY[k]] for k, v in losses.items()}
     if config.score > 0:
-        losses["score"] = score_bce(scores, scene.get("critical"), present) * scale[3]
+        losses["score"] = score_bce(scores, score_target(scene, config.score_target), present) * scale[3]
     elif "critical" in scene:
         with torch.no_grad():  # still logged, so its curve exists before anyone switches it on
-            losses["score"] = score_bce(scores, scene.get("critical"), present) * scale[3]
+            losses["score"] = score_bce(scores, score_target(scene, config.score_target), present) * scale[3]
     else:
         losses["score"] = scores.new_zeros(())
     total = (config.motion * losses["motion"] + config.motion_cls * losses["motion_cls"]

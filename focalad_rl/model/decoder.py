@@ -74,6 +74,9 @@ class MotionPlanner(nn.Module):
                                     for _ in range(config.decoder_layers))
         # the pre-norm layers' output norm; without layers the queries are already normalised tokens + refinements
         self.norm = nn.LayerNorm(dim) if config.decoder_layers else nn.Identity()
+        # the plan queries alone read the ego and agent tokens: 6 query rows, cheap even at batch 1
+        self.plan_attention = (CrossAttentionBlock(dim, config.heads, config.ffn_mult, config.dropout)
+                               if config.plan_attention else None)
         self.motion_head = trajectory_head(dim, MOTION_STEPS)
         self.plan_head = trajectory_head(dim, PLAN_STEPS)
         self.register_buffer("motion_times", torch.arange(1, MOTION_STEPS + 1) * POLICY_DT, persistent=False)
@@ -101,7 +104,10 @@ class MotionPlanner(nn.Module):
             for layer in self.layers:
                 x = layer(x, memory, mask)
             x = self.norm(x)
-        plan = self.plan_head(x[:, :kp])
+        q = x[:, :kp]
+        if self.plan_attention is not None:
+            q = self.plan_attention(q, scene.tokens, key_mask(scene.token_valid, may_be_empty=False))
+        plan = self.plan_head(q)
         # mode query = agent + mode embedding; the head's first layer is linear, so project the N agents and the
         # Km embeddings apart and add (N + Km rows instead of N·Km)
         fc1 = self.motion_head.fc1

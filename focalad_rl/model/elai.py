@@ -16,6 +16,7 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
+from focalad_rl.lane_relation import NUM_FEATURES as LANE_RELATION_FEATURES
 from focalad_rl.model.attention import MaskedAttention, key_mask
 from focalad_rl.model.config import ModelConfig
 from focalad_rl.model.inputs import AGENT_FEATURE_SCALE, POSITION_SCALE, SPEED_SCALE
@@ -118,24 +119,29 @@ class ELAI(nn.Module):
         self.beta = config.beta
         self.register_buffer("node_scale", torch.tensor(AGENT_FEATURE_SCALE), persistent=False)
         self.node_encoder = MLP(AGENT_FEATURES, dim)
-        self.edge_encoder = MLP(EDGE_FEATURES, dim)
+        self.edge_encoder = MLP(EDGE_FEATURES + (LANE_RELATION_FEATURES if config.lane_features else 0), dim)
         self.interact = MaskedAttention(dim, config.heads, kv_dim=2 * dim)
         self.score_mlp = MLP(3 * dim, dim, dim + 1)
         self.ego_mlp = MLP(2 * dim, dim)
 
     def forward(self, agents_now: torch.Tensor, present: torch.Tensor, ego_now: torch.Tensor,
-                q_motion: torch.Tensor, q_plan: torch.Tensor) -> ELAIOutput:
+                q_motion: torch.Tensor, q_plan: torch.Tensor, lane_relation: torch.Tensor | None = None
+                ) -> ELAIOutput:
         """Score, select and refine.
 
         Args:
             agents_now: [B, N, 8] current-frame agent features (contract units: m, m/s).
             present: [B, N] bool, agent present in the current frame.
             ego_now: [B, 8] the ego's current frame. q_motion: [B, N, D] (or [B, N, Km, D]). q_plan: [B, Kp, D].
+            lane_relation: [B, N, 5] (focalad_rl.lane_relation), appended to the edges when configured.
         """
         # one node-encoder call for the ego and the agents: Eq. 1 is the same encoder for both
         nodes = self.node_encoder(torch.cat([ego_now.unsqueeze(1), agents_now], dim=1) / self.node_scale)
         h_ego, h = nodes[:, 0], nodes[:, 1:]
-        kv = torch.cat([h, self.edge_encoder(edge_features(agents_now, ego_now))], dim=-1)  # [B, N, 2D]
+        edges = edge_features(agents_now, ego_now)
+        if lane_relation is not None:
+            edges = torch.cat([edges, lane_relation], dim=-1)
+        kv = torch.cat([h, self.edge_encoder(edges)], dim=-1)  # [B, N, 2D]
         c_ego = self.interact(h_ego.unsqueeze(1), kv, key_mask(present)).squeeze(1)
         enc = self.score_mlp(torch.cat([kv, c_ego.unsqueeze(1).expand(-1, kv.shape[1], -1)], dim=-1))
         h_enc, raw_scores = enc[..., :-1], enc[..., -1]

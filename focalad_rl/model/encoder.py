@@ -7,6 +7,7 @@ from typing import NamedTuple
 import torch
 from torch import nn
 
+from focalad_rl.lane_relation import NUM_FEATURES as LANE_RELATION_FEATURES
 from focalad_rl.model.attention import KeyMask, MaskedAttention, MaskedSelfAttention, dropout, key_mask
 from focalad_rl.model.config import ModelConfig
 from focalad_rl.model.inputs import AGENT_FEATURE_SCALE, EGO_STATUS_SCALE, MAP_FEATURE_SCALE
@@ -50,16 +51,19 @@ class AgentHistoryEncoder(nn.Module):
     at a fraction of a recurrent net's cost; each frame carries its validity flag and absent frames are zeroed.
     """
 
-    def __init__(self, dim: int):
+    def __init__(self, dim: int, lane_features: bool = False):
         super().__init__()
         self.register_buffer("scale", torch.tensor(AGENT_FEATURE_SCALE), persistent=False)
-        self.net = MLP(HISTORY_FRAMES * (AGENT_FEATURES + 1), dim)
+        extra = LANE_RELATION_FEATURES if lane_features else 0
+        self.net = MLP(HISTORY_FRAMES * (AGENT_FEATURES + 1) + extra, dim)
 
-    def forward(self, agents: torch.Tensor, agents_valid: torch.Tensor) -> torch.Tensor:
-        """agents [B, N, H, 8] (contract units), agents_valid [B, N, H] bool → [B, N, D]."""
+    def forward(self, agents: torch.Tensor, agents_valid: torch.Tensor, lane: torch.Tensor | None = None
+                ) -> torch.Tensor:
+        """agents [B, N, H, 8] (contract units), agents_valid [B, N, H] bool, lane [B, N, 5] (the current frame's
+        lane relation, when configured) → [B, N, D]."""
         valid = agents_valid.unsqueeze(-1).to(agents.dtype)
-        frames = torch.cat([agents / self.scale * valid, valid], dim=-1)
-        return self.net(frames.flatten(-2))
+        frames = torch.cat([agents / self.scale * valid, valid], dim=-1).flatten(-2)
+        return self.net(frames if lane is None else torch.cat([frames, lane], dim=-1))
 
 
 class EgoEncoder(nn.Module):
@@ -138,20 +142,22 @@ class SceneEncoder(nn.Module):
     def __init__(self, config: ModelConfig):
         super().__init__()
         dim = config.hidden_dim
-        self.agent_encoder = AgentHistoryEncoder(dim)
+        self.agent_encoder = AgentHistoryEncoder(dim, lane_features=config.lane_features)
         self.ego_encoder = EgoEncoder(dim, history=config.ego_history)
         self.lane_encoder = LanePolylineEncoder(dim)
         self.layers = nn.ModuleList(EncoderLayer(config) for _ in range(config.encoder_layers))
         self.norm = nn.LayerNorm(dim)
 
     def forward(self, agents: torch.Tensor, agents_valid: torch.Tensor, ego_hist: torch.Tensor,
-                ego_status: torch.Tensor, lanes: torch.Tensor, map_valid: torch.Tensor) -> SceneEncoding:
-        """Contract tensors with batch dim B (see focalad_rl.scene) → SceneEncoding."""
+                ego_status: torch.Tensor, lanes: torch.Tensor, map_valid: torch.Tensor,
+                lane_relation: torch.Tensor | None = None) -> SceneEncoding:
+        """Contract tensors with batch dim B (see focalad_rl.scene), and the agents' lane relation [B, N, 5] when
+        the model is configured with lane features → SceneEncoding."""
         agent_valid = agents_valid.any(-1)
         lane_valid = map_valid.any(-1)
         lane_tokens = self.lane_encoder(lanes, map_valid)
         tokens = torch.cat([self.ego_encoder(ego_hist, ego_status).unsqueeze(1),
-                            self.agent_encoder(agents, agents_valid)], dim=1)
+                            self.agent_encoder(agents, agents_valid, lane_relation)], dim=1)
         # the ego is always a valid key, so agent self-attention never sees an all-masked row
         token_valid = torch.cat([agent_valid.new_ones(agent_valid.shape[0], 1), agent_valid], dim=1)
         token_mask, lane_mask = key_mask(token_valid, may_be_empty=False), key_mask(lane_valid)

@@ -6,6 +6,7 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
+from focalad_rl.lane_relation import lane_relation
 from focalad_rl.model.config import ModelConfig
 from focalad_rl.model.decoder import MotionPlanner
 from focalad_rl.model.elai import ABSENT_SCORE, ELAI
@@ -67,12 +68,13 @@ class FocalAD(nn.Module):
         agents = scene.get("agents")
         agents_valid = scene.get("agents_valid")
         ego_hist = scene.get("ego_hist")
-        enc = self.encoder(agents, agents_valid, ego_hist, scene.get("ego_status"), scene.get("map"),
-                           scene.get("map_valid"))
-        q_motion, q_plan = self.planner.queries(enc.agents, enc.ego)
+        ego_status = scene.get("ego_status")
         agents_now, ego_now, present = agents[:, :, -1], ego_hist[:, -1], agents_valid[:, :, -1]
+        lane = lane_relation(agents_now, present, ego_status, ego_now[:, 6]) if self.config.lane_features else None
+        enc = self.encoder(agents, agents_valid, ego_hist, ego_status, scene.get("map"), scene.get("map_valid"), lane)
+        q_motion, q_plan = self.planner.queries(enc.agents, enc.ego)
         if self.elai is not None:
-            elai = self.elai(agents_now, present, ego_now, q_motion, q_plan)
+            elai = self.elai(agents_now, present, ego_now, q_motion, q_plan, lane)
             q_motion, q_plan = elai.q_motion, elai.q_plan
             extras = {"scores": elai.scores, "topk_index": elai.topk_index, "topk_valid": elai.topk_valid,
                       "alpha": elai.alpha, "h_ego_prime": elai.h_ego_prime, "c_ego": elai.c_ego,

@@ -1,0 +1,67 @@
+"""How each agent relates to the ego's lane: lateral offset, same-lane flag, gap, closing speed, inverse TTC.
+
+Part of the scene contract's vocabulary (pure functions of contract tensors, any batch shape): the model reads
+these as inputs, the imitation loss uses :func:`in_lane_leader` as a supervision target for ELAI, and the
+diagnostics measure against it. Why it exists: positions enter the network in one 50 m scale, where "same lane"
+and "next lane" differ by 0.04 vs 0.08 input units, so nothing told the planner which car is its leader.
+
+Geometry in the ego frame (x forward, y left). The ego's lane centre passes ``-lane_offset`` to the side of the
+ego and runs at ``-lane_heading`` (``ego_status`` holds the ego's heading relative to the lane).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from focalad_rl.scene import EGO_STATUS_NAMES
+
+LANE_HALF_WIDTH = 2.0  # m
+GAP_SCALE = 30.0  # m
+SPEED_SCALE = 10.0  # m/s
+MAX_INVERSE_TTC = 2.0  # 1/s (a TTC of 0.5 s or less)
+LEADER_RANGE = 60.0  # m of bumper gap within which the in-lane leader counts
+FEATURES = ("lane_dy", "same_lane", "gap", "relative_vx", "inverse_ttc")
+NUM_FEATURES = len(FEATURES)
+
+_OFFSET, _HEADING, _SPEED = (EGO_STATUS_NAMES.index(k) for k in ("lane_offset", "lane_heading", "speed"))
+
+
+def lane_geometry(agents_now: torch.Tensor, ego_status: torch.Tensor, ego_length: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(lateral offset from the ego lane's centre line [..., N] m, signed bumper gap [..., N] m (+ ahead,
+    − behind, 0 when the boxes overlap along x), agent speed along x minus the ego's [..., N] m/s).
+
+    Args:
+        agents_now: [..., N, 8] current-frame agent features. ego_status: [..., 6]. ego_length: [...] m.
+    """
+    x, y = agents_now[..., 0], agents_now[..., 1]
+    centre = -ego_status[..., _OFFSET:_OFFSET + 1] - torch.tan(ego_status[..., _HEADING:_HEADING + 1]) * x
+    half = (agents_now[..., 6] + ego_length.unsqueeze(-1)) / 2
+    gap = torch.sign(x) * torch.clamp(x.abs() - half, min=0.0)
+    return y - centre, gap, agents_now[..., 4] - ego_status[..., _SPEED:_SPEED + 1]
+
+
+def lane_relation(agents_now: torch.Tensor, present: torch.Tensor, ego_status: torch.Tensor,
+                  ego_length: torch.Tensor) -> torch.Tensor:
+    """[..., N, 5] scaled features of :data:`FEATURES`, zeros for absent agents.
+
+    inverse_ttc = closing speed / gap for the car ahead (closing = ego faster) and the car behind (closing = it
+    is faster), clipped to :data:`MAX_INVERSE_TTC`; 0 when the gap opens.
+    """
+    dy, gap, relative = lane_geometry(agents_now, ego_status, ego_length)
+    same_lane = (dy.abs() < LANE_HALF_WIDTH).to(agents_now.dtype)
+    closing = torch.where(gap >= 0, -relative, relative).clamp(min=0.0)
+    inverse_ttc = (closing / gap.abs().clamp(min=1.0)).clamp(max=MAX_INVERSE_TTC)
+    features = torch.stack([dy / LANE_HALF_WIDTH, same_lane, (gap / GAP_SCALE).clamp(-3.0, 3.0),
+                            relative / SPEED_SCALE, inverse_ttc], dim=-1)
+    return features * present.unsqueeze(-1).to(features.dtype)
+
+
+def in_lane_leader(agents_now: torch.Tensor, present: torch.Tensor, ego_status: torch.Tensor,
+                   ego_length: torch.Tensor, max_gap: float = LEADER_RANGE) -> torch.Tensor:
+    """[..., N] bool: the nearest present agent ahead whose centre is in the ego's lane, within ``max_gap`` m."""
+    dy, gap, _ = lane_geometry(agents_now, ego_status, ego_length)
+    candidate = present & (agents_now[..., 0] > 0) & (dy.abs() < LANE_HALF_WIDTH) & (gap <= max_gap)
+    distance = torch.where(candidate, agents_now[..., 0], torch.full_like(gap, float("inf")))
+    nearest = distance.argmin(dim=-1, keepdim=True)
+    return torch.zeros_like(candidate).scatter(-1, nearest, True) & candidate

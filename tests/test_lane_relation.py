@@ -1,0 +1,108 @@
+"""Lane relation features and the in-lane leader, on hand-built scenes; the model options that read them."""
+
+import pytest
+import torch
+
+from focalad_rl.lane_relation import MAX_INVERSE_TTC, in_lane_leader, lane_relation
+from focalad_rl.losses.config import LossConfig
+from focalad_rl.losses.imitation import imitation_loss, score_target
+from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.scene import AGENT_FEATURES, empty_scene
+
+
+def agents(*rows):
+    """[1, N, 8] current frames from (x, y, vx) rows, 5 x 2 m cars heading along x."""
+    out = torch.zeros(1, len(rows), AGENT_FEATURES)
+    for i, (x, y, vx) in enumerate(rows):
+        out[0, i] = torch.tensor([x, y, 1.0, 0.0, vx, 0.0, 5.0, 2.0])
+    return out
+
+
+def example_scene(batch_size=2):
+    """Ego at 25 m/s, a slower in-lane leader 20 m ahead (slot 0), a car in the next lane (slot 1), 3 lanes."""
+    s = empty_scene((batch_size,), with_data=True)
+    s["ego_hist"][..., 2], s["ego_hist"][..., 4], s["ego_hist"][..., 6:8] = 1.0, 25.0, torch.tensor([5.0, 2.0])
+    s["ego_status"][:] = torch.tensor([25.0, 0.0, 0.0, 0.0, 0.0, 30.0])
+    for slot, (x, y, vx) in enumerate([(20.0, 0.0, 20.0), (5.0, 4.0, 27.0)]):
+        s["agents"][:, slot, :] = torch.tensor([x, y, 1.0, 0.0, vx, 0.0, 5.0, 2.0])
+        s["agents_valid"][:, slot] = True
+        s["agents_future"][:, slot, :, 0] = x + (vx - 25.0) * 0.5 * torch.arange(1, 13)
+        s["agents_future"][:, slot, :, 1] = y
+        s["agents_future_valid"][:, slot] = True
+    s["ego_future"][..., 0] = 25.0 * 0.5 * torch.arange(1, 7)
+    s["ego_future_valid"][:] = True
+    for m in range(3):
+        s["map"][:, m, :, 0] = torch.linspace(-30, 90, s["map"].shape[2])
+        s["map"][:, m, :, 1] = (m - 1) * 4.0
+        s["map"][:, m, :, 2] = 1.0
+        s["map_valid"][:, m] = True
+    return s
+
+
+def status(speed=25.0, lane_offset=0.0):
+    return torch.tensor([[speed, 0.0, 0.0, lane_offset, 0.0, 30.0]])
+
+
+def test_features_of_a_closing_leader_a_neighbour_and_a_follower():
+    a = agents((25.0, 0.3, 20.0), (15.0, 4.0, 25.0), (-20.0, 0.0, 30.0))
+    present = torch.ones(1, 3, dtype=torch.bool)
+    f = lane_relation(a, present, status(), torch.tensor([5.0]))[0]
+    lane_dy, same_lane, gap, relative_vx, inverse_ttc = f.unbind(-1)
+    assert same_lane.tolist() == [1.0, 0.0, 1.0]
+    assert gap[0] * 30 == pytest.approx(20.0) and gap[2] * 30 == pytest.approx(-15.0)  # bumper gaps, m
+    assert relative_vx[0] * 10 == pytest.approx(-5.0)
+    assert inverse_ttc[0] == pytest.approx(5.0 / 20.0) and inverse_ttc[2] == pytest.approx(5.0 / 15.0)
+    assert inverse_ttc[1] == 0.0  # no closing
+    assert lane_dy[1] * 2 == pytest.approx(4.0)
+
+
+def test_the_ego_lane_follows_the_lane_offset_and_absent_agents_are_zero():
+    a = agents((20.0, -1.5, 25.0), (10.0, 0.0, 0.0))
+    present = torch.tensor([[True, False]])
+    # the ego sits 1.5 m left of its lane centre: the car at y = -1.5 is dead centre in the ego's lane
+    f = lane_relation(a, present, status(lane_offset=1.5), torch.tensor([5.0]))[0]
+    assert f[0, 0] == pytest.approx(0.0) and f[0, 1] == 1.0
+    assert torch.all(f[1] == 0)
+    assert lane_relation(agents((6.0, 0.0, 0.0)), torch.ones(1, 1, dtype=torch.bool), status(),
+                         torch.tensor([5.0]))[0, 0, 4] == MAX_INVERSE_TTC  # 1 m gap, 25 m/s closing: clipped
+
+
+def test_in_lane_leader_is_the_nearest_car_ahead_in_the_lane_within_range():
+    a = agents((40.0, 0.2, 20.0), (25.0, 0.0, 20.0), (12.0, 4.0, 20.0), (-10.0, 0.0, 20.0), (90.0, 0.0, 10.0))
+    present = torch.ones(1, 5, dtype=torch.bool)
+    assert in_lane_leader(a, present, status(), torch.tensor([5.0]))[0].tolist() == [False, True, False, False,
+                                                                                     False]
+    far = agents((90.0, 0.0, 10.0))
+    assert not in_lane_leader(far, torch.ones(1, 1, dtype=torch.bool), status(), torch.tensor([5.0])).any()
+
+
+@pytest.mark.parametrize("use_elai", [True, False])
+def test_model_options_run_and_the_old_layout_is_the_default(use_elai):
+    scene = example_scene(batch_size=3)
+    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, lane_features=True, plan_attention=True,
+                                use_elai=use_elai)).eval()
+    out = model(scene)
+    assert out["plan_traj"].shape == (3, 6, 6, 2) and torch.isfinite(out["plan_traj"]).all()
+    default = FocalAD(ModelConfig(hidden_dim=16, heads=2))
+    assert default.planner.plan_attention is None
+    assert default.encoder.agent_encoder.net.fc1.in_features < model.encoder.agent_encoder.net.fc1.in_features
+
+
+def test_plan_attention_lets_the_plan_depend_on_an_agent_it_did_not_see_before():
+    torch.manual_seed(0)
+    scene = example_scene(batch_size=1)
+    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, lane_features=True, plan_attention=True)).eval()
+    moved = scene.clone()
+    moved["agents"][0, 0, -1, 0] += 10.0
+    with torch.no_grad():
+        assert not torch.allclose(model(scene)["plan_traj"], model(moved)["plan_traj"])
+
+
+def test_score_target_adds_the_leader():
+    scene = example_scene(batch_size=2)
+    target = score_target(scene, "critical_or_leader")
+    assert torch.all(target >= scene["critical"]) and target[:, 0].tolist() == [1.0, 1.0]  # slot 0 leads
+    assert target[:, 1].tolist() == [0.0, 0.0]
+    loss = imitation_loss(FocalAD(ModelConfig(hidden_dim=16, heads=2))(scene), scene,
+                          LossConfig(score=1.0, score_target="critical_or_leader"))
+    assert torch.isfinite(loss["total"]) and loss["score"] > 0
