@@ -30,6 +30,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
+from focalad_rl.algos.adversary_pool import AdversaryPool, PoolConfig
 from focalad_rl.algos.finetune_env import env_factories
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import ImitationPrior, auxiliary_imitation_loss, kl_to_prior
@@ -47,6 +48,7 @@ class FinetuneConfig:
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty of the training episodes")
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    pool: PoolConfig = field(default_factory=PoolConfig)
     data: str = param("data/highway", doc="expert dataset for the auxiliary imitation loss")
     imitation_split: str = param("nominal-train", doc="split the imitation batches come from")
     imitation_batch_size: int = param(32, low=1, doc="expert samples per imitation step")
@@ -147,7 +149,12 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     if remaining <= 0:
         raise ConfigError(f"finetune: the run already has {frames_done} >= total_frames={ppo.total_frames}; "
                           "raise ppo.total_frames to train on")
-    factories = env_factories(config.env_id, {"difficulty": config.difficulty, "duration": config.duration},
+    pool = None  # adversaries mined against the current policy (algos/adversary_pool.py)
+    if config.pool.enabled:
+        pool = AdversaryPool(config.pool, run_dir.root / "pool", config.duration, config.env_id)
+        pool.refresh(model, iteration)
+    factories = env_factories(config.env_id, {"difficulty": config.difficulty, "duration": config.duration,
+                                              **(pool.env_config() if pool else {})},
                               ppo.num_envs, model.config.plan_modes, curriculum=asdict(ppo.curriculum),
                               frames_done=frames_done, total_frames=ppo.total_frames)
     collector = make_collector(ppo, factories, policy, total_frames=remaining, seed=ppo.seed + iteration,
@@ -178,6 +185,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                 frames_done += flat.numel()
                 iteration += 1
                 bar.update(flat.numel())
+                if pool is not None and pool.due(iteration):
+                    pool.refresh(model, iteration)
 
                 # 5. log and checkpoint
                 record = {"iteration": iteration, "frames": frames_done, "warmup": warming_up,
@@ -185,7 +194,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                           "frames_per_s": (frames_done - frames_at_start)
                           / max(time.perf_counter() - started, 1e-9),
                           "batch": flat.numel(),
-                          **_episode_stats(flat), **stats, "explained_variance": _explained_variance(flat)}
+                          **_episode_stats(flat), **stats, "explained_variance": _explained_variance(flat),
+                          **(pool.stats() if pool else {})}
                 history.append(record)
                 for key, value in record.items():
                     if isinstance(value, (int, float)) and key not in ("iteration", "frames"):

@@ -52,7 +52,7 @@ class FocalADEnv(AbstractEnv):
     def configure(self, config: dict | None) -> None:
         check_config_type(config)  # a list or a string would fail below with an AttributeError
         if config:
-            for key in ("reward", "detection_noise", "expert_lapses"):
+            for key in ("reward", "detection_noise", "expert_lapses", "adversary_pool"):
                 if isinstance(config.get(key), dict):  # partial nested dicts keep the other defaults
                     config = {**config, key: {**self.config.get(key, {}), **config[key]}}
         super().configure(config)

@@ -98,8 +98,16 @@ LAPSE_SPECS: dict[str, Spec] = {
     "max_acceleration": Spec(2.5, -5.0, 5.0, doc="m/s²"),
 }
 
+#: Mined adversaries for training (``focalad/adversarial-v0`` only; envs/adversary_pool.py): a share of the
+#: mixture's adversarial episodes replays entries of a pool file that the trainer refreshes.
+POOL_SPECS: dict[str, Spec] = {
+    "file": Spec("", doc="pool file (JSON) re-read when it changes; empty = no pool"),
+    "share": Spec(0.0, 0.0, 1.0, doc="share of the adversarial episodes drawn from the pool (nominal share kept)"),
+}
+
 #: Keys holding dicts, checked key by key against their own specs.
-NESTED_SPECS = {"reward": REWARD_SPECS, "detection_noise": NOISE_SPECS, "expert_lapses": LAPSE_SPECS}
+NESTED_SPECS = {"reward": REWARD_SPECS, "detection_noise": NOISE_SPECS, "expert_lapses": LAPSE_SPECS,
+                "adversary_pool": POOL_SPECS}
 #: highway-env's own keys we accept untouched (rendering, etc.).
 PASSTHROUGH = {"observation", "action", "screen_width", "screen_height", "centering_position", "scaling",
                "show_trajectories", "render_agent", "offscreen_rendering", "manual_control",
@@ -138,6 +146,9 @@ def check_env_config(config: dict[str, Any], extra_keys: set[str] = frozenset())
         elif key not in PASSTHROUGH and key not in extra_keys:
             raise ValueError(f"env config '{key}' is unknown (known: {', '.join(sorted(ENV_SPECS))}, "
                              f"{', '.join(sorted(NESTED_SPECS))})")
+    pool_file = config.get("adversary_pool", {}).get("file", "")
+    if not isinstance(pool_file, str):
+        raise ValueError(f"env config 'adversary_pool.file' expects a path string, got {pool_file!r}")  # noqa: TRY004
     lapses = config.get("expert_lapses", {})
     for low, high in (("min_duration", "max_duration"), ("min_acceleration", "max_acceleration")):
         if low in lapses and high in lapses and lapses[low] > lapses[high]:

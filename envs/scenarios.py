@@ -168,14 +168,28 @@ class AdversarialMixtureEnv(FocalADEnv):
     the probability then rises linearly from p0 to p1 over the first F decision steps *this env instance* takes
     (counted across episodes, starting at f0 so a resumed run continues), replacing ``adversarial_probability``.
     Counting per instance keeps the schedule exact in any collector backend, with no message to the workers.
+
+    ``adversary_pool = {"file": F, "share": s}`` (envs/adversary_pool.py): with probability ``p × s`` (p the
+    adversarial probability now) an episode replays a pool entry, chosen uniformly by the pool's own RNG, exactly
+    as ``focalad/<scenario>-v0`` plays (scenario, seed, parameters); the other adversarial episodes are drawn
+    as usual with the remaining probability, so the nominal share stays ``1 - p``. The mixture's own random
+    stream continues after a pool episode as if it had not happened.
     """
 
     SCENARIO = "nominal"
+    POOL_SALT = 0x9001  # the pool's choices get their own stream from the first seed
 
     def configure(self, config: dict | None) -> None:
         super().configure(config)
         self._curriculum = _check_curriculum(self.config.get("curriculum"))
         self._frames = self._curriculum["frames_done"] if self._curriculum else 0
+        from focalad_rl.envs.adversary_pool import PoolReader
+
+        pool = self.config["adversary_pool"]
+        self._pool = PoolReader(pool["file"]) if pool["file"] and pool["share"] > 0 else None
+        self._pool_rng = np.random.default_rng(self.POOL_SALT)
+        self._forced: dict | None = None  # the pool entry this episode replays
+        self._resume_state = None  # the mixture stream's state to continue from after a pool episode
         weights = self.config.get("scenario_weights") or {name: 1.0 for name in ADVERSARIAL}
         for name, weight in weights.items():
             if name not in ADVERSARIAL:
@@ -187,10 +201,43 @@ class AdversarialMixtureEnv(FocalADEnv):
             raise ValueError("env config 'scenario_weights' must have a positive total")
         self._weights = weights
 
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        from gymnasium.utils import seeding
+
+        if self._resume_state is not None:  # a pool episode borrowed the stream: continue where it was
+            self.np_random.bit_generator.state = self._resume_state
+            self._resume_state = None
+        if seed is not None:
+            self._pool_rng = np.random.default_rng([int(seed), self.POOL_SALT])
+        self._forced = None
+        entries = self._pool.current() if self._pool is not None else []
+        p = self.adversarial_probability() * self.config["adversary_pool"]["share"]
+        if entries and self._pool_rng.random() < p:
+            self._forced = entries[int(self._pool_rng.integers(len(entries)))]
+        if self._forced is None:
+            return super().reset(seed=seed, options=options)
+        if seed is not None:  # what gymnasium's reset would have done with it, for the episodes after this one
+            self._np_random, self._np_random_seed = seeding.np_random(seed)
+        self._resume_state = self.np_random.bit_generator.state
+        user_adversary = self.config["adversary"]
+        self.config["adversary"] = dict(self._forced["adversary"])  # read once, while the scene is built
+        try:
+            return super().reset(seed=self._forced["seed"], options=options)
+        finally:
+            self.config["adversary"] = user_adversary
+
     def step(self, action):
         result = super().step(action)
         self._frames += 1
         return result
+
+    def _unpooled_probability(self) -> float:
+        """P(adversarial | not a pool episode): the total adversarial share stays ``adversarial_probability``."""
+        p = self.adversarial_probability()
+        if self._pool is None or not self._pool.entries:
+            return p
+        pooled = p * self.config["adversary_pool"]["share"]
+        return (p - pooled) / (1.0 - pooled) if pooled < 1.0 else 1.0
 
     def adversarial_probability(self) -> float:
         """The adversarial share now (the curriculum's, when one is set)."""
@@ -201,7 +248,9 @@ class AdversarialMixtureEnv(FocalADEnv):
         return c["start"] + ramp * (c["end"] - c["start"])
 
     def _draw_scenario(self, rng: np.random.Generator) -> str:
-        adversarial = rng.random() < self.adversarial_probability()
+        if self._forced is not None:
+            return self._forced["scenario"]  # draws nothing, as the scenario's own env does
+        adversarial = rng.random() < self._unpooled_probability()
         names = list(self._weights)
         probs = np.array([self._weights[n] for n in names], dtype=np.float64)
         choice = names[int(rng.choice(len(names), p=probs / probs.sum()))]  # always drawn: stable RNG stream

@@ -1,0 +1,108 @@
+"""Online adversary pools for fine-tuning (CAT-style): mine against the policy being trained, every N iterations.
+
+:class:`AdversaryPool` owns one pool file under the run directory (``<run>/pool/pool.json``, format in
+``envs/adversary_pool.py``). ``refresh(model, iteration)`` snapshots the current weights
+(``<run>/pool/policy``), mines ``base_seeds`` fresh base episodes of each scenario at budget ``budget`` with
+:func:`focalad_rl.evaluation.mining.mine` (the deterministic argmax-plan-mode policy, the lookahead-expert
+certificate), puts the certified failures first in the pool (kept up to ``max_entries``, newest first) and
+rewrites the file atomically; every mixture env copy re-reads it at its next reset (``env_config()`` points the
+envs at it). Base seeds come from the *training* mining range (700_000 …), refresh k taking the next block, so
+pool episodes never share a seed with a held-out mined set or an evaluation episode.
+
+Pool episodes replace a ``share`` of the adversarial episodes only: the curriculum's cap (adversarial share
+<= 0.9) keeps >= 10 % of episodes nominal. The hook in the PPO loop is three lines (``algos/finetune.py``):
+build the pool, refresh when ``due(iteration)``, log ``stats()``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from focalad_rl.config import ConfigError, param
+
+ADVERSARIAL = ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
+POOL_FORMAT = {"format": "focalad-adversary-pool", "version": 1}
+
+
+@dataclass
+class PoolConfig:
+    """``finetune`` section ``pool``: adversaries mined against the current policy during fine-tuning."""
+
+    enabled: bool = param(False, doc="draw a share of the adversarial episodes from a pool mined on the fly")
+    share: float = param(0.5, low=0.0, high=1.0,
+                         doc="share of the adversarial episodes replayed from the pool (the rest drawn as usual)")
+    refresh_every: int = param(5, low=1, doc="PPO iterations between pool refreshes (also one before the first)")
+    base_seeds: int = param(2, low=1, high=10_000, doc="fresh base seeds per scenario and refresh")
+    budget: int = param(4, low=1, high=256, doc="candidate draws per base episode (random search)")
+    scenarios: list[str] = param(default_factory=lambda: list(ADVERSARIAL), choices=ADVERSARIAL,  # noqa: RUF009
+                                 doc="adversarial scenarios mined (leave one out for a held-out type)")
+    max_entries: int = param(64, low=1, doc="pool size: newest certified failures first")
+    workers: int = param(1, low=1, high=64, doc="mining processes (1: in the training process)")
+
+
+class AdversaryPool:
+    """The pool file of one fine-tuning run and its refreshes."""
+
+    def __init__(self, config: PoolConfig, directory: str | Path, duration: float, env_id: str):
+        if env_id != "focalad/adversarial-v0":
+            raise ConfigError(f"finetune: pool.enabled needs env_id focalad/adversarial-v0 (the mixture), got "
+                              f"{env_id}")
+        self.config = config
+        self.directory = Path(directory)
+        self.path = self.directory / "pool.json"
+        self.duration = float(duration)
+        self.entries: list[dict[str, Any]] = []
+        self.refreshes: list[dict[str, Any]] = []
+
+    def env_config(self) -> dict[str, Any]:
+        """The env config keys that point the mixture envs at this pool."""
+        return {"adversary_pool": {"file": str(self.path.resolve()), "share": float(self.config.share)}}
+
+    def due(self, iteration: int) -> bool:
+        return iteration % self.config.refresh_every == 0
+
+    def base_seeds(self, refresh: int) -> list[int]:
+        """Refresh ``refresh``'s base seeds: the next unused block of the training mining range (wrapping)."""
+        from focalad_rl.evaluation.mining import SEED_RANGES
+
+        low, high = SEED_RANGES["training"]
+        n = self.config.base_seeds
+        start = low + (refresh * n) % (high - low - n)
+        return list(range(start, start + n))
+
+    def refresh(self, model, iteration: int) -> dict[str, Any]:
+        """Mine against ``model``'s current weights, update and rewrite the pool; returns this refresh's stats."""
+        import torch
+
+        from focalad_rl.checkpoint import save_checkpoint
+        from focalad_rl.evaluation.mining import mine
+        from focalad_rl.evaluation.policies import FocalADPolicy
+        from focalad_rl.runs import write_json_atomic
+
+        start = time.perf_counter()
+        snapshot = save_checkpoint(self.directory / "policy", model, meta={"pool_iteration": iteration})
+        policy = FocalADPolicy(snapshot, name="current", threads=torch.get_num_threads())
+        refresh = len(self.refreshes)
+        result = mine(policy, self.config.scenarios, self.base_seeds(refresh), self.config.budget,
+                      self.duration, self.config.workers)
+        found = [{"scenario": b["scenario"], "seed": b["seed"], "adversary": d["adversary"]}
+                 for b in result["bases"] for d in b["draws"] if d["kept"]]
+        self.entries = (found + self.entries)[:self.config.max_entries]
+        write_json_atomic(self.path, {**POOL_FORMAT, "refresh": refresh, "iteration": iteration,
+                                      "entries": self.entries})
+        stats = {"refresh": refresh, "iteration": iteration, "found": len(found),
+                 "bases": len(result["bases"]), "pool_size": len(self.entries),
+                 "asr": result["asr"]["pooled"]["rate"], "wall_s": time.perf_counter() - start}
+        self.refreshes.append(stats)
+        return stats
+
+    def stats(self) -> dict[str, float]:
+        """Scalars for the training log: pool size, the last refresh's attack success rate and time."""
+        if not self.refreshes:
+            return {}
+        last = self.refreshes[-1]
+        return {"pool_size": float(last["pool_size"]), "pool_asr": float(last["asr"]),
+                "pool_refresh_s": float(last["wall_s"])}
