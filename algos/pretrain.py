@@ -37,7 +37,7 @@ from tqdm import tqdm
 from focalad_rl import distributed
 from focalad_rl.checkpoint import load_checkpoint, load_training_state, save_checkpoint
 from focalad_rl.config import ConfigError, param
-from focalad_rl.data.dataset import open_split
+from focalad_rl.data.dataset import ShardedSplit, open_split
 from focalad_rl.evaluation.open_loop import evaluate_open_loop
 from focalad_rl.losses.config import LossConfig
 from focalad_rl.losses.imitation import imitation_loss
@@ -75,6 +75,10 @@ class PretrainConfig:
     checkpoint_every_steps: int = param(0, low=0, doc="also checkpoint every N optimizer steps mid-epoch "
                                                       "(0 = at epoch ends and on SIGINT/SIGTERM only)")
     max_train_samples: int = param(0, low=0, doc="use only the first N train samples (whole episodes first); 0 = all")
+    extra_train: list[str] = param(default_factory=list,  # noqa: RUF009
+                                   doc="more training splits as ROOT:SPLIT (e.g. DAgger rounds), appended to "
+                                       "train_split")
+    init: str = param("", doc="checkpoint to start from (its model config must equal `model`); '' = fresh")
     verify_data: bool = param(True, doc="check shard checksums when opening the dataset")
     progress: bool = param(True, doc="show a progress bar")
 
@@ -134,7 +138,13 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     if 0 < config.max_train_samples < len(train):
         train = train[torch.arange(config.max_train_samples)]  # a deterministic prefix, gathered into memory
 
+    if config.extra_train:
+        train = ShardedSplit(list(train.shards) + [shard for spec in config.extra_train
+                                                   for shard in _open_extra(spec, verify).shards], train.name)
     model = FocalAD(config.model).to(device)
+    if config.init and not resume:
+        _check_same_model(Path(config.init), config.model, what="init")
+        model.load_state_dict(load_checkpoint(config.init)[0].state_dict())
     if distributed.world_size() > 1:  # each rank its own dropout masks (the initialisation above is shared)
         torch.manual_seed(config.seed + 1_000_003 * distributed.rank())
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.optim.lr, weight_decay=config.optim.weight_decay)
@@ -259,6 +269,14 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     return metrics
 
 
+def _open_extra(spec: str, verify: bool):
+    """``ROOT:SPLIT`` → the split (one line naming the entry when it is malformed or missing)."""
+    root, sep, split = spec.rpartition(":")
+    if not sep or not root or not split:
+        raise ConfigError(f"pretrain: extra_train entry {spec!r} is not ROOT:SPLIT")
+    return open_split(root, split, verify=verify)
+
+
 def _rank_batches(train, batch_size: int, generator: torch.Generator, skip: int):
     """(batch number from 1, this rank's share of the batch, the global batch's size) for one epoch.
 
@@ -302,7 +320,7 @@ def _resume(last: Path, model, optimizer, schedule, device) -> tuple[int, int, l
     return int(state["epoch"]), int(state["step"]), list(state.get("history", [])), position
 
 
-def _check_same_model(checkpoint: Path, config: ModelConfig) -> None:
+def _check_same_model(checkpoint: Path, config: ModelConfig, what: str = "--resume") -> None:
     """A resume must rebuild the checkpoint's architecture: one line naming the differing ``model.*`` keys
     (instead of torch's size-mismatch traceback)."""
     from focalad_rl.checkpoint import CONFIG, CheckpointError, read_checkpoint_info
@@ -316,8 +334,9 @@ def _check_same_model(checkpoint: Path, config: ModelConfig) -> None:
     differ = [k for k in wanted if saved.get(k) != wanted[k]]
     if differ:
         pairs = ", ".join(f"model.{k}={saved.get(k)!r} (this run: {wanted[k]!r})" for k in differ)
-        raise ConfigError(f"--resume: {checkpoint} was trained with {pairs}; resume with the run's own config "
-                          "(--config <run>/config.yaml) or start a new --out")
+        hint = ("resume with the run's own config (--config <run>/config.yaml) or start a new --out"
+                if what == "--resume" else "set the same model.* keys as the checkpoint")
+        raise ConfigError(f"{what}: {checkpoint} was trained with {pairs}; {hint}")
 
 
 def _warmup_cosine(warmup: int, total: int):

@@ -46,22 +46,28 @@ def expert_future(env, steps: int = HORIZON_STEPS) -> tuple[np.ndarray, bool]:
     Returns:
         (ego world positions [steps, 2] at 0.5, 1.0, … s, m; whether the ego crashed or left the road in the copy).
     """
+    positions, _, failed = expert_future_poses(env, steps)
+    return positions, failed
+
+
+def expert_future_poses(env, steps: int = HORIZON_STEPS) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`expert_future` with the world headings [steps] (rad) as well: (positions, headings, failed)."""
     sim = simulator_copy(env)
     ego = sim.vehicle
     ego.driver = "expert"
     sim.config = {**sim.config, "ego_driver": "expert", "expert_lapses": {**sim.config["expert_lapses"], "rate": 0.0}}
     ego.lapse_acceleration = None
-    positions = np.zeros((steps, 2))
+    positions, headings = np.zeros((steps, 2)), np.zeros(steps)
     failed = False
     for k in range(steps):
         sim.time += 1 / sim.config["policy_frequency"]  # AbstractEnv.step without the observation and reward
         sim._simulate(None)
-        positions[k] = ego.position
+        positions[k], headings[k] = ego.position, ego.heading
         if ego.crashed or not ego.on_road:
-            positions[k + 1:] = ego.position  # it stays where it ended
+            positions[k + 1:], headings[k + 1:] = ego.position, ego.heading  # it stays where it ended
             failed = True
             break
-    return positions, failed
+    return positions, headings, failed
 
 
 class LookaheadExpert:

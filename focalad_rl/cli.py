@@ -1,4 +1,4 @@
-"""The ``focalad-rl`` command: ``collect | pretrain | finetune | evaluate | mine | report | demo | bench``.
+"""The ``focalad-rl`` command: ``collect | pretrain | dagger | finetune | evaluate | mine | report | demo | bench``.
 
 Each subcommand lives in its own module exposing ``CONFIG`` (a config dataclass, optional),
 ``add_arguments(parser)`` (optional) and ``run(args, config, run_dir) -> int``. Only the chosen subcommand's
@@ -32,6 +32,8 @@ class Command:
 COMMANDS: dict[str, Command] = {
     "collect": Command("focalad_rl.data.collect", "roll out the expert and write dataset shards", 4),
     "pretrain": Command("focalad_rl.algos.pretrain", "imitation pretraining of FocalAD (motion + FLA + plan)", 4),
+    "dagger": Command("focalad_rl.algos.dagger", "on-policy imitation: roll out, relabel with the lookahead "
+                      "expert, retrain", 13),
     "finetune": Command("focalad_rl.algos.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior", 5),
     "evaluate": Command("focalad_rl.evaluate", "open-loop and closed-loop metrics of a checkpoint", 4),
     "mine": Command("focalad_rl.mine", "search adversary parameters for certified failures of a policy", 14),
