@@ -60,10 +60,7 @@ class SceneBackbone(nn.Module):
         self.detached = frozenset(detached)  # outputs the value head reads without training the backbone
 
     def forward(self, *scene_tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        fields = dict(zip(SCENE_KEYS, scene_tensors, strict=True))
-        for key, field in S.SCENE_FIELDS.items():
-            if key in fields and field.kind == "bool":
-                fields[key] = fields[key].bool()  # the env's int8 0/1 masks → the model's bool masks
+        fields = S.with_bool_masks(dict(zip(SCENE_KEYS, scene_tensors, strict=True)))
         batch = fields["agents"].shape[:-3]
         output = self.model(TensorDict(fields, batch_size=batch))
         return tuple(output.get(key).detach() if key in self.detached else output.get(key) for key in self.out_keys)

@@ -25,7 +25,8 @@ import math
 import os
 
 import torch
-from torchrl.collectors import BaseCollector, Collector
+from torchrl.collectors import BaseCollector, Collector, MultiSyncCollector
+from torchrl.weight_update import SharedMemWeightSyncScheme
 
 from focalad_rl.algos.finetune_env import FinetuneEnvFactory, split_among_workers
 from focalad_rl.algos.ppo_config import PPOConfig
@@ -47,9 +48,6 @@ def make_collector(ppo: PPOConfig, factories: list[FinetuneEnvFactory], policy, 
         return Collector(env, policy, device=device, auto_register_policy_transforms=False, **common)
     workers = split_among_workers(factories, ppo.num_workers, seed)
     if ppo.collector == "multisync":
-        from torchrl.collectors import MultiSyncCollector
-        from torchrl.weight_update import SharedMemWeightSyncScheme
-
         # atomic: workers keep a private copy, so an optimizer step reaches them only via update_policy_weights_
         sync = {"policy": SharedMemWeightSyncScheme(atomic=True)}
         return MultiSyncCollector(workers, policy, device=device, cat_results=0,  # [W·k, T], not [W, k, T]

@@ -12,6 +12,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import gymnasium as gym
+import highway_env  # noqa: F401  (spawned workers start with an empty registry)
+from torchrl.envs import GymWrapper, RewardSum, SerialEnv, TransformedEnv
+from torchrl.envs.gym_like import default_info_dict_reader
+
+import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
+from focalad_rl.algos.action_transform import PlanModeAction
+
 
 @dataclass(eq=False)  # hashable by identity: torchrl puts the factories in a set
 class FinetuneEnvFactory:
@@ -22,14 +30,6 @@ class FinetuneEnvFactory:
     plan_modes: int = 6
 
     def __call__(self):
-        import gymnasium as gym
-        import highway_env  # noqa: F401  (spawned workers start with an empty registry)
-        from torchrl.envs import GymWrapper, RewardSum, TransformedEnv
-        from torchrl.envs.gym_like import default_info_dict_reader
-
-        import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
-        from focalad_rl.algos.action_transform import PlanModeAction
-
         base = GymWrapper(gym.make(self.env_id, config=dict(self.config)))
         base.set_info_dict_reader(default_info_dict_reader(["crashed"]))
         return TransformedEnv(base, PlanModeAction(self.plan_modes)).append_transform(RewardSum())
@@ -43,8 +43,6 @@ class BatchedEnvFactory:
     seed: int
 
     def __call__(self):
-        from torchrl.envs import SerialEnv
-
         env = SerialEnv(len(self.factories), list(self.factories))
         env.set_seed(self.seed)
         return env

@@ -23,7 +23,7 @@ import torch.nn.functional as F
 from torch.distributions import Distribution, constraints, register_kl
 
 from focalad_rl import scene as S
-from focalad_rl.envs.actions import X_RANGE, Y_RANGE
+from focalad_rl.action import X_RANGE, Y_RANGE
 
 WAYPOINT_DIM = S.PLAN_STEPS * 2  # 12: x, y per plan step, the env's action
 ACTION_DIM = WAYPOINT_DIM + 1  # 13: the waypoints, then the plan mode index as a float

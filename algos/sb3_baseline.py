@@ -27,44 +27,30 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import highway_env  # noqa: F401  (a spawned SubprocVecEnv worker starts with an empty registry)
 import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-from focalad_rl import scene as S
+import focalad_rl.envs as suite
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs import SUITE_IDS
-from focalad_rl.envs.actions import ACTION_SHAPE, X_RANGE, Y_RANGE
-from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
+from focalad_rl.envs.wrappers import (
+    FlattenScene,
+    NormalisedTrajectory,
+    normalised_to_waypoints,  # noqa: F401  (re-exported: the mapping lives there)
+)
+from focalad_rl.evaluation.closed_loop import ClosedLoopConfig, compare_closed_loop
+from focalad_rl.evaluation.policies import SB3Policy
+from focalad_rl.metrics.table import format_closed_loop_table
+from focalad_rl.runtime import resolve_device
 
 VARIANTS = ("trajectory", "discrete")
 MODEL_FILE = "model.zip"
 TRAINING_SEEDS = (0, 100_000)  # the project's training seed range, [low, high)
-
-#: the normalised action box: waypoint k (t_k = 0.5 k s) spans x in [0, 2 V_REF t_k], y in ±Y_SPAN t_k / 3 s
-V_REF = 20.0  # m/s: the zero action drives straight ahead at this speed
-Y_SPAN = 8.0  # m at 3 s: two lanes either side
-_T = S.POLICY_DT * np.arange(1, S.PLAN_STEPS + 1)  # [6] s
-_LOW = np.stack([np.zeros_like(_T), -Y_SPAN * _T / _T[-1]], axis=1).reshape(-1)
-_HIGH = np.stack([2 * V_REF * _T, Y_SPAN * _T / _T[-1]], axis=1).reshape(-1)
-assert _LOW[0::2].min() >= X_RANGE[0] and _HIGH[0::2].max() <= X_RANGE[1]  # inside the env's box
-assert _LOW[1::2].min() >= Y_RANGE[0] and _HIGH[1::2].max() <= Y_RANGE[1]
-
-
-def normalised_to_waypoints(action: Any) -> np.ndarray:
-    """[12] normalised action in [-1, 1] (clipped) → [12] ego-frame waypoints x0, y0, …, x5, y5 (m), float32."""
-    a = np.clip(np.asarray(action, dtype=np.float64).reshape(ACTION_SHAPE), -1.0, 1.0)
-    return (_LOW + (a + 1.0) * 0.5 * (_HIGH - _LOW)).astype(np.float32)
-
-
-class NormalisedTrajectory(gym.ActionWrapper):
-    """The trajectory action as a [-1, 1]^12 ``Box`` (see :func:`normalised_to_waypoints` for the mapping)."""
-
-    def __init__(self, env: gym.Env):
-        super().__init__(env)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=ACTION_SHAPE, dtype=np.float32)
-
-    def action(self, action):
-        return normalised_to_waypoints(action)
-
 
 @dataclass
 class SB3BaselineConfig:
@@ -108,12 +94,6 @@ class EnvMaker:
     fast_simulation: bool = True
 
     def __call__(self) -> gym.Env:
-        import highway_env  # noqa: F401  (a spawned worker starts with an empty registry)
-        from stable_baselines3.common.monitor import Monitor
-
-        import focalad_rl.envs as suite
-        from focalad_rl.envs.wrappers import FlattenScene
-
         config: dict[str, Any] = {"difficulty": self.difficulty, "duration": self.duration,
                                   "fast_simulation": self.fast_simulation}
         if self.variant == "discrete":
@@ -126,8 +106,6 @@ class EnvMaker:
 
 def make_vec_env(config: SB3BaselineConfig):
     """The vectorised training envs, seeded ``config.seed + i``."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
     makers = [EnvMaker(config.env_id, config.variant, config.difficulty, config.duration, config.fast_simulation)
               for _ in range(config.n_envs)]
     vec = DummyVecEnv(makers) if config.vec_env == "dummy" else SubprocVecEnv(makers, start_method="spawn")
@@ -138,12 +116,6 @@ def make_vec_env(config: SB3BaselineConfig):
 def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[str, Any]:
     """Train PPO from scratch, save ``out_dir/model.zip`` and its safe export (``sb3_policy.*``), optionally
     score it closed loop; returns the metrics."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.logger import configure
-
-    from focalad_rl.runtime import resolve_device
-
     device = resolve_device(config.device)
     if config.seed + config.n_envs > TRAINING_SEEDS[1]:
         raise ConfigError(f"sb3 baseline: seeds {config.seed} … {config.seed + config.n_envs - 1} leave the "
@@ -165,8 +137,6 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
         episodes = list(model.ep_info_buffer)  # SB3 keeps the last 100 Monitor episodes
         model_path = out_dir / MODEL_FILE
         model.save(model_path)
-        from focalad_rl.evaluation.policies import SB3Policy
-
         spec_path = SB3Policy.export(model, out_dir, config.variant, zip_path=model_path)  # loads without pickle
     finally:
         vec.close()
@@ -180,8 +150,6 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
         "model": str(model_path), "policy_spec": str(spec_path), "config": asdict(config),
     }
     if config.evaluate:
-        from focalad_rl.evaluation.closed_loop import compare_closed_loop
-
         e = config.eval
         metrics["closed_loop"] = compare_closed_loop(
             [SB3Policy(out_dir, config.variant, device=config.device)],
@@ -200,8 +168,6 @@ def run(args, config: SB3BaselineConfig, run_dir) -> int:
     print(f"sb3 PPO ({config.variant}) on {config.env_id}: {metrics['timesteps']} steps in {metrics['wall_s']} s; "
           f"mean training return {metrics['train']['mean_return']}")
     if "closed_loop" in metrics:
-        from focalad_rl.metrics.table import format_closed_loop_table
-
         for name, result in metrics["closed_loop"]["policies"].items():
             print(f"\n## {name} closed loop\n")
             print(format_closed_loop_table(result["table"]))

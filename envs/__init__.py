@@ -13,24 +13,20 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-SUITE_IDS = (
-    "focalad/nominal-v0",
-    "focalad/cut-in-v0",
-    "focalad/sudden-brake-v0",
-    "focalad/tailgate-v0",
-    "focalad/blind-spot-v0",
-    "focalad/merge-v0",
-    "focalad/adversarial-v0",
-)
-_ENTRY = {
-    "focalad/nominal-v0": "NominalEnv",
-    "focalad/cut-in-v0": "CutInEnv",
-    "focalad/sudden-brake-v0": "SuddenBrakeEnv",
-    "focalad/tailgate-v0": "TailgateEnv",
-    "focalad/blind-spot-v0": "BlindSpotEnv",
-    "focalad/merge-v0": "MergeEnv",
-    "focalad/adversarial-v0": "AdversarialMixtureEnv",
+from focalad_rl import scene as S
+
+#: env class (in envs/scenarios.py) of each registered scenario; the names come from the registry in scene.py
+_CLASS_NAMES = {
+    "nominal": "NominalEnv",
+    "cut-in": "CutInEnv",
+    "sudden-brake": "SuddenBrakeEnv",
+    "tailgate": "TailgateEnv",
+    "blind-spot": "BlindSpotEnv",
+    "merge": "MergeEnv",
+    S.MIXTURE: "AdversarialMixtureEnv",
 }
+SUITE_IDS = S.SUITE_IDS
+_ENTRY = {S.env_id(name): _CLASS_NAMES[name] for name in (*S.SCENARIOS, S.MIXTURE)}
 
 
 def _register() -> None:

@@ -1,8 +1,8 @@
-"""The trajectory action: 6 ego-frame waypoints, 0.5 s apart, tracked until the next decision.
+"""The trajectory action inside highway-env: 6 ego-frame waypoints, 0.5 s apart, tracked until the next decision.
 
-Action space: ``Box`` of 12 floats, ``[x0, y0, x1, y1, ..., x5, y5]`` in the ego frame at the decision time
-(x forward, y left, metres) for t = 0.5 ... 3.0 s. The waypoints are fixed in the world when the action arrives
-and :class:`~focalad_rl.envs.ego.EgoVehicle` follows them at every simulation step.
+The action itself (box, shape, validation) is the contract's, ``focalad_rl/action.py``; its names are
+re-exported here. The waypoints are fixed in the world when the action arrives and
+:class:`~focalad_rl.envs.ego.EgoVehicle` follows them at every simulation step.
 
 Bad actions are refused with a ``ValueError`` naming the problem, never clipped silently: a wrong shape, a NaN or
 inf, or a waypoint outside the box.
@@ -10,44 +10,14 @@ inf, or a waypoint outside the box.
 
 from __future__ import annotations
 
-import numpy as np
 from gymnasium import spaces
 from highway_env.envs.common.action import ActionType
 
 from focalad_rl import scene as S
+from focalad_rl.action import ACTION_SHAPE, X_RANGE, Y_RANGE, check_trajectory, trajectory_space
+from focalad_rl.envs.ego import EgoVehicle
 
-X_RANGE = (-5.0, 130.0)  # m: beyond highway-env's 40 m/s top speed over 3 s, a little reversing room
-Y_RANGE = (-20.0, 20.0)  # m: up to five lanes either side
-ACTION_SHAPE = (S.PLAN_STEPS * 2,)
-
-
-def trajectory_space() -> spaces.Box:
-    low = np.tile(np.array([X_RANGE[0], Y_RANGE[0]], dtype=np.float32), S.PLAN_STEPS)
-    high = np.tile(np.array([X_RANGE[1], Y_RANGE[1]], dtype=np.float32), S.PLAN_STEPS)
-    return spaces.Box(low=low, high=high, dtype=np.float32)
-
-
-def check_trajectory(action) -> np.ndarray:
-    """Validate an action and return it as [6, 2] float64 ego-frame waypoints."""
-    try:
-        arr = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"trajectory action must be numeric, got {type(action).__name__}") from None
-    if arr.shape not in (ACTION_SHAPE, (S.PLAN_STEPS, 2)):
-        raise ValueError(f"trajectory action has shape {list(arr.shape)}, expected [12] or [6, 2] "
-                         "(6 ego-frame waypoints x, y in m, 0.5 s apart)")
-    arr = arr.reshape(S.PLAN_STEPS, 2)
-    if not np.isfinite(arr).all():
-        step = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
-        raise ValueError(f"trajectory action waypoint {step} is not finite: {arr[step].tolist()}")
-    for axis, (low, high) in enumerate((X_RANGE, Y_RANGE)):
-        bad = (arr[:, axis] < low) | (arr[:, axis] > high)
-        if bad.any():
-            step = int(np.flatnonzero(bad)[0])
-            name = "xy"[axis]
-            raise ValueError(f"trajectory action waypoint {step} {name} = {arr[step, axis]:.3f} m is out of "
-                             f"range [{low}, {high}]")
-    return arr
+__all__ = ["ACTION_SHAPE", "X_RANGE", "Y_RANGE", "TrajectoryAction", "check_trajectory", "trajectory_space"]
 
 
 class TrajectoryAction(ActionType):
@@ -61,8 +31,6 @@ class TrajectoryAction(ActionType):
 
     @property
     def vehicle_class(self):
-        from focalad_rl.envs.ego import EgoVehicle
-
         return EgoVehicle
 
     def act(self, action) -> None:

@@ -14,7 +14,7 @@ from highway_env.envs.common.observation import ObservationType
 from highway_env.road.lane import StraightLane
 
 from focalad_rl import scene as S
-from focalad_rl.envs.ground_truth import HEADING, LENGTH, SPEED, VX, VY, WIDTH, Snapshot, X, Y
+from focalad_rl.episode_log import HEADING, LENGTH, SPEED, VX, VY, WIDTH, Snapshot, X, Y
 
 MAP_BEHIND = 30.0  # m of lane centre line sampled behind the ego
 MAP_AHEAD = 90.0  # m ahead

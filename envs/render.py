@@ -24,7 +24,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import gymnasium as gym
+import imageio
 import numpy as np
+from highway_env.road.lane import LineType
+from matplotlib import font_manager
+from PIL import Image, ImageDraw, ImageFont
+
+import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
+from focalad_rl.envs.policies import constant_velocity_plan, null_action
+from focalad_rl.scene import SCENARIOS
 
 ADVERSARY_COLOR = (230, 40, 40)
 SUPPORT_COLOR = (240, 150, 40)  # the blocking / slowing cars that set the trap
@@ -53,8 +62,6 @@ def highlight_adversaries(env) -> None:
 
 def frame_with_plan(env) -> np.ndarray:
     """The current rgb frame [H, W, 3] uint8 with the ego's plan drawn as a polyline of dots."""
-    from PIL import Image, ImageDraw
-
     base = env.unwrapped
     frame = base.render()
     ego = base.vehicle
@@ -83,13 +90,9 @@ def role_color(role: str) -> tuple[int, int, int]:
 @functools.lru_cache(maxsize=16)
 def font(size: int):
     """A TrueType font of ``size`` px with Greek glyphs (matplotlib's bundled DejaVu Sans), else PIL's default."""
-    from PIL import ImageFont
-
     try:
-        from matplotlib import font_manager
-
         return ImageFont.truetype(font_manager.findfont("DejaVu Sans"), size)
-    except (ImportError, OSError):  # no matplotlib or no font file: PIL's own scalable font
+    except OSError:  # no font file: PIL's own scalable font
         return ImageFont.load_default(size=size)
 
 
@@ -128,8 +131,6 @@ class EgoCanvas:
     """
 
     def __init__(self, view: EgoView, centre: np.ndarray):
-        from PIL import Image, ImageDraw
-
         self.view, self.unit = view, view.supersample
         self.centre = np.asarray(centre, dtype=np.float64)
         width, height = view.size
@@ -149,8 +150,6 @@ class EgoCanvas:
 
     def finish(self) -> np.ndarray:
         """The frame at output size, [H, W, 3] uint8."""
-        from PIL import Image
-
         image = self.image if self.unit == 1 else self.image.resize(self.view.size, Image.LANCZOS)
         return np.asarray(image)
 
@@ -177,8 +176,6 @@ def ego_view(env, view: EgoView = EgoView()) -> EgoCanvas:
 
 def _draw_lane(canvas: EgoCanvas, lane) -> None:
     """Lane surface, then its two side lines (highway-env: side 0 at lateral −w/2, side 1 at +w/2)."""
-    from highway_env.road.lane import LineType
-
     view = canvas.view
     here = float(lane.local_coordinates(canvas.centre)[0])
     start = max(0.0, here - view.behind_m - 10.0)
@@ -233,12 +230,6 @@ def record_episode(env_id: str, seed: int, policy: Callable | str = "expert", pa
     Args:
         policy: "expert", "constant-velocity", or a callable ``obs -> [12] action``.
     """
-    import gymnasium as gym
-    import imageio
-
-    import focalad_rl.envs  # noqa: F401
-    from focalad_rl.envs.policies import constant_velocity_plan, null_action
-
     driver = "expert" if policy == "expert" else "policy"
     act = {"expert": lambda obs: null_action(), "constant-velocity": constant_velocity_plan}.get(policy, policy)
     env = gym.make(env_id, render_mode="rgb_array", config={**(config or {}), "ego_driver": driver})
@@ -260,8 +251,6 @@ def record_episode(env_id: str, seed: int, policy: Callable | str = "expert", pa
 
 
 def main(argv: list[str] | None = None) -> int:
-    from focalad_rl.scene import SCENARIOS
-
     parser = argparse.ArgumentParser(description="Record GIFs of suite scenarios.")
     parser.add_argument("--scenario", choices=SCENARIOS, default="cut-in")
     parser.add_argument("--all", action="store_true", help="one GIF per scenario")

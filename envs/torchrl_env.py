@@ -9,6 +9,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import gymnasium as gym
+import highway_env  # noqa: F401  (spawned workers start with an empty registry)
+from torchrl.envs import GymWrapper
+
+import focalad_rl.envs as suite
+
 
 @dataclass
 class EnvFactory:
@@ -25,12 +31,6 @@ class EnvFactory:
     device: str = "cpu"
 
     def __call__(self):
-        import gymnasium as gym
-        import highway_env  # noqa: F401  (spawned workers start with an empty registry)
-        from torchrl.envs import GymWrapper
-
-        import focalad_rl.envs as suite
-
         if self.env_id not in suite.SUITE_IDS:
             raise ValueError(f"unknown scenario id '{self.env_id}' (known: {', '.join(suite.SUITE_IDS)})")
         return GymWrapper(gym.make(self.env_id, config=dict(self.config)), device=self.device)

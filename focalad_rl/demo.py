@@ -25,7 +25,15 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from focalad_rl.algos.finetune import FinetuneConfig, finetune
+from focalad_rl.algos.ppo_config import PPOConfig
+from focalad_rl.checkpoint import WEIGHTS, CheckpointError, read_checkpoint_info
 from focalad_rl.config import param
+from focalad_rl.data.collect import collect
+from focalad_rl.data.config import CollectConfig
+from focalad_rl.report.build import ReportConfig, build_report
+from focalad_rl.runs import make_run_dir
+from focalad_rl.runtime import headless_display
 
 MISSING_CHECKPOINT = """\
 focalad-rl demo: the shipped checkpoint {path} is missing ({why}).
@@ -166,8 +174,6 @@ def shipped_path(path: str | Path) -> Path:
 
 def missing_checkpoint(path: str | Path) -> str | None:
     """Why ``path`` is not a usable checkpoint directory, or ``None`` when it is."""
-    from focalad_rl.checkpoint import WEIGHTS, CheckpointError, read_checkpoint_info
-
     path = Path(path)
     if not path.is_dir():
         return "no such directory"
@@ -180,9 +186,6 @@ def missing_checkpoint(path: str | Path) -> str | None:
 
 def collect_data(config: DemoConfig, budget: Budget, root: Path) -> Path:
     """The small expert dataset: the usual split seeds, so validation stays disjoint from training."""
-    from focalad_rl.data.collect import collect
-    from focalad_rl.data.config import CollectConfig
-
     collect_config = CollectConfig(episode_duration=budget.episode_duration, workers=config.workers,
                                    progress=config.progress)
     collect_config.nominal_train.episodes = budget.train_episodes
@@ -194,10 +197,6 @@ def collect_data(config: DemoConfig, budget: Budget, root: Path) -> Path:
 
 def finetune_briefly(config: DemoConfig, budget: Budget, data: Path, out: Path) -> Path:
     """PPO from ``config.pretrained`` for ``budget.finetune_frames``; returns the fine-tuned checkpoint."""
-    from focalad_rl.algos.finetune import FinetuneConfig, finetune
-    from focalad_rl.algos.ppo_config import PPOConfig
-    from focalad_rl.runs import make_run_dir
-
     per_batch = min(budget.frames_per_batch, budget.finetune_frames)  # PPOConfig refuses batch > total
     ppo = PPOConfig(total_frames=budget.finetune_frames, frames_per_batch=per_batch,
                     minibatch_size=min(budget.minibatch_size, per_batch), epochs=budget.epochs,
@@ -215,15 +214,12 @@ def finetune_briefly(config: DemoConfig, budget: Budget, data: Path, out: Path) 
 def write_report(config: DemoConfig, budget: Budget, data: Path, finetuned: Path, baselines: dict[str, str],
                  out: Path) -> dict:
     """``focalad-rl report`` on before = the shipped checkpoint, after = the brief run."""
-    from focalad_rl.report.build import ReportConfig, build_report
-
     report = ReportConfig(title="focalad-rl demo: before vs after a brief PPO fine-tune",
                           threads=config.threads, device=config.device, cache_dir=config.cache_dir)
     report.closed_loop.episodes_per_scenario = budget.closed_loop_episodes
     report.closed_loop.duration = budget.closed_loop_duration
     report.closed_loop.workers = config.workers
     report.closed_loop.seed_base += config.seed
-    from focalad_rl.runtime import headless_display
 
     command = f"focalad-rl demo{' --quick' if config.quick else ''} (report stage)"
     with headless_display():  # the replayed episodes render through pygame/SDL

@@ -11,13 +11,17 @@ Layout of ``runs/<command>/<name>/`` (or ``--out``)::
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from focalad_rl.config import save_config
+import numpy as np
+
+from focalad_rl.config import ConfigError, save_config
 
 
 @dataclass
@@ -47,7 +51,7 @@ class RunDir:
 
     def logger(self, exp_name: str = "run"):
         """A torchrl logger writing CSV under logs/ (TensorBoard instead when ``FOCALAD_LOGGER=tensorboard``)."""
-        from torchrl.record.loggers import get_logger
+        from torchrl.record.loggers import get_logger  # deferred: torchrl costs ~1 s; only training logs
 
         backend = os.environ.get("FOCALAD_LOGGER", "csv")
         if backend == "tensorboard":
@@ -73,10 +77,6 @@ def refuse_overwrite(command: str, root: str | Path, resume: bool, overwrite: bo
     """Before a resumable command writes into ``root``: a fresh run (no ``--resume``) never silently replaces
     an earlier one. Raises ``ConfigError`` (one line) unless ``overwrite``; then, when ``clear``, removes the old
     checkpoints, logs and metrics first (so a stale metrics.json can never pass for the new run's)."""
-    import shutil
-
-    from focalad_rl.config import ConfigError
-
     found = existing_run(root)
     if resume or not found:
         return
@@ -121,10 +121,6 @@ def write_json_atomic(path: str | Path, data: Any, strict: bool = False) -> Path
 
 def strict_json(value: Any) -> Any:
     """``value`` with every NaN/inf float (Python, numpy scalar or array element) replaced by ``None``."""
-    import math
-
-    import numpy as np
-
     if isinstance(value, dict):
         return {k: strict_json(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
@@ -139,15 +135,10 @@ def strict_json(value: Any) -> Any:
 
 
 def _json_default(obj: Any) -> Any:
-    try:
-        import numpy as np
-
-        if isinstance(obj, np.generic):
-            return obj.item()
-        if isinstance(obj, np.ndarray):
-            return obj.tolist()
-    except ImportError:
-        pass
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
     if isinstance(obj, Path):
         return str(obj)
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")

@@ -59,8 +59,22 @@ FUTURE_FEATURES = 5
 AGENT_FEATURE_NAMES = ("x", "y", "cos_h", "sin_h", "vx", "vy", "length", "width")
 EGO_STATUS_NAMES = ("speed", "acceleration", "yaw_rate", "lane_offset", "lane_heading", "speed_limit")
 
-#: Scenario types, in a fixed order; ``meta["scenario"]`` stores the index.
+#: The scenario registry: scenario types, in a fixed order; ``meta["scenario"]`` stores the index. Everything
+#: else that names scenarios derives from it or is checked against it (tests/test_scene.py): the gymnasium ids
+#: (``envs.SUITE_IDS``), their env classes (``envs/scenarios.ENV_CLASSES``) and setups (``scenarios.SETUPS``).
 SCENARIOS = ("nominal", "cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
+ADVERSARIAL_SCENARIOS = SCENARIOS[1:]
+#: the per-episode mixture: nominal, or one of the adversarial scenarios (``focalad/adversarial-v0``)
+MIXTURE = "adversarial"
+
+
+def env_id(scenario: str) -> str:
+    """The registered gymnasium id of a scenario type or the mixture, e.g. ``cut-in`` → ``focalad/cut-in-v0``."""
+    return f"focalad/{scenario}-v0"
+
+
+#: every registered id, the mixture last
+SUITE_IDS = tuple(env_id(name) for name in (*SCENARIOS, MIXTURE))
 
 
 @dataclass(frozen=True)
@@ -211,6 +225,13 @@ def empty_scene(batch_size: tuple[int, ...] = (), *, with_data: bool = False) ->
     return td
 
 
+def with_bool_masks(fields: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The env's masks (int8 0/1, a 0/1 ``Box`` because torchrl can't map an nd ``MultiBinary``) as the contract's
+    bool masks; other keys unchanged. The one place that converts."""
+    return {key: value.bool() if key in SCENE_FIELDS and SCENE_FIELDS[key].kind == "bool" else value
+            for key, value in fields.items()}
+
+
 def scene_from_observation(obs: dict[str, np.ndarray]) -> TensorDict:
     """Turn an env observation (numpy, masks as 0/1 int8) into a contract scene TensorDict."""
     out = {}
@@ -218,6 +239,7 @@ def scene_from_observation(obs: dict[str, np.ndarray]) -> TensorDict:
         if key not in obs:
             raise SceneError(f"observation: missing key '{key}'")
         value = torch.as_tensor(np.asarray(obs[key]))
-        out[key] = value.bool() if SCENE_FIELDS[key].kind == "bool" else value.float()
+        out[key] = value if SCENE_FIELDS[key].kind == "bool" else value.float()
+    out = with_bool_masks(out)
     batch = tuple(out["agents"].shape[:-3])
     return TensorDict(out, batch_size=batch)

@@ -140,5 +140,5 @@ def test_nothing_in_the_repo_unpickles():
     assert offenders == []
     policies = (ROOT / "focalad_rl" / "evaluation" / "policies.py").read_text()
     assert policies.count("PPO.load(") == 1
-    branch = policies[policies.index("if self.pickled:\n                from stable_baselines3"):]
+    branch = policies[policies.index("if self.pickled:\n                # only with trust_pickle"):]
     assert branch.index("PPO.load(") < branch.index("else:")

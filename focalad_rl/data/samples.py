@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from focalad_rl import scene as S
-from focalad_rl.envs.ground_truth import HEADING, LENGTH, WIDTH, EpisodeLog, X, Y
+from focalad_rl.episode_log import HEADING, LENGTH, WIDTH, EpisodeLog, X, Y
 
 CRITICAL_TIME_GAP = 2.0  # s of bumper-to-bumper time gap (at the ego's speed) where closeness reaches 0
 CRITICAL_MIN_SPEED = 5.0  # m/s floor of that speed, so a stopped ego still has a 10 m scale

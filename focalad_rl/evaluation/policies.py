@@ -26,9 +26,24 @@ import json
 from pathlib import Path
 from typing import Any, Protocol
 
+import gymnasium as gym
 import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+from stable_baselines3 import PPO
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import FlattenExtractor
 
 from focalad_rl import scene as S
+from focalad_rl.action import trajectory_space
+from focalad_rl.checkpoint import check_finite_outputs, load_checkpoint
+from focalad_rl.data.shards import sha256_file
+from focalad_rl.envs.idm_planner import IDMPlanner
+from focalad_rl.envs.lookahead import LookaheadExpert
+from focalad_rl.envs.policies import constant_velocity_plan, null_action
+from focalad_rl.envs.wrappers import flatten_scene, normalised_to_waypoints
+from focalad_rl.runtime import resolve_device
 
 DISCRETE_ACTION = {"type": "DiscreteMetaAction"}
 SB3_VARIANTS = ("trajectory", "discrete")
@@ -54,8 +69,6 @@ class ExpertPolicy:
         return {"ego_driver": "expert"}
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        from focalad_rl.envs.policies import null_action
-
         return null_action()
 
 
@@ -69,8 +82,6 @@ class ConstantVelocity:
         return {}
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        from focalad_rl.envs.policies import constant_velocity_plan
-
         return constant_velocity_plan(obs)
 
 
@@ -105,26 +116,15 @@ class FocalADPolicy:
     @property
     def model(self):
         if self._model is None:
-            import torch
-
-            from focalad_rl.checkpoint import load_checkpoint
-            from focalad_rl.runtime import resolve_device
-
             torch.set_num_threads(self.threads)
             self._model, _, _ = load_checkpoint(self.checkpoint, map_location=resolve_device(self.device))
         return self._model
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        import torch
-
-        from focalad_rl.envs.actions import trajectory_space
-
         model = self.model
         scene = S.scene_from_observation(obs).unsqueeze(0).to(next(model.parameters()).device)
         with torch.no_grad():
             out = model(scene)
-        from focalad_rl.checkpoint import check_finite_outputs
-
         # a NaN plan would be clipped into the box and driven: refuse it, naming the checkpoint
         check_finite_outputs(out, ("plan_traj", "plan_logits"), f"{self.checkpoint} (closed loop)")
         best = int(out["plan_logits"][0].argmax())
@@ -146,7 +146,7 @@ class SB3Policy:
 
     The observation is flattened as in :class:`focalad_rl.envs.wrappers.FlattenScene`. The "trajectory" variant
     outputs [12] normalised actions in [-1, 1], mapped to waypoints by
-    :func:`focalad_rl.algos.sb3_baseline.normalised_to_waypoints`; "discrete" outputs a DiscreteMetaAction index.
+    :func:`focalad_rl.envs.wrappers.normalised_to_waypoints`; "discrete" outputs a DiscreteMetaAction index.
 
     Args:
         path: run directory, ``sb3_policy.json``, or a ``.zip`` (see above).
@@ -197,8 +197,6 @@ class SB3Policy:
             raise ValueError(f"{path}: not an SB3 policy (a run directory with {cls.SPEC_FILE}, or a .zip)")
         spec_path = path.parent / cls.SPEC_FILE
         if spec_path.is_file():
-            from focalad_rl.data.shards import sha256_file
-
             recorded = cls._read_spec(spec_path).get("zip_sha256")
             if recorded == sha256_file(path):
                 return str(path.parent), False  # the export written with this very zip: same weights, no pickle
@@ -231,10 +229,6 @@ class SB3Policy:
         """Write ``model``'s policy (an SB3 PPO ``MlpPolicy``) as ``sb3_policy.safetensors`` + ``sb3_policy.json``
         into ``directory``; ``zip_path`` (its ``PPO.save``) is fingerprinted so the zip can be named instead.
         Returns the spec path."""
-        from safetensors.torch import save_file
-        from stable_baselines3.common.policies import ActorCriticPolicy
-        from stable_baselines3.common.torch_layers import FlattenExtractor
-
         policy = model.policy
         params = policy._get_constructor_parameters()
         supported = (type(policy) is ActorCriticPolicy and not params["use_sde"]
@@ -253,8 +247,6 @@ class SB3Policy:
                 "net_arch": params["net_arch"], "activation": params["activation_fn"].__name__,
                 "log_std_init": float(params["log_std_init"])}
         if zip_path is not None:
-            from focalad_rl.data.shards import sha256_file
-
             spec["zip_sha256"] = sha256_file(zip_path)
         path = directory / cls.SPEC_FILE
         path.write_text(json.dumps(spec, indent=2, sort_keys=True) + "\n")
@@ -267,11 +259,7 @@ class SB3Policy:
     def model(self):
         """The SB3 policy (``ActorCriticPolicy``, or a whole ``PPO`` when pickled); ``predict`` either way."""
         if self._model is None:
-            from focalad_rl.runtime import resolve_device
-
             if self.pickled:
-                from stable_baselines3 import PPO
-
                 # only with trust_pickle, see the class docstring
                 self._model = PPO.load(self.path, device=resolve_device(self.device))
             else:
@@ -280,11 +268,6 @@ class SB3Policy:
 
     def _rebuild(self, device):
         """The ``ActorCriticPolicy`` of the spec, with the safetensors weights; nothing is unpickled."""
-        import torch
-        from safetensors import SafetensorError
-        from safetensors.torch import load_file
-        from stable_baselines3.common.policies import ActorCriticPolicy
-
         spec_path = Path(self.path) / self.SPEC_FILE
         spec = self._spec()
         try:
@@ -321,13 +304,9 @@ class SB3Policy:
         return policy.to(device)
 
     def act(self, obs: dict[str, np.ndarray]) -> Any:
-        from focalad_rl.envs.wrappers import flatten_scene
-
         action, _ = self.model.predict(flatten_scene(obs), deterministic=True)
         if self.variant == "discrete":
             return int(action)
-        from focalad_rl.algos.sb3_baseline import normalised_to_waypoints
-
         return normalised_to_waypoints(action)
 
 
@@ -344,8 +323,6 @@ def _space_to_json(space) -> dict[str, Any]:
 
 def _space_from_json(data: dict[str, Any], key: str):
     """The inverse of :func:`_space_to_json`; raises ValueError naming ``key``."""
-    import gymnasium as gym
-
     kind = data.get("type") if isinstance(data, dict) else None
     if kind == "Discrete" and isinstance(data.get("n"), int) and data["n"] > 0:
         return gym.spaces.Discrete(data["n"])
@@ -368,8 +345,6 @@ class IDMPlannerPolicy:
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         if self._planner is None:
-            from focalad_rl.envs.idm_planner import IDMPlanner
-
             self._planner = IDMPlanner(lane_change=self.lane_change)
         return self._planner.plan(obs)
 
@@ -390,8 +365,6 @@ class LookaheadExpertPolicy:
         if env is None:
             raise ValueError("lookahead-expert is privileged: act(obs, env) needs the running env")
         if self._planner is None:
-            from focalad_rl.envs.lookahead import LookaheadExpert
-
             self._planner = LookaheadExpert()
         return self._planner.plan(env)
 

@@ -45,9 +45,21 @@ from pathlib import Path
 from typing import Any
 
 from focalad_rl.config import ConfigError, param
+from focalad_rl.data.dataset import load_manifest
+from focalad_rl.data.shards import DatasetError
+from focalad_rl.evaluate import EvaluateConfig
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
-from focalad_rl.report.qualitative import QualitativeConfig
-from focalad_rl.report.results import REFERENCES, PolicySpec
+from focalad_rl.metrics.closed_loop import collision_increase_factor
+from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
+from focalad_rl.report.curves import read_training_curves
+from focalad_rl.report.document import build_document
+from focalad_rl.report.figures import headline_figure, increase_rate_figure, training_curves_figure
+from focalad_rl.report.findings import closed_loop_findings, headline_sentence, open_loop_findings
+from focalad_rl.report.html import render_html
+from focalad_rl.report.markdown import render_markdown
+from focalad_rl.report.qualitative import QualitativeConfig, contrasting_episodes, write_evidence
+from focalad_rl.report.results import REFERENCES, PolicySpec, closed_loop_results, open_loop_results
+from focalad_rl.runs import write_json_atomic
 
 FORMAT_VERSION = 1
 RESERVED_NAMES = ("before", "after", *REFERENCES)
@@ -159,12 +171,6 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     (closed-loop findings pair "after"'s own episodes with "before"'s) and make the open-loop findings compare
     "before" with the spread of all the after seeds.
     """
-    from focalad_rl.evaluate import EvaluateConfig
-    from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
-    from focalad_rl.report.findings import closed_loop_findings, headline_sentence, open_loop_findings
-    from focalad_rl.report.results import closed_loop_results, open_loop_results
-    from focalad_rl.runs import write_json_atomic
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     specs = policy_specs(before, after, baselines, config.references, list(after_seeds))
@@ -209,8 +215,6 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     metrics["headline"] = headline_sentence(findings)
     metrics["increase_rate"] = increase_rates(tables, metrics["open_loop"])
 
-    from focalad_rl.report.figures import headline_figure, increase_rate_figure, training_curves_figure
-
     figures = out / "figures"
     shutil.rmtree(figures, ignore_errors=True)  # a figure an earlier build drew and this one does not is stale
     significant = {f["id"].split(".")[1]: f["test"]["p_value"] for f in findings
@@ -221,8 +225,6 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
     if metrics["increase_rate"] and increase_rate_figure(metrics["increase_rate"], figures / "increase_rate.png"):
         metrics["figures"]["increase_rate"] = "figures/increase_rate.png"
     if run:
-        from focalad_rl.report.curves import read_training_curves
-
         metrics["training"] = read_training_curves(run)
         if training_curves_figure(metrics["training"], figures / "training_curves.png"):
             metrics["figures"]["training_curves"] = "figures/training_curves.png"
@@ -240,10 +242,6 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
 
 def write_documents(metrics_path: str | Path) -> dict[str, Any]:
     """(Re)build report.md and index.html beside ``metrics_path`` from that file alone; return its dict."""
-    from focalad_rl.report.document import build_document
-    from focalad_rl.report.html import render_html
-    from focalad_rl.report.markdown import render_markdown
-
     metrics_path = Path(metrics_path)
     metrics = json.loads(metrics_path.read_text())
     sections = build_document(metrics)
@@ -260,8 +258,6 @@ def increase_rates(tables: dict[str, dict], open_loop: dict[str, dict]) -> dict[
     episodes; open loop: the stp3 planning collision average on nominal-val vs adversarial-val (open loop has no
     failure). Panels without both halves are left out.
     """
-    from focalad_rl.metrics.closed_loop import collision_increase_factor
-
     out: dict[str, dict[str, dict]] = {}
     closed = {name: {"nominal": t["scenarios"]["nominal"]["failure"]["rate"],
                      "adversarial": t["adversarial"]["failure"]["rate"],
@@ -280,8 +276,6 @@ def increase_rates(tables: dict[str, dict], open_loop: dict[str, dict]) -> dict[
 
 def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: ReportConfig, out: Path
                  ) -> tuple[list[dict[str, Any]], str]:
-    from focalad_rl.report.qualitative import contrasting_episodes, write_evidence
-
     q = config.qualitative
     records = {name: p["records"] for name, p in closed["policies"].items()}
     cases = contrasting_episodes(records["before"], records["after"], q.max_per_kind, q.fallback_example)
@@ -309,9 +303,6 @@ def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: Report
 
 def _check_splits(data: str | Path, splits: list[str]) -> None:
     """One-line ConfigError before any evaluation when ``data`` is not a dataset or lacks a split."""
-    from focalad_rl.data.dataset import load_manifest
-    from focalad_rl.data.shards import DatasetError
-
     try:
         known = load_manifest(data)["splits"]
     except DatasetError as err:

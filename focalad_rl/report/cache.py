@@ -23,6 +23,8 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from focalad_rl.checkpoint import WEIGHTS, read_checkpoint_info
+from focalad_rl.data.shards import MANIFEST
 from focalad_rl.runs import write_json_atomic
 
 CACHE_VERSION = 2  # bump when the layout of a cached value changes (2: failure / off-road rates and flags)
@@ -40,8 +42,6 @@ def file_sha256(path: str | Path) -> str:
 
 def checkpoint_fingerprint(checkpoint: str | Path) -> dict[str, str]:
     """``{"weights_sha256", "architecture_sha256"}`` of a FocalAD checkpoint directory."""
-    from focalad_rl.checkpoint import WEIGHTS, read_checkpoint_info
-
     info = read_checkpoint_info(checkpoint)
     return {"weights_sha256": file_sha256(Path(checkpoint) / WEIGHTS),
             "architecture_sha256": canonical_sha256(info["model"])}
@@ -49,8 +49,6 @@ def checkpoint_fingerprint(checkpoint: str | Path) -> dict[str, str]:
 
 def dataset_fingerprint(root: str | Path) -> str:
     """Hex sha256 of the dataset's ``manifest.json`` (it lists every shard file's sha256)."""
-    from focalad_rl.data.shards import MANIFEST
-
     return file_sha256(Path(root) / MANIFEST)
 
 

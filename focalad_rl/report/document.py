@@ -19,6 +19,11 @@ import math
 from typing import Any
 
 from focalad_rl.metrics.table import format_closed_loop_table, format_motion_table, format_planning_table
+from focalad_rl.report.curves import missing_curves, plotted_curves
+from focalad_rl.report.figures import empty_panel
+from focalad_rl.report.findings import OPEN_LOOP_THRESHOLDS, SCORE_TIE, SIGNIFICANCE
+from focalad_rl.report.overlay import LEGEND
+from focalad_rl.report.qualitative import KINDS
 
 CONVENTIONS = {"stp3": "ST-P3 / VAD / SparseDrive and the FocalAD paper: the value at T averages the steps "
                        "up to T",
@@ -92,8 +97,6 @@ def _summary(m: dict[str, Any]) -> dict[str, Any]:
 
 
 def _findings(m: dict[str, Any]) -> dict[str, Any]:
-    from focalad_rl.report.findings import OPEN_LOOP_THRESHOLDS, SCORE_TIE, SIGNIFICANCE
-
     findings = m["findings"]
     regressions = [f for f in findings if f["change"] == "regression"]
     improvements = [f for f in findings if f["change"] == "improvement"]
@@ -179,8 +182,6 @@ def _closed_loop(m: dict[str, Any]) -> dict[str, Any]:
 
 def _empty_increase_panels(m: dict[str, Any]) -> list[str]:
     """A sentence for each IncreaseRate panel left out because every value in it is zero."""
-    from focalad_rl.report.figures import empty_panel
-
     lines = []
     for panel, rows in m.get("increase_rate", {}).items():
         if rows and empty_panel(rows):
@@ -218,8 +219,6 @@ def _open_loop(m: dict[str, Any]) -> dict[str, Any]:
 
 
 def _training(m: dict[str, Any]) -> dict[str, Any]:
-    from focalad_rl.report.curves import missing_curves, plotted_curves
-
     t = m["training"]
     panels = plotted_curves(t)
     counts = {len(t["curves"][name]) for name, _ in panels}
@@ -239,9 +238,6 @@ def _training(m: dict[str, Any]) -> dict[str, Any]:
 
 
 def _qualitative(m: dict[str, Any]) -> dict[str, Any]:
-    from focalad_rl.report.overlay import LEGEND
-    from focalad_rl.report.qualitative import KINDS
-
     cases = m.get("qualitative", [])
     note = m.get("qualitative_note")
     blocks = [{"type": "paragraph", "text": note}] if note else []

@@ -17,6 +17,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from matplotlib.figure import Figure
+
+from focalad_rl.report.curves import plotted_curves
+
 NOMINAL_COLOR = "#4c72b0"
 ADVERSARIAL_COLOR = "#dd8452"
 FACTOR_COLOR = "#222222"
@@ -71,8 +75,6 @@ def headline_figure(closed_loop: dict[str, Any], order: list[str], roles: dict[s
         order: policy names in report order; roles: name → role ("before", "after", "baseline", "reference").
         significant: group key → McNemar p of the before→after failure change, only for significant changes.
     """
-    from matplotlib.figure import Figure
-
     policies = closed_loop["policies"]
     names = [n for n in order if n in policies]
     groups = headline_groups(closed_loop)
@@ -129,8 +131,6 @@ def increase_rate_figure(increase_rate: dict[str, dict[str, dict[str, Any]]], pa
     """Draw the non-empty panels of ``increase_rate`` ({panel: {policy: {"nominal", "adversarial", "factor"}}},
     rates as fractions, factor ``None`` when undefined) to ``path`` (PNG); ``None`` (no file) when every panel
     is empty."""
-    from matplotlib.figure import Figure
-
     panels = [p for p in PANEL_TITLES if increase_rate.get(p) and not empty_panel(increase_rate[p])]
     if not panels:
         return None
@@ -179,10 +179,6 @@ def training_curves_figure(training: dict[str, Any], path: str | Path) -> Path |
     critic learns) is shaded; the failure / collision panel also shows the curriculum's adversarial share
     (dashed, right axis), since the share of hard episodes moves that rate by itself.
     """
-    from matplotlib.figure import Figure
-
-    from focalad_rl.report.curves import plotted_curves
-
     panels = plotted_curves(training)
     if not panels:
         return None

@@ -40,6 +40,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from focalad_rl.metrics.closed_loop import EpisodeRecord
+
 MINUS = "\u2212"  # a real minus sign: "−50%" reads better than "-50%"
 SIGNIFICANCE = 0.05  # two-sided level of every exact test here
 #: driving-score changes below 1 pp (≈ 4.5 m of a 450 m route) count as ties in the sign test: otherwise a
@@ -175,8 +177,6 @@ def paired_scores(before: list[dict[str, Any]], after: list[dict[str, Any]]) -> 
         ``{"name": "exact sign test", "episodes": pairs, "better": after scored higher, "worse": lower,
         "p_value"}``.
     """
-    from focalad_rl.metrics.closed_loop import EpisodeRecord
-
     pairs = _pairs(before, after, lambda r: EpisodeRecord.from_dict(r).driving_score())
     better = sum(a > b + SCORE_TIE for b, a in pairs)
     worse = sum(a < b - SCORE_TIE for b, a in pairs)

@@ -21,9 +21,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+import torch
+from PIL import Image, ImageDraw
 
+import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.config import param
+from focalad_rl.envs.render import EgoView, ego_view, font, role_color
+from focalad_rl.episode_log import HEADING, X, Y
+from focalad_rl.evaluation.policies import FocalADPolicy
+from focalad_rl.metrics.closed_loop import EpisodeRecord
+from focalad_rl.report.overlay import draw_evidence, step_evidence
+from focalad_rl.scene import POLICY_DT, env_id, scene_from_observation
 
 KINDS = {"fixed": "before failed, after did not", "regressed": "after failed, before did not",
          "example": "no episode differs between before and after; an example episode"}
@@ -52,8 +62,6 @@ def failed(record: dict[str, Any]) -> bool:
     """The record's failure flag (any ending but the time limit); derived for records that predate the key."""
     if "failure" in record:
         return bool(record["failure"])
-    from focalad_rl.metrics.closed_loop import EpisodeRecord
-
     return EpisodeRecord.from_dict(record).failure
 
 
@@ -86,8 +94,6 @@ def _case(kind: str, before: dict[str, Any], after: dict[str, Any]) -> dict[str,
 
 def ego_view_config(config: QualitativeConfig):
     """The :class:`focalad_rl.envs.render.EgoView` of the report's animations."""
-    from focalad_rl.envs.render import EgoView
-
     return EgoView(pixels_per_m=config.pixels_per_m, ahead_m=65.0, behind_m=20.0, side_m=15.0)
 
 
@@ -100,18 +106,8 @@ def replay_with_evidence(checkpoint: str | Path, scenario: str, seed: int, diffi
         "speeds": [m/s, ...], "links": [[DrawnLink, ...] per frame], "failed": bool, "ending": "collision" |
         "off road" | "time limit" | "terminated", "end_time": s}``.
     """
-    import gymnasium as gym
-    import torch
-
-    import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
-    from focalad_rl.envs.ground_truth import HEADING, X, Y
-    from focalad_rl.envs.render import ego_view
-    from focalad_rl.evaluation.policies import FocalADPolicy
-    from focalad_rl.report.overlay import draw_evidence, step_evidence
-    from focalad_rl.scene import POLICY_DT, scene_from_observation
-
     policy = FocalADPolicy(checkpoint, name=label)  # the evaluation's exact action rule
-    env = gym.make(f"focalad/{scenario}-v0",
+    env = gym.make(env_id(scenario),
                    config={**policy.env_config, "difficulty": difficulty, "duration": duration})
     obs, info = env.reset(seed=seed)
     base = env.unwrapped
@@ -150,11 +146,6 @@ def compose_frame(case: dict[str, Any], replays: dict[str, dict[str, Any]], inde
     Above each view: the policy, its speed, and once its episode is over how it ended (red); below: ELAI's
     top-k picks as "rank α" with a swatch in the colour of the car each one points at.
     """
-    from PIL import Image, ImageDraw
-
-    from focalad_rl.envs.render import font, role_color
-    from focalad_rl.scene import POLICY_DT
-
     panels = list(replays.values())
     width, height = panels[0]["frames"][0].shape[1], panels[0]["frames"][0].shape[0]
     image = Image.new("RGB", (2 * MARGIN_PX + len(panels) * width + (len(panels) - 1) * GAP_PX,
@@ -194,8 +185,6 @@ def write_evidence(case: dict[str, Any], checkpoints: dict[str, str], difficulty
         "steps": {label: decisions}, "frame_size": [W, H] of the animation, "files": {"strip": path,
         "animation": path}}`` with paths relative to ``relative_to`` (the report directory).
     """
-    from PIL import Image
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = f"{case['kind']}-{case['scenario']}-seed{case['seed']}"

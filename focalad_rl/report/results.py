@@ -16,7 +16,14 @@ from pathlib import Path
 from typing import Any
 
 import focalad_rl
-from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
+from focalad_rl.evaluate import evaluate_checkpoint
+from focalad_rl.evaluation.closed_loop import (
+    ClosedLoopConfig,
+    compare_closed_loop,
+    held_out_seeds,
+    suite_scenarios,
+)
+from focalad_rl.evaluation.policies import BASELINE_NAMES, policy_from_spec
 from focalad_rl.report.cache import EvaluationCache, checkpoint_fingerprint, dataset_fingerprint, file_sha256
 
 ROLES = ("before", "after", "after-seed", "baseline", "reference")
@@ -26,8 +33,6 @@ REFERENCE_ORDER = ("expert", "lookahead-expert", "idm-planner", "constant-veloci
 
 
 def _available_references() -> tuple[str, ...]:
-    from focalad_rl.evaluation.policies import BASELINE_NAMES
-
     return tuple(name for name in REFERENCE_ORDER if name in BASELINE_NAMES)
 
 
@@ -75,8 +80,6 @@ class PolicySpec:
 
     def evaluable(self):
         """The closed-loop adapter (:mod:`focalad_rl.evaluation.policies`), named ``self.name``."""
-        from focalad_rl.evaluation.policies import policy_from_spec
-
         policy = policy_from_spec(self.source)  # the same rule as `evaluate --baselines`
         policy.name = self.name  # the references keep their own names unless the report renames them
         return policy
@@ -89,8 +92,6 @@ def open_loop_results(specs: list[PolicySpec], data: str, splits: list[str], eva
     Args:
         evaluate_config: a :class:`focalad_rl.evaluate.EvaluateConfig` (batch size, device, threads, checks).
     """
-    from focalad_rl.evaluate import evaluate_checkpoint
-
     data_sha = dataset_fingerprint(data)
     out: dict[str, dict[str, dict[str, float]]] = {}
     for spec in specs:
@@ -118,8 +119,6 @@ def closed_loop_results(specs: list[PolicySpec], suites: list[str], config: Clos
         ``{"protocol": compare_closed_loop's protocol, "policies": {name: {"env_config", "table", "records",
         "wall_s"}}}`` in the order of ``specs``.
     """
-    from focalad_rl.evaluation.closed_loop import compare_closed_loop, held_out_seeds, suite_scenarios
-
     protocol_key = {"suites": list(suites), "scenarios": suite_scenarios(suites),
                     "seeds": held_out_seeds(config.episodes_per_scenario, config.seed_base),
                     "difficulty": float(config.difficulty), "duration": float(config.duration)}

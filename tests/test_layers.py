@@ -1,0 +1,309 @@
+"""The layer order of docs/architecture.md, enforced on every import the code holds.
+
+Every ``import`` and ``from ... import`` is read with :mod:`ast`, at module level and inside functions, through
+pyproject's package-dir mapping (``focalad_rl.envs`` → ``envs/``, ``focalad_rl.algos`` → ``algos/``). A module
+may import its own layer or a lower one, never a higher one, and the module graph has no cycle. An import inside
+a function hides a dependency from the reader, so it is allowed only for an optional dependency
+(:data:`OPTIONAL`) or where :data:`LAZY_ALLOWED` says why.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+import tomllib
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Layers, lowest first. A module belongs to the first prefix it matches, longest prefix first.
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("contract", (
+        "focalad_rl.scene", "focalad_rl.action", "focalad_rl.episode_log", "focalad_rl.lane_relation",
+        # plumbing with no domain knowledge: typed configs, run directories, devices, signals, DDP
+        "focalad_rl.config", "focalad_rl.runs", "focalad_rl.runtime", "focalad_rl.signals",
+        "focalad_rl.distributed",
+    )),
+    ("envs", ("focalad_rl.envs",)),
+    ("learning", (
+        "focalad_rl.data", "focalad_rl.model", "focalad_rl.losses", "focalad_rl.metrics",
+        "focalad_rl.checkpoint",  # saves and loads models: beside them
+    )),
+    ("evaluation", ("focalad_rl.evaluation",)),
+    ("algos", ("focalad_rl.algos",)),
+    ("application", (
+        "focalad_rl.report", "focalad_rl.demo", "focalad_rl.cli", "focalad_rl.evaluate", "focalad_rl.mine",
+        "focalad_rl.__main__",
+    )),
+)
+# The package's own __init__ only carries the version; it sits with the contract.
+ROOT_PACKAGE_LAYER = "contract"
+
+#: Optional dependencies (dotted prefixes): not installed by default, so they are imported inside the function
+#: that needs them and the rest of the project works without them.
+OPTIONAL = (
+    "ray",  # extra [distributed]
+    "torchrl._comm.ray_runtime", "torchrl.collectors.distributed",  # torchrl's Ray backend, needs ray
+    "tensorboard",  # extra [tensorboard]
+)
+
+#: Single deferred imports of an installed package, (module, imported) → why.
+DEFERRED: dict[tuple[str, str], str] = {
+    ("focalad_rl.runs", "torchrl.record.loggers"):
+        "runs.py is imported by every command and by dataset loading; torchrl (~1 s) only for training logs",
+}
+
+_UNDER_EDIT = "function-level imports kept while this file is under active edit (issues 13/14); hoist them after"
+#: Modules whose function-level imports stay for now, module → why. An entry that no longer has one fails the
+#: test, so this list only shrinks.
+LAZY_ALLOWED: dict[str, str] = {
+    "focalad_rl.cli": _UNDER_EDIT + " (14)",
+    "focalad_rl.evaluate": _UNDER_EDIT + " (14)",
+    "focalad_rl.mine": _UNDER_EDIT + " (14)",
+    "focalad_rl.evaluation.closed_loop": _UNDER_EDIT + " (14)",
+    "focalad_rl.evaluation.mining": _UNDER_EDIT + " (14)",
+    "focalad_rl.evaluation.scenario_file": _UNDER_EDIT + " (14)",
+    "focalad_rl.envs.adversary_pool": _UNDER_EDIT + " (14)",
+    "focalad_rl.envs.base_env": _UNDER_EDIT + " (14); see also EDGE_ALLOWED",
+    "focalad_rl.envs.scenarios": _UNDER_EDIT + " (14)",
+    "focalad_rl.algos.adversary_pool": _UNDER_EDIT + " (14)",
+    "focalad_rl.algos.finetune": _UNDER_EDIT + " (14)",
+    "focalad_rl.algos.pretrain": _UNDER_EDIT + " (13)",
+    "focalad_rl.algos.dagger": _UNDER_EDIT + " (13)",
+    "focalad_rl.envs.lookahead": _UNDER_EDIT + " (13)",
+    "focalad_rl.data.collect": _UNDER_EDIT + " (13)",
+    "focalad_rl.data.rollout": _UNDER_EDIT + " (13)",
+}
+
+#: Upward or cyclic edges that stay for now, each with the reason. Same rule: a stale entry fails.
+EDGE_ALLOWED: dict[tuple[str, str], str] = {
+    # FocalADEnv._reset looks the scenario's setup up in scenarios.SETUPS (imported inside the method), and
+    # scenarios.py subclasses FocalADEnv. Breaking the cycle means moving the env classes out of scenarios.py
+    # (setups and classes in two modules): a restructuring of two files issue 14 is editing now. Do it after.
+    ("focalad_rl.envs.base_env", "focalad_rl.envs.scenarios"): "cycle with scenarios.py, see the comment above",
+}
+
+
+def _package_dirs() -> dict[str, Path]:
+    mapping = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    return {package: ROOT / folder for package, folder in mapping.items()}
+
+
+def _modules() -> dict[str, Path]:
+    """Every module of the project by its import name (``focalad_rl.envs.base_env`` → envs/base_env.py)."""
+    modules = {}
+    for package, folder in _package_dirs().items():
+        for path in folder.rglob("*.py"):
+            parts = list(path.relative_to(folder).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            modules[".".join([package, *parts])] = path
+    return modules
+
+
+MODULES = _modules()
+
+
+class _Imports(ast.NodeVisitor):
+    """Collect (imported module, line, inside a function) for one module."""
+
+    def __init__(self, module: str, is_package: bool) -> None:
+        self.package = module if is_package else module.rpartition(".")[0]
+        self.depth = 0
+        self.found: list[tuple[str, int, bool]] = []
+
+    def visit_FunctionDef(self, node):
+        self.depth += 1
+        self.generic_visit(node)
+        self.depth -= 1
+
+    visit_AsyncFunctionDef = visit_FunctionDef
+    visit_Lambda = visit_FunctionDef
+
+    def visit_Import(self, node):
+        for alias in node.names:
+            self.found.append((alias.name, node.lineno, self.depth > 0))
+
+    def visit_ImportFrom(self, node):
+        if node.level:
+            base = self.package.split(".")
+            base = base[:len(base) - (node.level - 1)]
+            source = ".".join(base + ([node.module] if node.module else []))
+        else:
+            source = node.module
+        for alias in node.names:
+            # `from pkg import submodule` depends on the submodule; `from pkg import name` on pkg itself
+            target = f"{source}.{alias.name}"
+            self.found.append((target if target in MODULES else source, node.lineno, self.depth > 0))
+
+
+def _owner(name: str) -> str | None:
+    """The project module an imported dotted name lives in (None for third-party)."""
+    while name:
+        if name in MODULES:
+            return name
+        name = name.rpartition(".")[0]
+    return None
+
+
+def _imports() -> list[tuple[str, str, int, bool]]:
+    """(importer, imported name, line, inside a function) over the whole project."""
+    out = []
+    for module, path in sorted(MODULES.items()):
+        visitor = _Imports(module, path.name == "__init__.py")
+        visitor.visit(ast.parse(path.read_text(), filename=str(path)))
+        out.extend((module, name, line, in_function) for name, line, in_function in visitor.found)
+    return out
+
+
+IMPORTS = _imports()
+
+
+def layer_of(module: str) -> int:
+    if module == "focalad_rl":
+        return [name for name, _ in LAYERS].index(ROOT_PACKAGE_LAYER)
+    best = None
+    for rank, (_, prefixes) in enumerate(LAYERS):
+        for prefix in prefixes:
+            if (module == prefix or module.startswith(prefix + ".")) and (best is None or len(prefix) > best[0]):
+                best = (len(prefix), rank)
+    if best is None:
+        raise AssertionError(f"{module} belongs to no layer: add it to LAYERS in tests/test_layers.py")
+    return best[1]
+
+
+def _edges() -> dict[tuple[str, str], list[int]]:
+    edges: dict[tuple[str, str], list[int]] = {}
+    for module, name, line, _ in IMPORTS:
+        target = _owner(name)
+        if target is not None and target != module:
+            edges.setdefault((module, target), []).append(line)
+    return edges
+
+
+EDGES = _edges()
+
+
+def _where(module: str, lines: list[int]) -> str:
+    return f"{MODULES[module].relative_to(ROOT)}:{','.join(map(str, lines))}"
+
+
+def test_the_walk_sees_mapped_packages_and_function_level_imports():
+    assert MODULES["focalad_rl.envs"] == ROOT / "envs" / "__init__.py"
+    assert MODULES["focalad_rl.algos.finetune"] == ROOT / "algos" / "finetune.py"
+    assert ("focalad_rl.envs.base_env", "focalad_rl.envs.scenarios") in EDGES  # imported inside _reset
+    assert ("focalad_rl.algos.sb3_baseline", "focalad_rl.envs.wrappers") in EDGES  # `from pkg import name`
+
+
+def test_every_module_has_a_layer():
+    for module in MODULES:
+        layer_of(module)
+
+
+def test_no_upward_import():
+    bad = []
+    for (source, target), lines in sorted(EDGES.items()):
+        if layer_of(target) > layer_of(source) and (source, target) not in EDGE_ALLOWED:
+            bad.append(f"{_where(source, lines)} ({LAYERS[layer_of(source)][0]}) imports {target} "
+                       f"({LAYERS[layer_of(target)][0]})")
+    assert not bad, "upward imports (a lower layer must not import a higher one):\n" + "\n".join(bad)
+
+
+#: The model knows nothing of highway-env (it eats scene tensors) and metrics are pure functions of arrays:
+#: these import only the contract layer and each other, never envs or data, although they share a layer.
+PURE = ("focalad_rl.model", "focalad_rl.losses", "focalad_rl.metrics")
+
+
+def _within(module: str, prefixes: tuple[str, ...]) -> bool:
+    return any(module == p or module.startswith(p + ".") for p in prefixes)
+
+
+def test_model_losses_and_metrics_import_only_the_contract():
+    bad = [f"{_where(source, lines)} imports {target}" for (source, target), lines in sorted(EDGES.items())
+           if _within(source, PURE) and not _within(target, PURE) and layer_of(target) != 0]
+    assert not bad, "model/losses/metrics must depend on the contract only:\n" + "\n".join(bad)
+
+
+def _cycles(edges) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan)."""
+    graph: dict[str, list[str]] = {}
+    for source, target in edges:
+        graph.setdefault(source, []).append(target)
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    out = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for succ in graph.get(node, ()):
+            if succ not in index:
+                visit(succ)
+                low[node] = min(low[node], low[succ])
+            elif succ in on_stack:
+                low[node] = min(low[node], index[succ])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return out
+
+
+def test_no_import_cycle():
+    edges = [edge for edge in EDGES if edge not in EDGE_ALLOWED]
+    cycles = _cycles(edges)
+    assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def _optional(name: str) -> bool:
+    return any(name == prefix or name.startswith(prefix + ".") for prefix in OPTIONAL)
+
+
+def _lazy(module: str, name: str, in_function: bool) -> bool:
+    """A function-level import that no rule allows by itself."""
+    return in_function and not _optional(name) and (module, name) not in DEFERRED
+
+
+def test_function_level_imports_are_for_optional_dependencies():
+    bad = []
+    for module, name, line, in_function in IMPORTS:
+        if _lazy(module, name, in_function) and module not in LAZY_ALLOWED:
+            bad.append(f"{_where(module, [line])} imports {name} inside a function")
+    assert not bad, ("imports inside functions (move them to the top, or list an optional dependency in "
+                     "OPTIONAL):\n" + "\n".join(bad))
+
+
+def test_allow_lists_hold_only_live_entries():
+    lazy = {module for module, name, _, in_function in IMPORTS if _lazy(module, name, in_function)}
+    assert not set(LAZY_ALLOWED) - lazy, f"stale LAZY_ALLOWED entries: {sorted(set(LAZY_ALLOWED) - lazy)}"
+    deferred = {(module, name) for module, name, _, in_function in IMPORTS if in_function}
+    assert not set(DEFERRED) - deferred, f"stale DEFERRED entries: {sorted(set(DEFERRED) - deferred)}"
+    stale = [edge for edge in EDGE_ALLOWED if edge not in EDGES]
+    assert not stale, f"stale EDGE_ALLOWED entries: {stale}"
+
+
+def test_the_checker_catches_an_upward_import_and_a_cycle():
+    assert layer_of("focalad_rl.envs.base_env") < layer_of("focalad_rl.algos.finetune")
+    assert _cycles([("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")]) == [["a", "b", "c"]]
+
+
+@pytest.mark.parametrize("name", ["focalad_rl.envs", "focalad_rl.algos"])
+def test_mapped_packages_are_never_top_level(name):
+    short = name.rpartition(".")[2]
+    bad = [f"{_where(m, [line])}" for m, imported, line, _ in IMPORTS
+           if imported == short or imported.startswith(short + ".")]
+    assert not bad, f"import {short} (not {name}): " + ", ".join(bad)
