@@ -27,7 +27,7 @@ from collections.abc import Callable
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers the stock ids)
 
-from focalad_rl.envs.fast_sim import enable_fast_simulation
+from focalad_rl.envs.fast import enable_fast_simulation
 
 STOCK_IDS = ("highway-v0", "highway-fast-v0", "merge-v0")
 

@@ -103,7 +103,7 @@ class FocalADEnv(AbstractEnv):
                                        adversary_id=adversary.agent_id if adversary is not None else -1,
                                        adversary_params=params)
         if self.config["fast_simulation"]:
-            from focalad_rl.envs.fast_sim import enable_fast_simulation
+            from focalad_rl.envs.fast import enable_fast_simulation
 
             enable_fast_simulation(self.road)
         self._warm_up()
@@ -136,7 +136,7 @@ class FocalADEnv(AbstractEnv):
         if isinstance(vehicle, adversaries.ScriptedVehicle):
             vehicle._dt = 1.0 / self.config["simulation_frequency"]
         if self.config["fast_simulation"] and getattr(self, "ground_truth", None) is not None:
-            from focalad_rl.envs.fast_sim import fast_vehicle
+            from focalad_rl.envs.fast import fast_vehicle
 
             vehicle = fast_vehicle(vehicle)
         return vehicle

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from focalad_rl.envs.fast_vehicles import velocity_xy
+from focalad_rl.envs.fast import velocity_xy
 from focalad_rl.envs.road import MAIN_EDGE
 from focalad_rl.episode_log import (
     ACCELERATION,

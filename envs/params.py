@@ -78,7 +78,7 @@ ENV_SPECS: dict[str, Spec] = {
     "difficulty": Spec(0.5, 0.0, 1.0, doc="0 = mild adversary, 1 = the hardest within the ranges"),
     "ego_driver": Spec("policy", choices=("policy", "expert"),
                        doc="'policy' executes the action; 'expert' lets the privileged expert drive"),
-    "fast_simulation": Spec(True, doc="use the exact fast road/vehicle layer (envs/fast_sim.py)"),
+    "fast_simulation": Spec(True, doc="use the exact fast road/vehicle layer (envs/fast/)"),
     "simulation_frequency": Spec(SIMULATION_FREQUENCY, 1, 100, doc="Hz"),
     "policy_frequency": Spec(POLICY_FREQUENCY, 1, 10, doc="Hz; the scene history assumes 2 Hz"),
     "adversarial_probability": Spec(1.0, 0.0, 1.0, doc="mixture only: share of adversarial episodes"),

@@ -14,7 +14,7 @@ from highway_env.vehicle.behavior import IDMVehicle, LinearVehicle
 from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
 from highway_env.vehicle.objects import Landmark, Obstacle
 
-from focalad_rl.envs.fast_sim import (
+from focalad_rl.envs.fast import (
     AxisAlignedStraightLane,
     FastRoad,
     FastRoadNetwork,
@@ -161,7 +161,7 @@ def test_neighbours_match_stock_on_random_multi_segment_scenes(connected: bool) 
 
 
 def test_separating_axis_prefilter_only_skips_pairs_the_stock_test_ignores() -> None:
-    from focalad_rl.envs.fast_road import _clearly_apart
+    from focalad_rl.envs.fast.road import _clearly_apart  # a white-box test of the fast layer
 
     road = Road(RoadNetwork.straight_road_network(3))
     rng = np.random.default_rng(11)

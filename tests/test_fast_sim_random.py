@@ -15,7 +15,7 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
-from focalad_rl.envs.fast_sim import enable_fast_simulation
+from focalad_rl.envs.fast import enable_fast_simulation
 
 
 def network(kind):

@@ -34,6 +34,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("algos", ("focalad_rl.algos",)),
     ("application", (
         "focalad_rl.report", "focalad_rl.demo", "focalad_rl.cli", "focalad_rl.evaluate", "focalad_rl.mine",
+        "focalad_rl.bench",
         "focalad_rl.__main__",
     )),
 )
@@ -299,6 +300,18 @@ def test_allow_lists_hold_only_live_entries():
 def test_the_checker_catches_an_upward_import_and_a_cycle():
     assert layer_of("focalad_rl.envs.base_env") < layer_of("focalad_rl.algos.finetune")
     assert _cycles([("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")]) == [["a", "b", "c"]]
+
+
+#: The fast simulation is one subpackage behind one switch: outside it, only its public API is imported.
+FAST = "focalad_rl.envs.fast"
+
+
+def test_only_the_fast_layers_public_api_is_imported():
+    bad = [f"{_where(source, lines)} imports {target}" for (source, target), lines in sorted(EDGES.items())
+           if target.startswith(FAST + ".") and not _within(source, (FAST,))]
+    assert not bad, f"import {FAST} (its __init__), not its modules:\n" + "\n".join(bad)
+    assert "fast" not in {path.stem.partition("_")[0] for path in (ROOT / "envs").glob("*.py")}, \
+        "fast-layer modules belong in envs/fast/"
 
 
 @pytest.mark.parametrize("name", ["focalad_rl.envs", "focalad_rl.algos"])

@@ -1,8 +1,12 @@
 """Exact fast simulation for highway-env: same seeds and actions, bit-identical episodes, several times faster.
 
+This subpackage is the fast layer; the env switches it on with ``fast_simulation`` (default true) and nothing
+outside imports its modules, only the names below. ``clip_value`` and ``velocity_xy`` are exact on either layer
+(the env code reads vehicles and clips scalars with them whether the switch is on or off).
+
 Opt in on an already-built road (e.g. right after an env's ``_create_vehicles``)::
 
-    from focalad_rl.envs.fast_sim import enable_fast_simulation, fast_vehicle
+    from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle
     enable_fast_simulation(env.unwrapped.road)      # after every reset: reset() builds a new road
     road.vehicles.append(fast_vehicle(spawned))      # vehicles added later (optional: unconverted ones work)
 
@@ -21,15 +25,15 @@ from __future__ import annotations
 
 from highway_env.road.road import Road
 
-from focalad_rl.envs.fast_network import (
+from focalad_rl.envs.fast.network import (
     AxisAlignedSineLane,
     AxisAlignedStraightLane,
     FastRoadNetwork,
     accelerate_lane,
     accelerate_network,
 )
-from focalad_rl.envs.fast_road import FastRoad, fast_road_class
-from focalad_rl.envs.fast_vehicles import clip_scalar, fast_class, fast_vehicle
+from focalad_rl.envs.fast.road import FastRoad, fast_road_class
+from focalad_rl.envs.fast.vehicles import clip_scalar, clip_value, fast_class, fast_vehicle, velocity_xy
 
 __all__ = [
     "AxisAlignedSineLane",
@@ -39,10 +43,12 @@ __all__ = [
     "accelerate_lane",
     "accelerate_network",
     "clip_scalar",
+    "clip_value",
     "enable_fast_simulation",
     "fast_class",
     "fast_road_class",
     "fast_vehicle",
+    "velocity_xy",
 ]
 
 

@@ -34,10 +34,10 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import RoadObject
 
-from focalad_rl.envs import fast_road
-from focalad_rl.envs.fast_network import AxisAlignedStraightLane
-from focalad_rl.envs.fast_road import FastRoad
-from focalad_rl.envs.fast_subclass import derive_fast_subclass, inherited_after
+from focalad_rl.envs.fast import road as fast_road
+from focalad_rl.envs.fast.network import AxisAlignedStraightLane
+from focalad_rl.envs.fast.road import FastRoad
+from focalad_rl.envs.fast.subclass import derive_fast_subclass, inherited_after
 
 _FLOAT_TYPES = (float, np.float64)
 _BOUND_TYPES = (int, float, np.float64)

@@ -16,7 +16,7 @@ from highway_env.road.lane import AbstractLane, SineLane, StraightLane
 from highway_env.road.road import LaneIndex, RoadNetwork
 from highway_env.utils import get_class_path
 
-from focalad_rl.envs.fast_subclass import derive_fast_subclass
+from focalad_rl.envs.fast.subclass import derive_fast_subclass
 
 _TWO_PI = 2 * math.pi
 _FLOAT64 = np.dtype(np.float64)

@@ -21,8 +21,8 @@ from highway_env.road.road import LaneIndex, Road
 from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Landmark, RoadObject
 
-from focalad_rl.envs.fast_network import AxisAlignedStraightLane, accelerate_network
-from focalad_rl.envs.fast_subclass import derive_fast_subclass, is_fast_subclass
+from focalad_rl.envs.fast.network import AxisAlignedStraightLane, accelerate_network
+from focalad_rl.envs.fast.subclass import derive_fast_subclass, is_fast_subclass
 
 _NEIGHBOUR_MARGIN = 1  # margin of the stock on_lane test in Road.neighbour_vehicles [m]
 _PREFILTER_TOLERANCE = 1e-6  # relative slack of the collision prefilter; float error is ~1e-15 [-]
