@@ -63,3 +63,16 @@ def test_the_documented_yaw_difference_is_the_measured_one():
         gap = np.degrees(np.abs(yaw_from_trajectory(xy) - _sparsedrive_yaw(xy)))
         assert f"{gap.max():.1f}° at {speed} m/s" == stated and stated in doc
         assert np.flatnonzero(gap > 1e-9).tolist() == [0, 1, 3, 4]  # "points 1, 2, 4 and 5 of 6 differ"
+
+
+def test_reliability_md_quotes_the_measured_resume_bound():
+    """Issue #17.6: the bound in reliability.md is the one docs/results/resume_bound/summary.md computed."""
+    results = ROOT / "docs" / "results" / "resume_bound"
+    bound = next(line for line in (results / "summary.md").read_text().splitlines() if line.startswith("Bound"))
+    failure, score, ret, spread_failure, spread_return = re.findall(r"[-+]?\d+\.?\d*", bound.split(":", 1)[1])
+    text = " ".join((ROOT / "docs" / "reliability.md").read_text().split())
+    assert f"differs from the uninterrupted one's by at most {failure} points" in text
+    assert f"driving score by at most {score}" in text and f"by at most {ret};" in text
+    assert f"differ among themselves by {spread_failure} points of failure and {spread_return} in return" in text
+    for name in ("run.sh", "closed_loop.json", "finetune_s0-resumed.json", "stop_s2.txt"):
+        assert (results / name).is_file(), name
