@@ -19,6 +19,7 @@ SMALLEST = {
     "model_speed.py": ["--json", "--runs", "2", "--warmup", "1", "--batch", "2", "--train-steps", "1"],
     "scenario_bite.py": ["--seeds", "1", "--workers", "1"],
     "collect_scaling.py": ["--backends", "single", "--repeats", "1", "--batches", "1", "--steps", "4"],
+    "mine_speed.py": ["--seeds", "1", "--budget", "1", "--workers", "1", "--scenarios", "cut-in"],
     "memory_soak.py": ["--minutes", "0.05", "--interval", "1", "--tiny", "--set", "duration=3.0", "--set",
                        "ppo.frames_per_batch=16", "--set", "ppo.minibatch_size=8", "--set", "threads=1",
                        "--set", "device=cpu"],
