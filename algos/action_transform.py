@@ -6,7 +6,7 @@ plan mode index in [0, Kp-1]) and, on the way into the base env, hands it only t
 ``TransformedEnv._step`` applies the inverse to a shallow copy, so the collected tensordict keeps the full
 13-vector: its first 12 entries are exactly what the env executed, and the 13th is the mode the log-prob needs.
 
-    env = TransformedEnv(EnvFactory("focalad/adversarial-v0", {"duration": 3.0})(), PlanModeAction(6))
+    env = FinetuneEnvFactory("focalad/adversarial-v0", {"duration": 3.0})()  # GymWrapper + PlanModeAction(6) + ...
 """
 
 from __future__ import annotations

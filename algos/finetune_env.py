@@ -12,26 +12,36 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import gymnasium as gym
 import highway_env  # noqa: F401  (spawned workers start with an empty registry)
+import torch
+from torchrl.data import Categorical
 from torchrl.envs import GymWrapper, RewardSum, SerialEnv, TransformedEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 
-import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
+import focalad_rl.envs as suite
 from focalad_rl.algos.action_transform import PlanModeAction
+
+CRASHED_SPEC = Categorical(2, shape=(), dtype=torch.bool)
 
 
 @dataclass(eq=False)  # hashable by identity: torchrl puts the factories in a set
 class FinetuneEnvFactory:
-    """Picklable factory of one transformed env (spawned workers import everything inside ``__call__``)."""
+    """``FinetuneEnvFactory("focalad/cut-in-v0", {"difficulty": 0.7})()`` → the torchrl env PPO trains in.
+
+    Picklable and spawn-safe: a spawned worker that unpickles it imports this module, which imports
+    ``highway_env`` and ``focalad_rl.envs`` (registering the ids). ``env_id`` is one of
+    ``focalad_rl.envs.SUITE_IDS`` (anything else: ``ValueError``); ``config`` holds env config overrides
+    (envs/params.py); ``plan_modes`` is the actor's Kp, the range of the 13th action entry.
+    """
 
     env_id: str
     config: dict[str, Any] = field(default_factory=dict)
     plan_modes: int = 6
 
     def __call__(self):
-        base = GymWrapper(gym.make(self.env_id, config=dict(self.config)))
-        base.set_info_dict_reader(default_info_dict_reader(["crashed"]))
+        base = GymWrapper(suite.make(self.env_id, config=dict(self.config)))
+        # declared bool (the env's info is a bool): inferred, the spec said float32 and check_env_specs failed
+        base.set_info_dict_reader(default_info_dict_reader(["crashed"], spec={"crashed": CRASHED_SPEC}))
         return TransformedEnv(base, PlanModeAction(self.plan_modes)).append_transform(RewardSum())
 
 

@@ -111,14 +111,6 @@ def load_config_dict(schema: type[T], data: dict[str, Any], source: str = "dict"
     return _build(schema, data, prefix="", source=source)
 
 
-def apply_override(config: T, item: str) -> T:
-    """Return a copy of ``config`` with one ``dotted.key=value`` override (value parsed as YAML) applied."""
-    key, value = _parse_override(item)
-    data = dataclasses.asdict(config)
-    _merge_override(type(config), data, key.split("."), value, full_key=key)
-    return _build(type(config), data, prefix="", source="--set")
-
-
 def _parse_override(item: str) -> tuple[str, Any]:
     if "=" not in item:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. ppo.lr=1e-5")

@@ -10,7 +10,7 @@ import torch
 
 from focalad_rl import scene as S
 from focalad_rl.cli import main
-from focalad_rl.config import ConfigError, apply_override
+from focalad_rl.config import ConfigError, load_config
 from focalad_rl.data import DatasetError, load_manifest, load_split, minibatches, open_split
 from focalad_rl.data.collect import collect, plan_jobs
 from focalad_rl.data.config import CollectConfig, check_collect_config
@@ -25,10 +25,7 @@ TINY = ["nominal_train.episodes=2", "nominal_val.episodes=2", "adversarial_val.e
 
 
 def tiny_config(*extra: str) -> CollectConfig:
-    config = CollectConfig()
-    for item in (*TINY, *extra):
-        config = apply_override(config, item)
-    return config
+    return load_config(CollectConfig, None, [*TINY, *extra])
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,5 @@
-"""torchrl compatibility: check_env_specs through GymWrapper, SerialEnv and ParallelEnv (spawned workers)."""
+"""torchrl compatibility of the env PPO trains in (FinetuneEnvFactory: GymWrapper → PlanModeAction → RewardSum):
+check_env_specs alone, in SerialEnv and in ParallelEnv (spawned workers)."""
 
 import pytest
 import torch
@@ -6,7 +7,7 @@ from torchrl.envs import ParallelEnv, SerialEnv
 from torchrl.envs.utils import check_env_specs
 
 import focalad_rl.envs as E
-from focalad_rl.envs.torchrl_env import EnvFactory
+from focalad_rl.algos.finetune_env import FinetuneEnvFactory as EnvFactory
 
 SHORT = {"duration": 2.0}
 
@@ -19,6 +20,11 @@ def test_check_env_specs_gym_wrapper(env_id):
     td = env.reset()
     assert td["agents"].shape == (16, 4, 8) and td["agents_valid"].dtype in (torch.int8, torch.bool)
     env.close()
+
+
+def test_unknown_id_is_refused_by_name():
+    with pytest.raises(ValueError, match="unknown scenario id 'focalad/nope-v0'"):
+        EnvFactory("focalad/nope-v0")()
 
 
 @pytest.mark.parametrize("env_id", ["focalad/nominal-v0", "focalad/adversarial-v0"])

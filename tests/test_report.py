@@ -149,9 +149,13 @@ def test_after_seeds_make_open_loop_findings_use_the_seed_spread(workspace):
 
 def test_bad_baseline_is_one_line_error(workspace, capsys):
     root = workspace["root"]
-    assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--baseline",
+    assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--baselines",
                  "no-equals-sign", "--out", str(root / "bad")]) == 2
     assert "NAME=CKPT" in capsys.readouterr().err
+    assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--baseline",
+                 "no-equals-sign", "--out", str(root / "bad")]) == 2  # the old spelling: a deprecation line too
+    err = capsys.readouterr().err
+    assert "--baseline is deprecated" in err and "NAME=CKPT" in err
     assert main(["report", "--before", str(root / "before"), "--after", str(root / "nowhere"),
                  "--out", str(root / "bad")]) == 2
     assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--data",

@@ -1,7 +1,7 @@
 """``focalad-rl report``: the before-and-after robustness report of a fine-tuning.
 
     focalad-rl report --before pretrained/focalad-highway --after runs/finetune/x/checkpoints/last \
-        --baseline no-elai=runs/pretrain/no-elai/checkpoints/last --data data/highway \
+        --baselines no-elai=runs/pretrain/no-elai/checkpoints/last --data data/highway \
         --run runs/finetune/x --out reports/x
 
 1. evaluate (or reuse from the cache, :mod:`focalad_rl.report.cache`): open loop on the dataset splits for
@@ -35,10 +35,12 @@ Strict JSON (no NaN): undefined values are ``null``.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import shlex
 import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -96,8 +98,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--before", required=True,
                         help="checkpoint before fine-tuning (e.g. the pretrained one)")
     parser.add_argument("--after", required=True, help="checkpoint after fine-tuning")
-    parser.add_argument("--baseline", action="append", default=[], metavar="NAME=CKPT",
-                        help="also compare NAME: a checkpoint directory or an SB3 .zip (repeatable)")
+    parser.add_argument("--baselines", nargs="+", action="extend", default=[], metavar="NAME=CKPT",
+                        help="also compare NAME: a checkpoint directory or an SB3 run directory / .zip (the "
+                             "spelling of evaluate --baselines; NAME is required here)")
+    # the old spelling, one NAME=CKPT per flag: still accepted, with a deprecation line
+    parser.add_argument("--baseline", dest="baseline_deprecated", action="append", default=[], help=argparse.SUPPRESS)
     parser.add_argument("--after-seed", action="append", default=[], metavar="CKPT",
                         help="the same fine-tune from another training seed: scored open loop (rows after-seed1, "
                              "...), so open-loop findings need the change beyond the seed spread (repeatable)")
@@ -115,17 +120,21 @@ def run(args, config: ReportConfig, run_dir) -> int:
         config.closed_loop.workers = args.workers
     if args.no_cache:
         config.cache = False
+    if args.baseline_deprecated:
+        print("report: --baseline is deprecated, write --baselines NAME=CKPT [NAME=CKPT ...] (as evaluate does)",
+              file=sys.stderr)
+    items = [*args.baselines, *args.baseline_deprecated]
     baselines = {}
-    for item in args.baseline:
+    for item in items:
         name, sep, source = item.partition("=")
         if not sep or not name or not source:
-            raise ConfigError(f"report: --baseline expects NAME=CKPT, got {item!r}")
+            raise ConfigError(f"report: --baselines expects NAME=CKPT, got {item!r}")
         baselines[name] = source
     for empty in (run_dir.logs, run_dir.checkpoints):  # the CLI makes them for every command; unused here
         if empty.is_dir() and not any(empty.iterdir()):
             empty.rmdir()
     command = shlex.join(["focalad-rl", "report", "--before", args.before, "--after", args.after,
-                          *[f"--baseline={b}" for b in args.baseline],
+                          *[f"--baselines={b}" for b in items],
                           *[f"--after-seed={b}" for b in args.after_seed],
                           *(["--data", args.data] if args.data else []),
                           *(["--run", args.run] if args.run else []), "--out", str(run_dir.root),
@@ -149,7 +158,7 @@ def policy_specs(before: str, after: str, baselines: dict[str, str], references:
                   for i, source in enumerate(after_seeds, start=1)]
         for name, source in baselines.items():
             if name in RESERVED_NAMES or name.startswith("after-seed"):
-                raise ValueError(f"--baseline name {name!r} is reserved ({', '.join(RESERVED_NAMES)})")
+                raise ValueError(f"--baselines name {name!r} is reserved ({', '.join(RESERVED_NAMES)})")
             specs.append(PolicySpec.from_source(name, "baseline", source))
         specs += [PolicySpec.from_source(name, "reference", name) for name in references]
     except ValueError as err:
