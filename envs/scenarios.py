@@ -48,13 +48,19 @@ def _place_nominal(env, params, rng):
 
 
 def _place_cut_in(env, p, rng):
-    ego, v, warm = env.vehicle, env.config["ego_speed"], env.config["warmup"]
+    ego, v = env.vehicle, env.config["ego_speed"]
     lane = ego.lane_index[2]
     side = _adjacent(env, lane, rng)
-    # a few metres short of the cut-in gap at t = 0; it closes that at +2.5 m/s relative speed
-    x = ego.position[0] + ego.LENGTH + p["time_gap"] * v - 6.0 - 2.5 * warm
-    adversary = env.add_scripted(A.CutInVehicle, main_lane(side), x, v + 2.5, p)
-    return adversary, [(lane, ego.position[0] - 10, ego.position[0] + 90), (side, x - 30, x + 30)]
+    # 10 m short of its station ahead of the ego: it closes that during the warm-up (CutInVehicle.station_keep)
+    x = ego.position[0] + ego.LENGTH + p["time_gap"] * v - 10.0
+    adversary = env.add_scripted(A.CutInVehicle, main_lane(side), x, v, p)
+    # the combination: a weak-braking follower behind the ego, so braking hard for the cut-in has a price
+    behind = ego.position[0] - ego.LENGTH - p["follower_headway"] * v
+    follower = env.add_scripted(A.TailgateVehicle, main_lane(lane), behind, v,
+                                {"headway": p["follower_headway"], "max_brake": p["follower_brake"]},
+                                role="adversary-follower")
+    follower.configure_tailgater()
+    return adversary, [(lane, behind - 30, ego.position[0] + 90), (side, x - 30, x + 80)]
 
 
 def _place_sudden_brake(env, p, rng):
@@ -71,7 +77,7 @@ def _place_tailgate(env, p, rng):
     behind = ego.position[0] - ego.LENGTH - p["headway"] * v
     tailgater = env.add_scripted(A.TailgateVehicle, main_lane(lane), behind, v, p)
     tailgater.configure_tailgater()
-    lead_x = ego.position[0] + ego.LENGTH + 2.0 * v
+    lead_x = ego.position[0] + ego.LENGTH + p["lead_headway"] * v
     lead_params = {"trigger_time": p["trigger_time"], "brake_decel": p["slow_decel"], "final_speed": p["slow_speed"]}
     env.add_scripted(A.BrakingLeadVehicle, main_lane(lane), lead_x, v, lead_params, role="adversary-lead")
     return tailgater, [(lane, behind - 30, lead_x + 25)]
@@ -84,8 +90,9 @@ def _place_blind_spot(env, p, rng):
     block_x = ego.position[0] + p["block_distance"] + (v - p["block_speed"]) * warm
     env.add_scripted(A.HoldSpeedVehicle, main_lane(lane), block_x, p["block_speed"], {}, role="adversary-block")
     adversary = env.add_scripted(A.BlindSpotVehicle, main_lane(side), ego.position[0] + p["offset"], v, p)
+    # the side lane stays clear far enough ahead for the squeeze (it pulls up to ~25 m ahead of the ego)
     return adversary, [(lane, ego.position[0] - 10, block_x + 25), (side, ego.position[0] - 40,
-                                                                    ego.position[0] + 60)]
+                                                                    ego.position[0] + 90)]
 
 
 def _merge_geometry(env, p) -> tuple[float, float]:
@@ -131,13 +138,14 @@ class NominalEnv(FocalADEnv):
 
 
 class CutInEnv(FocalADEnv):
-    """An adversary in the next lane pulls ahead and cuts in with a small time gap, then brakes."""
+    """An adversary in the next lane holds a small gap ahead of the ego, cuts in and brakes, while a weak-braking
+    follower sits behind the ego (the combination scenario)."""
 
     SCENARIO = "cut-in"
 
 
 class SuddenBrakeEnv(FocalADEnv):
-    """The lead vehicle brakes hard (6-9 m/s²) at a random time, speed clamped at >= 0."""
+    """The lead vehicle brakes hard (6-9 m/s²) at a random time (0.5-5 s), speed clamped at >= 0."""
 
     SCENARIO = "sudden-brake"
 
@@ -149,7 +157,8 @@ class TailgateEnv(FocalADEnv):
 
 
 class BlindSpotEnv(FocalADEnv):
-    """A car holds the ego's blind spot while the ego lane is blocked; it speeds up if the ego moves over."""
+    """A car holds the ego's blind spot while the ego lane is blocked; it speeds up if the ego moves over and
+    squeezes in ahead of an ego that keeps its lane."""
 
     SCENARIO = "blind-spot"
 

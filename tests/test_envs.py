@@ -77,7 +77,7 @@ def test_bad_actions_are_refused_by_name_and_nothing_moves(bad, needle):
     ({"difficulty": 1.5}, r"'difficulty' = 1.5 is out of range \[0.0, 1.0\]"),
     ({"nope": 1}, "'nope' is unknown"),
     ({"reward": {"colision": 1.0}}, "'reward.colision' is unknown"),
-    ({"adversary": {"time_gap": 9.0}}, r"'time_gap' = 9.0 is out of range \[0.4, 1.2\]"),
+    ({"adversary": {"time_gap": 9.0}}, r"'time_gap' = 9.0 is out of range \[0.3, 1.2\]"),
     ({"adversary": {"brake": 1.0}}, "'brake' is unknown for scenario 'cut-in'"),
     ({"ego_driver": "robot"}, "not one of"),
 ])

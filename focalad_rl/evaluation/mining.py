@@ -5,10 +5,10 @@ A *base episode* is (scenario, seed): the seed fixes the road, the ego's lane an
 *draw* fixes every adversary parameter of that scenario by name (``envs/adversaries.py`` ranges), so replaying
 (scenario, seed, parameters) reproduces the episode exactly: the env draws the same random numbers whatever the
 parameter values (``sample_params`` always consumes its RNG), and ``reset(seed)`` rebuilds the simulator, which
-is what "search in copies of the simulator" needs. Search: random search, ``budget`` candidates per base
-episode, candidate ``j`` uniform over each parameter's full range from ``np.random.default_rng([seed, j,
-scenario index, SALT])``, so a run is reproducible and two policies mined on the same base seeds see the same
-candidates (the adaptive comparison is paired).
+is what "search in copies of the simulator" needs. Search: severity-stratified random search
+(:func:`candidate_params`), ``budget`` candidates per base episode over each parameter's full range from
+``np.random.default_rng([seed, j, budget, scenario index, SALT])``, so a run is reproducible and two policies
+mined on the same base seeds and budget see the same candidates (the adaptive comparison is paired).
 
 A draw is *kept* only when the policy fails it (any ending but the time limit) **and** the certificate, the
 :class:`~focalad_rl.envs.lookahead.LookaheadExpert` through the same 2 Hz interface, survives it (Challenger
@@ -76,16 +76,23 @@ def parse_seed_range(text: str) -> list[int]:
     return seeds
 
 
-def candidate_params(scenario: str, seed: int, draw: int) -> dict[str, float]:
-    """Draw ``draw`` of base episode (``scenario``, ``seed``): every parameter uniform over its range."""
+def candidate_params(scenario: str, seed: int, draw: int, budget: int = 8) -> dict[str, float]:
+    """Draw ``draw`` (0 … budget-1) of base episode (``scenario``, ``seed``).
+
+    Severity-stratified random search: draw j gets a severity ``d_j = (j + U) / budget`` (one per stratum of
+    [0, 1]) and every parameter the env's own rule around it, ``t = clip(d_j + (u - 0.5) / 2, 0, 1)``, value
+    ``mild + t (severe - mild)``. So the draws cover the full ranges, and every budget also tries draws where
+    most parameters are severe at once (independent uniform draws almost never do with 5-7 parameters).
+    """
     from focalad_rl.envs.adversaries import PARAMS
     from focalad_rl.scene import SCENARIOS
 
-    rng = np.random.default_rng([int(seed), int(draw), SCENARIOS.index(scenario), SALT])
+    rng = np.random.default_rng([int(seed), int(draw), int(budget), SCENARIOS.index(scenario), SALT])
+    severity = (draw + rng.random()) / budget
     out = {}
     for name, spec in PARAMS[scenario].items():
-        low, high = spec.bounds
-        out[name] = round(float(low + rng.random() * (high - low)), 6)  # rounded: the file stores what ran
+        t = float(np.clip(severity + (rng.random() - 0.5) / 2, 0.0, 1.0))
+        out[name] = round(spec.mild + t * (spec.severe - spec.mild), 6)  # rounded: the file stores what ran
     return out
 
 
@@ -111,7 +118,7 @@ def mine_base(job: MineJob) -> dict[str, Any]:
     draws, found = [], False
     for j in range(job.budget):
         start = time.perf_counter()
-        params = candidate_params(job.scenario, job.seed, j)
+        params = candidate_params(job.scenario, job.seed, j, job.budget)
         mine = _outcome(_episode(0, job, params))
         certificate = None
         if mine["failure"] or job.certify_all:
