@@ -1,8 +1,8 @@
 """FocalAD speed on this CPU: batch-1 forward latency and imitation-training throughput.
 
-    .venv/bin/python benchmarks/model_speed.py [--json]
+    .venv/bin/python benchmarks/model_speed.py [--json] [--checkpoint DIR]
 
-Forward: default model, eval mode, torch.inference_mode, batch 1, median over --runs calls after --warmup, with
+Forward: default model (or ``--checkpoint``'s architecture), eval mode, torch.inference_mode, batch 1, median over --runs calls after --warmup, with
 1 and with 2 intra-op threads. Training: forward + full imitation loss + backward + Adam step at batch 64 with 2
 threads (and, for reference, 1), median step time → samples/s. Targets: forward ≤ 3 ms (judged at 1 thread, the env-worker setting),
 training ≥ 600 samples/s. The scene is full (every agent and lane present), the model's worst case. The load
@@ -95,6 +95,7 @@ def train_samples_per_s(config: ModelConfig, threads: int, batch: int, steps: in
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", help="time this checkpoint's architecture instead of the default")
     parser.add_argument("--json", action="store_true", help="print one JSON line")
     parser.add_argument("--runs", type=int, default=200, help="timed forward calls per thread setting")
     parser.add_argument("--warmup", type=int, default=30)
@@ -104,6 +105,11 @@ def main() -> None:
 
     torch.manual_seed(0)
     config = ModelConfig()
+    if args.checkpoint:  # the architecture of a trained checkpoint (weights do not change the timing)
+        from focalad_rl.checkpoint import read_checkpoint_info
+        from focalad_rl.config import load_config_dict
+
+        config = load_config_dict(ModelConfig, read_checkpoint_info(args.checkpoint)["model"])
     forward_1, fastest_1 = forward_latency_ms(config, 1, args.runs, args.warmup)
     forward_2, _ = forward_latency_ms(config, 2, args.runs, args.warmup)
     train = train_samples_per_s(config, 2, args.batch, args.train_steps, warmup=3)
@@ -121,6 +127,7 @@ def main() -> None:
         "forward_target_met": forward_1 <= FORWARD_TARGET_MS,
         "train_target_met": train >= TRAIN_TARGET_SAMPLES_PER_S,
         "parameters": sum(p.numel() for p in make_model(config).parameters()),
+        "checkpoint": args.checkpoint,
         "model": dataclasses.asdict(config),
         "optimizer": "Adam(foreach=True)",
         "torch": torch.__version__,
