@@ -39,6 +39,8 @@ class ModelConfig:
                                            "the agent encoder and to ELAI's edges")
     plan_attention: bool = param(False, doc="plan queries cross-attend the ego and agent tokens before the plan head "
                                             "(so the plan can read its leader directly)")
+    lane_prior: bool = param(False, doc="plans are residuals on 'keep speed, follow your lane' (back to the lane "
+                                        "centre within 2 s) instead of on the constant-velocity rollout")
     plan_modes: int = param(6, low=1, high=64, doc="ego plan modes")
     motion_modes: int = param(6, low=1, high=64, doc="agent motion modes")
 

@@ -61,6 +61,24 @@ def rollout(start: torch.Tensor, velocity: torch.Tensor, residuals: torch.Tensor
     return prior + torch.cumsum(residuals * STEP_RESIDUAL_SCALE, dim=-2)
 
 
+LANE_RETURN_TIME = 2.0  # s in which the lane-following prior returns to the lane centre
+
+
+def lane_following_prior(ego_now: torch.Tensor, ego_status: torch.Tensor, times: torch.Tensor) -> torch.Tensor:
+    """The plan prior "keep your speed and follow your lane": [B, 8], [B, 6], [T] → [B, T, 2] ego-frame m.
+
+    x = v·t; y = the lane centre line (it runs at −lane_heading and passes −lane_offset beside the ego) blended
+    in by a smoothstep over LANE_RETURN_TIME. With it an untrained or unsure head steers back into the lane
+    instead of holding a drifted heading: the constant-velocity prior extrapolates whatever heading error the
+    car has, and imitation data (always centred, always aligned) never teaches the correction.
+    """
+    speed = torch.linalg.vector_norm(ego_now[:, 4:6], dim=-1, keepdim=True)  # [B, 1]
+    x = speed * times  # [B, T]
+    lane_y = -ego_status[:, 3:4] - torch.tan(ego_status[:, 4:5]) * x
+    u = (times / LANE_RETURN_TIME).clamp(max=1.0)
+    return torch.stack([x, lane_y * (3 * u**2 - 2 * u**3)], dim=-1)
+
+
 class MotionPlanner(nn.Module):
     """Builds the mode queries and decodes (refined) queries into trajectories and logits."""
 
@@ -77,6 +95,7 @@ class MotionPlanner(nn.Module):
         # the plan queries alone read the ego and agent tokens: 6 query rows, cheap even at batch 1
         self.plan_attention = (CrossAttentionBlock(dim, config.heads, config.ffn_mult, config.dropout)
                                if config.plan_attention else None)
+        self.lane_prior = config.lane_prior
         self.motion_head = trajectory_head(dim, MOTION_STEPS)
         self.plan_head = trajectory_head(dim, PLAN_STEPS)
         self.register_buffer("motion_times", torch.arange(1, MOTION_STEPS + 1) * POLICY_DT, persistent=False)
@@ -88,13 +107,14 @@ class MotionPlanner(nn.Module):
         return agent_features, ego_feature.unsqueeze(1) + self.plan_modes
 
     def forward(self, q_motion: torch.Tensor, q_plan: torch.Tensor, scene: SceneEncoding, agents_now: torch.Tensor,
-                ego_now: torch.Tensor) -> Trajectories:
+                ego_now: torch.Tensor, ego_status: torch.Tensor | None = None) -> Trajectories:
         """Decode.
 
         Args:
             q_motion: [B, N, D]. q_plan: [B, Kp, D]. scene: the encoder output the layers attend (ego, agent and
             lane tokens; the ego is always valid, so no row is empty).
             agents_now: [B, N, 8] and ego_now: [B, 8] current frames (contract units) anchor the rollouts.
+            ego_status: [B, 6], read by the lane-following plan prior (``model.lane_prior``).
         """
         kp = q_plan.shape[1]
         x = torch.cat([q_plan, q_motion], dim=1)
@@ -113,8 +133,12 @@ class MotionPlanner(nn.Module):
         fc1 = self.motion_head.fc1
         hidden = (F.linear(x[:, kp:], fc1.weight, fc1.bias).unsqueeze(2) + F.linear(self.motion_modes, fc1.weight))
         motion = self.motion_head.second(torch.relu(hidden))  # [B, N, Km, 2·12 + 1]
-        plan_traj = rollout(ego_now[:, 0:2], ego_now[:, 4:6], plan[..., :-1].unflatten(-1, (PLAN_STEPS, 2)),
-                            self.plan_times)
+        plan_residuals = plan[..., :-1].unflatten(-1, (PLAN_STEPS, 2))
+        if self.lane_prior and ego_status is not None:
+            plan_traj = lane_following_prior(ego_now, ego_status, self.plan_times).unsqueeze(1) + torch.cumsum(
+                plan_residuals * STEP_RESIDUAL_SCALE, dim=-2)
+        else:
+            plan_traj = rollout(ego_now[:, 0:2], ego_now[:, 4:6], plan_residuals, self.plan_times)
         motion_traj = rollout(agents_now[..., 0:2], agents_now[..., 4:6],
                               motion[..., :-1].unflatten(-1, (MOTION_STEPS, 2)), self.motion_times)
         return Trajectories(plan_traj, plan[..., -1], motion_traj, motion[..., -1])

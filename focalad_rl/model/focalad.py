@@ -81,7 +81,7 @@ class FocalAD(nn.Module):
                       "topk_aggregate": elai.topk_aggregate}
         else:
             extras = self._placeholders(present, enc.ego)
-        traj = self.planner(q_motion, q_plan, enc, agents_now, ego_now)
+        traj = self.planner(q_motion, q_plan, enc, agents_now, ego_now, ego_status)
         out = TensorDict({"plan_traj": traj.plan_traj, "plan_logits": traj.plan_logits,
                           "motion_traj": traj.motion_traj, "motion_logits": traj.motion_logits,
                           **extras, "ego_feature": enc.ego}, batch_size=scene.batch_size)
