@@ -6,7 +6,7 @@ TORCH_SPEC ?= torch==2.13.0
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 
-.PHONY: demo test install lint clean
+.PHONY: demo test test-fast install lint clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,14 +22,19 @@ $(STAMP): $(BIN)/python pyproject.toml Makefile
 
 install: $(STAMP)
 
-test: $(STAMP)
+# ruff first (pinned in pyproject, so CI and every machine lint alike), then the whole suite
+test: lint
 	$(BIN)/pytest
+
+# the inner loop (under a minute on 2 cores): every test not marked `slow`; `make test` still runs them all
+test-fast: lint
+	$(BIN)/pytest -m "not slow"
 
 demo: $(STAMP)
 	$(BIN)/focalad-rl demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check focalad_rl envs algos tests benchmarks
+	$(BIN)/ruff check focalad_rl envs algos tests benchmarks scripts
 
 clean:
 	rm -rf $(VENV) .pytest_cache

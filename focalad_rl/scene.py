@@ -121,7 +121,7 @@ def validate_scene(scene: TensorDict, *, require_data: bool = False, where: str 
     keys = [k for k, f in SCENE_FIELDS.items() if require_data or not f.data_only]
     for key in keys:
         field = SCENE_FIELDS[key]
-        if key not in scene.keys():
+        if key not in scene:
             raise SceneError(f"{where}: missing key '{key}' (expected shape [..., {_fmt(field.shape)}])")
         value = scene.get(key)
         if not isinstance(value, torch.Tensor):
@@ -142,7 +142,7 @@ def validate_scene(scene: TensorDict, *, require_data: bool = False, where: str 
                 first = [int(i) for i in bad.nonzero()[0].tolist()]
                 raise SceneError(f"{where}: key '{key}' holds a non-finite value at index {first}")
     if require_data:
-        if "meta" not in scene.keys():
+        if "meta" not in scene:
             raise SceneError(f"{where}: missing key 'meta' (sub-TensorDict with {', '.join(META_KEYS)})")
         for key in META_KEYS:
             if ("meta", key) not in scene.keys(include_nested=True):

@@ -34,7 +34,7 @@ class GracefulStop:
         self.signum: int | None = None
         self._previous: dict[int, object] = {}
 
-    def __enter__(self) -> GracefulStop:
+    def __enter__(self) -> GracefulStop:  # noqa: PYI034  (typing.Self is 3.11+; the project supports 3.10)
         if threading.current_thread() is threading.main_thread():
             for sig in self.signals:
                 self._previous[sig] = signal.signal(sig, self._handle)

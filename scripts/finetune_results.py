@@ -92,12 +92,12 @@ def main() -> None:
         run = json.loads(path.read_text())
         last = run["history"][-1]
         lines += ["", f"## Fine-tuning run `{path.name}`", "",
-                  f"{run['frames']} env decisions, {run['iterations']} PPO iterations, {run['wall_s']:.0f} s wall "
+                  (f"{run['frames']} env decisions, {run['iterations']} PPO iterations, {run['wall_s']:.0f} s wall "
                   f"({run['frames_per_s']:.1f} frames/s, collection + updates). Last iteration: episode return "
                   f"{last.get('episode_return', float('nan')):.2f}, collision rate "
                   f"{last.get('collision_rate', float('nan')):.2f} (stochastic policy, training mixture), "
                   f"KL to prior {last.get('kl_prior', 0):.3f}, explained variance "
-                  f"{last.get('explained_variance', float('nan')):.2f}."]
+                  f"{last.get('explained_variance', float('nan')):.2f}.")]
     args.out.write_text("\n".join(lines) + "\n")
     print(args.out.read_text())
 

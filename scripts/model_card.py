@@ -42,18 +42,18 @@ def main() -> None:
     size = (args.checkpoint / "model.safetensors").stat().st_size
     splits = list(scored)
     lines = [f"# {args.title}", "",
-             f"Weights: `model.safetensors` ({size / 1e6:.2f} MB, safetensors; loading never unpickles). "
-             "Architecture: `config.json` (`model` = `focalad_rl.model.ModelConfig`).", "",
+             (f"Weights: `model.safetensors` ({size / 1e6:.2f} MB, safetensors; loading never unpickles). "
+             "Architecture: `config.json` (`model` = `focalad_rl.model.ModelConfig`)."), "",
              "## How it was made", "",
-             f"- data: `{args.data_command}` (deterministic from the seeds in the manifest: nominal-train seeds "
-             "0.., nominal-val 100000.., adversarial-val 200000.., expert-survived episodes only)",
+             (f"- data: `{args.data_command}` (deterministic from the seeds in the manifest: nominal-train seeds "
+             "0.., nominal-val 100000.., adversarial-val 200000.., expert-survived episodes only)"),
              f"- training: `{args.train_command}`",
-             f"- seed {train['seed']}, {train['epochs']} epochs, {train['steps']} steps, "
+             (f"- seed {train['seed']}, {train['epochs']} epochs, {train['steps']} steps, "
              f"{train['train_samples']} train samples, wall time {train['wall_s']:.0f} s on the shared 2-core CPU "
-             f"({train['samples_per_s']:.0f} samples/s)",
+             f"({train['samples_per_s']:.0f} samples/s)"),
              "", "## Open-loop metrics", "",
-             f"Reproduce: `focalad-rl evaluate --checkpoint {args.checkpoint} --data {args.data_dir} --open-loop "
-             f"{' '.join(splits)}`. Raw output: `{args.eval}`.", "",
+             (f"Reproduce: `focalad-rl evaluate --checkpoint {args.checkpoint} --data {args.data_dir} --open-loop "
+             f"{' '.join(splits)}`. Raw output: `{args.eval}`."), "",
              "| metric | " + " | ".join(splits) + " |", "|---|" + "---:|" * len(splits)]
     for key, label, scale in ROWS:
         lines.append(f"| {label} | " + " | ".join(f"{scale * scored[s][key]:.3f}" for s in splits) + " |")

@@ -92,13 +92,13 @@ def main() -> None:
         reference = sum(r["adv_events"] / r["adv_n"] for r in ref) / len(ref)
 
     lines = ["# Closed loop across training seeds", "",
-             "Per group: mean over training seeds with [min, max]; the Wilson 95% interval pools every episode "
-             "of the group. Rates in %.", ""]
+             ("Per group: mean over training seeds with [min, max]; the Wilson 95% interval pools every episode "
+             "of the group. Rates in %."), ""]
     if args.commands:
         lines += ["Commands:", ""] + [f"    {c}" for c in args.commands] + [""]
-    lines += ["| policy | seeds | adversarial failure | pooled [95% CI] | change vs "
+    lines += [("| policy | seeds | adversarial failure | pooled [95% CI] | change vs "
               f"{args.reference or '–'} | nominal failure | adversarial progress (m) | nominal progress (m) | "
-              "adversarial driving score |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "adversarial driving score |"), "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, runs in groups.items():
         adv = [r["adv_events"] / r["adv_n"] for r in runs]
         events, n = sum(r["adv_events"] for r in runs), sum(r["adv_n"] for r in runs)

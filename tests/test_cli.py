@@ -22,7 +22,7 @@ def test_unknown_config_key_exits_nonzero_naming_it(capsys, tmp_path):
 
 def test_python_dash_m_works(tmp_path):
     res = subprocess.run([sys.executable, "-m", "focalad_rl", "--help"], capture_output=True, text=True,
-                         cwd=tmp_path)
+                         cwd=tmp_path, check=False)
     assert res.returncode == 0 and "finetune" in res.stdout
 
 
@@ -30,7 +30,7 @@ def test_subpackages_are_mapped_not_top_level(tmp_path):
     code = ("import importlib.util as u, focalad_rl.envs, focalad_rl.algos;"
             "print(u.find_spec('envs') is None or 'site-packages' in (u.find_spec('envs').origin or ''),"
             " u.find_spec('algos') is None or 'site-packages' in (u.find_spec('algos').origin or ''))")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=False)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["True", "True"]
 

@@ -18,7 +18,7 @@ class PPO:
 class Root:
     seed: int = param(0, low=0)
     ppo: PPO = field(default_factory=PPO)
-    scenarios: list[str] = param(["nominal"])
+    scenarios: list[str] = param(["nominal"])  # noqa: RUF009  (param() is the config system's field)
 
 
 def test_defaults_file_and_overrides_compose(tmp_path):

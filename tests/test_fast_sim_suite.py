@@ -10,11 +10,11 @@ from focalad_rl.envs.policies import constant_velocity_plan, null_action
 
 def episode(env_id: str, seed: int, fast: bool, driver: str) -> list[np.ndarray]:
     env = gym.make(env_id, config={"fast_simulation": fast, "ego_driver": driver, "duration": 6.0})
-    obs, info = env.reset(seed=seed)
+    obs, _info = env.reset(seed=seed)
     out, done = [], False
     while not done:
         action = null_action() if driver == "expert" else constant_velocity_plan(obs)
-        obs, reward, term, trunc, info = env.step(action)
+        obs, reward, term, trunc, _info = env.step(action)
         road = env.unwrapped.road
         states = np.array([[*v.position, v.heading, v.speed, float(v.crashed)] for v in road.vehicles])
         out += [states, *(obs[k] for k in sorted(obs)), np.array([reward, term, trunc])]

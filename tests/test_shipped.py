@@ -16,7 +16,7 @@ SHIPPED = {"focalad-highway": True, "sparsedrive-highway": False, "focalad-highw
 def test_shipped_checkpoint_loads_and_card_matches_results(name, use_elai):
     directory = ROOT / "pretrained" / name
     assert (directory / "model.safetensors").stat().st_size < 10 * 1024 * 1024
-    model, info, _ = load_checkpoint(directory)
+    model, _info, _ = load_checkpoint(directory)
     assert model.config.use_elai is use_elai and not model.training
     card = (directory / "README.md").read_text()
     scored = json.loads((ROOT / "docs" / "results" / f"open_loop_{name}.json").read_text())["open_loop"]

@@ -65,10 +65,10 @@ def test_policy_ego_announces_the_lane_its_plan_ends_in():
 
 def test_a_backward_plan_stops_the_car_without_steering_off():
     env = gym.make("focalad/nominal-v0", config={"traffic_count": 0, "ego_speed": 5.0})
-    obs, _ = env.reset(seed=0)
+    env.reset(seed=0)
     backwards = np.stack([-0.8 * np.arange(1, 7), np.zeros(6)], axis=1).reshape(-1)
     for _ in range(6):
-        obs, _, term, _, _ = env.step(backwards)
+        _obs, _, term, _, _ = env.step(backwards)
         ego = env.unwrapped.vehicle
         assert not term and ego.speed >= 0.0 and abs(ego.heading) < 0.05
     assert ego.speed == 0.0
