@@ -1,5 +1,7 @@
 """Lane relation features and the in-lane leader, on hand-built scenes; the model options that read them."""
 
+import math
+
 import pytest
 import torch
 
@@ -117,7 +119,7 @@ def test_lane_following_prior_steers_back_into_the_lane():
     assert torch.allclose(straight[:, 0], 20.0 * times) and torch.all(straight[:, 1] == 0)
     # the car has turned 0.1 rad right of its lane: the lane runs to the left in the ego frame
     turned = lane_following_prior(ego, torch.tensor([[20.0, 0.0, 0.0, 0.0, -0.1, 30.0]]), times)[0]
-    assert turned[-1, 1] == pytest.approx(torch.tan(torch.tensor(0.1)) * 60.0, rel=1e-5)
+    assert float(turned[-1, 1]) == pytest.approx(math.tan(0.1) * 60.0, rel=1e-5)
     # 1 m left of the centre: back to y = -1 within 2 s, and no sideways jump at the start
     offset = lane_following_prior(ego, status(speed=20.0, lane_offset=1.0), times)[0]
     assert offset[3:, 1].tolist() == pytest.approx([-1.0] * 3) and abs(offset[0, 1]) < 0.2
