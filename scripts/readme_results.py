@@ -52,7 +52,21 @@ def bite_block() -> str:
     return "\n".join(lines)
 
 
-BLOCKS = {"closed-loop": closed_loop_block, "bite": bite_block}
+#: the adaptive attack-success rows, in this order (docs/results/mined/<name>_b8.json, focalad-rl mine)
+ASR_ROWS = ("focalad-highway", "focalad-highway-ppo", "constant-velocity", "idm-planner", "expert", "lookahead-expert")
+
+
+def asr_block() -> str:
+    lines = ["| policy | attack success at B = 8 |", "|---|---:|"]
+    for name in ASR_ROWS:
+        pooled = json.loads((RESULTS / "mined" / f"{name}_b8.json").read_text())["asr"]["pooled"]
+        low, high = pooled["ci95"]
+        note = " (its own certificate)" if name == "lookahead-expert" else ""
+        lines.append(f"| {name} | {100 * pooled['rate']:.0f}% [{100 * low:.0f}, {100 * high:.0f}]{note} |")
+    return "\n".join(lines)
+
+
+BLOCKS = {"closed-loop": closed_loop_block, "bite": bite_block, "asr": asr_block}
 
 
 def block_pattern(name: str) -> re.Pattern:
