@@ -1,7 +1,8 @@
 # focalad-rl pretrain --config configs/pretrain.yaml --out runs/pretrain/focalad
-# The shipped FocalAD recipe (pretrained/focalad-highway, trained with --set data=data/highway-lapses: see
-# configs/collect.yaml); the baseline adds --set model.use_elai=false --set loss.fla=0
-data: data/highway
+# The shipped FocalAD recipe (pretrained/focalad-highway; data: the collect command in docs/results/README.md);
+# the no-ELAI baseline (pretrained/sparsedrive-highway) adds --set model.use_elai=false --set loss.fla=0
+# --set loss.score=0. Why each leader-aware switch: docs/results/planner_ablation.md (issue #13).
+data: data/highway-lapses
 train_split: nominal-train
 val_splits: [nominal-val, adversarial-val]
 model:
@@ -15,6 +16,10 @@ model:
   top_k: 5
   gamma: 1.0
   beta: 1.0
+  lane_features: true    # each agent's relation to the ego lane (focalad_rl/lane_relation.py)
+  plan_attention: true   # the plan query reads the ego and agent tokens
+  plan_modes: 1          # with 6 the argmax mode was the wrong one behind a close leader
+  lane_prior: true       # plan residuals on "keep speed, follow your lane"
 loss:
   motion: 1.0
   motion_cls: 0.5
@@ -22,9 +27,11 @@ loss:
   plan: 1.0
   plan_cls: 0.5
   detach_fla_weights: true
+  score: 1.0             # ELAI's scores supervised ...
+  score_target: critical_or_leader  # ... with the critical agents and the in-lane leader
 optim:
   lr: 1.0e-3
   batch_size: 64
-  epochs: 8
+  epochs: 4
 seed: 0
 threads: 1
