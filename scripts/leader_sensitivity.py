@@ -101,7 +101,8 @@ def main() -> None:
     batch = data[torch.arange(min(args.scenes, len(data)))]
     shortening = plan_end(model, place_leader(batch, FAR)) - plan_end(model, place_leader(batch, NEAR))
     scored = evaluate_open_loop(model, data, 256, "cpu", source=args.checkpoint)
-    line = {"checkpoint": args.checkpoint, "split": args.split, "scenes": len(shortening),
+    line = {"checkpoint": args.checkpoint, "use_elai": model.config.use_elai, "split": args.split,
+            "scenes": len(shortening),
             "model_shortening_m": float(shortening.mean()), "closing_mps": CLOSING, "near_m": NEAR, "far_m": FAR,
             **expert_contrast(open_split(args.data, args.expert_split, verify=False)),
             "leader_recall": scored["leader_recall"], "leaders": scored["leaders"]}

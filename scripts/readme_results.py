@@ -53,7 +53,8 @@ def bite_block() -> str:
 
 
 #: the adaptive attack-success rows, in this order (docs/results/mined/<name>_b8.json, focalad-rl mine)
-ASR_ROWS = ("focalad-highway", "focalad-highway-ppo", "constant-velocity", "idm-planner", "expert", "lookahead-expert")
+ASR_ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "constant-velocity", "idm-planner",
+            "expert", "lookahead-expert")
 
 
 def asr_block() -> str:
@@ -66,7 +67,36 @@ def asr_block() -> str:
     return "\n".join(lines)
 
 
-BLOCKS = {"closed-loop": closed_loop_block, "bite": bite_block, "asr": asr_block}
+def ablation_block() -> str:
+    """FocalAD vs the no-ELAI baseline per training seed (docs/results/planner_ablation_d0.5.json)."""
+    policies = json.loads((RESULTS / "planner_ablation_d0.5.json").read_text())["closed_loop"]["policies"]
+    lines = ["| training seed | FocalAD adversarial | no-ELAI adversarial | FocalAD nominal | no-ELAI nominal |",
+             "|---|---:|---:|---:|---:|"]
+    for seed in range(3):
+        cells = []
+        for group in ("adversarial", "nominal"):
+            for model in ("focalad", "noelai"):
+                table = policies[f"{model}-s{seed}"]["table"]
+                rate = table["adversarial"] if group == "adversarial" else table["scenarios"]["nominal"]
+                cells.append(pct(rate["failure"]["rate"], rate["failure"]["ci"]))
+        lines.append(f"| {seed} | {cells[0]} | {cells[1]} | {cells[2]} | {cells[3]} |")
+    return "\n".join(lines)
+
+
+def leader_block() -> str:
+    """Issue #13's guard (docs/results/leader_sensitivity.jsonl, scripts/leader_sensitivity.py)."""
+    rows = [json.loads(x) for x in (RESULTS / "leader_sensitivity.jsonl").read_text().splitlines() if x.strip()]
+    lines = ["| checkpoint | plan shortening, leader 40 → 10 m (m) | expert's labels (m) | ELAI recall of the leader |",
+             "|---|---:|---:|---:|"]
+    for row in rows:
+        name = row["checkpoint"] + (" (before issue #13)" if "revision" in row else "")
+        recall = f"{100 * row['leader_recall']:.0f}%" if row.get("use_elai", True) else "– (no ELAI)"
+        lines.append(f"| {name} | {row['model_shortening_m']:.2f} | {row['expert_shortening_m']:.2f} | {recall} |")
+    return "\n".join(lines)
+
+
+BLOCKS = {"closed-loop": closed_loop_block, "bite": bite_block, "asr": asr_block, "ablation": ablation_block,
+          "leader": leader_block}
 
 
 def block_pattern(name: str) -> re.Pattern:
