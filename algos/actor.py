@@ -20,14 +20,13 @@ import math
 
 import torch
 from tensordict import TensorDict
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Bounded, Composite
 from torchrl.modules import ActorValueOperator, ProbabilisticActor
 
 from focalad_rl import scene as S
 from focalad_rl.algos.plan_distribution import ACTION_DIM, WAYPOINT_DIM, PlanDistribution, waypoint_box
-from focalad_rl.algos.rescoring import CollisionAwareRescoring
 from focalad_rl.algos.value_head import make_value_operator
 from focalad_rl.model import FocalAD
 
@@ -35,8 +34,6 @@ from focalad_rl.model import FocalAD
 SCENE_KEYS = S.OBSERVATION_KEYS
 #: what the backbone writes; the value head reads the last four
 BACKBONE_KEYS = ("plan_traj", "plan_logits", "h_ego_prime", "c_ego", "topk_aggregate", "ego_feature")
-#: the extra backbone outputs collision-aware rescoring needs
-MOTION_KEYS = ("motion_traj", "motion_logits")
 #: the PlanDistribution parameters the policy head writes
 DISTRIBUTION_KEYS = {"plan": "plan_loc", "logits": "plan_logits", "log_std": "plan_log_std"}
 ACTION_KEY = "action"
@@ -89,56 +86,42 @@ def action_spec(plan_modes: int) -> Bounded:
                    shape=(ACTION_DIM,), dtype=torch.float32)
 
 
-def make_backbone(model: FocalAD, rescore_collisions: bool = False, critic_trains_backbone: bool = False
-                  ) -> TensorDictModule:
-    """The common operator: scene keys → :data:`BACKBONE_KEYS` (+ :data:`MOTION_KEYS` if rescoring).
+def make_backbone(model: FocalAD, critic_trains_backbone: bool = False) -> TensorDictModule:
+    """The common operator: scene keys → :data:`BACKBONE_KEYS`.
 
     Unless ``critic_trains_backbone``, the features only the value head reads are detached: a fresh critic's
     gradients would otherwise rewrite the pretrained backbone (and so the actor) even while the actor is frozen.
     """
-    out_keys = BACKBONE_KEYS + (MOTION_KEYS if rescore_collisions else ())
+    out_keys = BACKBONE_KEYS
     detached = () if critic_trains_backbone else ("h_ego_prime", "c_ego", "topk_aggregate", "ego_feature")
     return TensorDictModule(SceneBackbone(model, out_keys, detached), in_keys=list(SCENE_KEYS),
                             out_keys=list(out_keys))
 
 
-def make_policy_head(plan_modes: int, init_log_std: float = math.log(0.3), rescore_collisions: bool = False
-                     ) -> ProbabilisticActor:
-    """The policy operator: (plan_traj, plan_logits) → PlanDistribution → action [13], action_log_prob.
-
-    With ``rescore_collisions`` a :class:`CollisionAwareRescoring` module first rewrites plan_logits from the
-    predicted agent motion (it is then part of the policy, so log-probs stay exact).
-    """
-    modules = []
-    if rescore_collisions:
-        modules.append(TensorDictModule(CollisionAwareRescoring(),
-                                        in_keys=["plan_traj", "plan_logits", *MOTION_KEYS, "agents", "agents_valid"],
-                                        out_keys=["plan_logits"]))
-    modules.append(TensorDictModule(PlanHead(init_log_std), in_keys=["plan_traj", "plan_logits"],
-                                    out_keys=list(DISTRIBUTION_KEYS.values())))
-    head = modules[0] if len(modules) == 1 else TensorDictSequential(*modules)
+def make_policy_head(plan_modes: int, init_log_std: float = math.log(0.3)) -> ProbabilisticActor:
+    """The policy operator: (plan_traj, plan_logits) → PlanDistribution → action [13], action_log_prob."""
+    head = TensorDictModule(PlanHead(init_log_std), in_keys=["plan_traj", "plan_logits"],
+                            out_keys=list(DISTRIBUTION_KEYS.values()))
     return ProbabilisticActor(head, in_keys=dict(DISTRIBUTION_KEYS), out_keys=[ACTION_KEY],
                               spec=Composite({ACTION_KEY: action_spec(plan_modes)}),
                               distribution_class=PlanDistribution, return_log_prob=True)
 
 
 def make_actor_critic(model: FocalAD, init_log_std: float = math.log(0.3), value_hidden_dim: int = 128,
-                      rescore_collisions: bool = False, critic_trains_backbone: bool = False
-                      ) -> ActorValueOperator:
+                      critic_trains_backbone: bool = False) -> ActorValueOperator:
     """FocalAD + PlanDistribution head + ELAI value head sharing the backbone.
 
     Args:
         model: a FocalAD (pretrained or fresh); its ``use_elai`` decides the value head's inputs.
         init_log_std: initial log σ of the waypoint noise, log m (log 0.3 m: a lane is ~4 m wide).
         value_hidden_dim: hidden width of the value MLP.
-        rescore_collisions: insert collision-aware rescoring of the plan modes (off by default).
 
     Returns:
         ``ActorValueOperator``; ``.get_policy_operator()`` writes action [.., 13] and action_log_prob [..],
         ``.get_value_operator()`` writes state_value [.., 1].
     """
-    backbone = make_backbone(model, rescore_collisions, critic_trains_backbone)
-    policy_head = make_policy_head(model.config.plan_modes, init_log_std, rescore_collisions)
+    backbone = make_backbone(model, critic_trains_backbone)
+    policy_head = make_policy_head(model.config.plan_modes, init_log_std)
     value_head = make_value_operator(model.feature_dim, use_elai=model.config.use_elai,
                                      hidden_dim=value_hidden_dim)
     return ActorValueOperator(backbone, policy_head, value_head)

@@ -28,7 +28,6 @@ from focalad_rl.algos.plan_distribution import (
 )
 from focalad_rl.algos.ppo_config import CurriculumConfig, PPOConfig
 from focalad_rl.algos.prior import ImitationPrior, auxiliary_imitation_loss, kl_to_prior
-from focalad_rl.algos.rescoring import collision_aware_plan_logits
 from focalad_rl.algos.value_head import BASELINE_VALUE_KEYS, ELAI_VALUE_KEYS
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.model import FocalAD, ModelConfig
@@ -252,28 +251,12 @@ def test_ppo_step_changes_parameters_without_nan(collected):
     assert all(torch.isfinite(p).all() for p in actor_critic.parameters())
 
 
-# transform, rescoring, config
+# transform, config
 def test_plan_mode_action_widens_spec_and_refuses_wrong_width():
     transform = PlanModeAction(6)
     assert transform._inv_apply_transform(torch.arange(13.0)).tolist() == list(range(12))
     with pytest.raises(ValueError, match="13"):
         transform._inv_apply_transform(torch.zeros(12))
-
-
-def test_collision_rescoring_penalises_only_colliding_modes():
-    plan = torch.zeros(1, 2, 6, 2)
-    plan[0, 0, :, 0] = torch.arange(1, 7) * 5.0  # straight ahead, 5 m per step
-    plan[0, 1, :, 1] = 8.0  # two lanes to the left
-    motion = torch.zeros(1, 1, 2, 12, 2)
-    motion[0, 0, 0, :, 0] = 15.0  # most likely mode: stopped 15 m ahead
-    motion[0, 0, 1, :, 0] = 100.0
-    logits = torch.zeros(1, 2)
-    rescored = collision_aware_plan_logits(plan, logits, motion, torch.tensor([[[1.0, 0.0]]]),
-                                           torch.tensor([[[5.0, 2.0]]]), torch.tensor([[True]]))
-    assert rescored.tolist() == [[-10.0, 0.0]]
-    absent = collision_aware_plan_logits(plan, logits, motion, torch.tensor([[[1.0, 0.0]]]),
-                                         torch.tensor([[[5.0, 2.0]]]), torch.tensor([[False]]))
-    assert absent.tolist() == [[0.0, 0.0]]
 
 
 def test_ppo_config_bounds_and_schedules(tmp_path):
