@@ -53,8 +53,8 @@ def bite_block() -> str:
 
 
 #: the adaptive attack-success rows, in this order (docs/results/mined/<name>_b8.json, focalad-rl mine)
-ASR_ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "constant-velocity", "idm-planner",
-            "expert", "lookahead-expert")
+ASR_ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "sb3-discrete", "sb3-trajectory",
+            "constant-velocity", "idm-planner", "expert", "lookahead-expert")
 
 
 def asr_block() -> str:
