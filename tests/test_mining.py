@@ -181,3 +181,27 @@ def test_mine_command_writes_the_file_and_refuses_bad_seeds(tmp_path, capsys, mo
     assert data["search"]["base_seeds"] == [SEED, SEED + 1] and data["search"]["seed_range"] == "held-out"
     assert len(data["scenarios"]) == data["asr"]["pooled"]["found"] == 1
     assert "attack success" in capsys.readouterr().out
+
+
+def test_report_replays_a_mined_file_for_every_policy(mined_cv, tmp_path):
+    """`focalad-rl report --set suites=[hard.json]` scores its policies on the mined scenarios (issue 14)."""
+    import json
+
+    from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
+    from focalad_rl.report.cache import EvaluationCache
+    from focalad_rl.report.results import PolicySpec, closed_loop_results
+
+    _, data = mined_cv
+    path = tmp_path / "hard.json"
+    path.write_text(json.dumps(data))
+    specs = [PolicySpec.from_source("constant-velocity", "reference", "constant-velocity"),
+             PolicySpec.from_source("idm-planner", "reference", "idm-planner")]
+    cache = EvaluationCache(tmp_path / "cache")
+    result = closed_loop_results(specs, [str(path)], ClosedLoopConfig(), cache)
+    mined = len(data["scenarios"])
+    assert result["protocol"]["episodes"] == mined and result["protocol"]["mined"]
+    cv = result["policies"]["constant-velocity"]["table"]["all"]
+    assert cv["n"] == mined and cv["failure"]["events"] == mined  # it fails what was mined against it
+    assert result["policies"]["idm-planner"]["table"]["all"]["n"] == mined
+    again = closed_loop_results(specs, [str(path)], ClosedLoopConfig(), cache)  # cached by policy and file content
+    assert again["policies"] == result["policies"] and cache.hits["closed_loop"] >= 2

@@ -77,7 +77,7 @@ class ReportConfig:
         default_factory=lambda: [NOMINAL_SPLIT, ADVERSARIAL_SPLIT],
         doc="dataset splits scored open loop (with --data)")
     suites: list[str] = param(default_factory=lambda: ["nominal", "adversarial"],  # noqa: RUF009
-                              doc="closed-loop suites")
+                              doc="closed-loop suites, or one scenario file mined by `focalad-rl mine` (replayed)")
     references: list[str] = param(  # noqa: RUF009
         default_factory=lambda: list(REFERENCES), choices=REFERENCES,
         doc="reference policies driven on the same episodes")

@@ -24,6 +24,7 @@ from focalad_rl.evaluation.closed_loop import (
     suite_scenarios,
 )
 from focalad_rl.evaluation.policies import BASELINE_NAMES, policy_from_spec
+from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 from focalad_rl.report.cache import EvaluationCache, checkpoint_fingerprint, dataset_fingerprint, file_sha256
 
 ROLES = ("before", "after", "after-seed", "baseline", "reference")
@@ -111,6 +112,38 @@ def open_loop_results(specs: list[PolicySpec], data: str, splits: list[str], eva
     return out
 
 
+def mined_results(specs: list[PolicySpec], path: str, config: ClosedLoopConfig, cache: EvaluationCache
+                  ) -> dict[str, Any]:
+    """Every policy on the scenarios of a mined file (``focalad-rl mine``), cached per policy and file content.
+
+    The protocol is the replay's (scenario_file, mined_against, scenarios, episodes, duration) plus the fields the
+    report prints for a suite (episodes per scenario, seeds, difficulty 0.5 as the replay uses, ``mined``).
+    """
+    data = load_scenario_file(path)
+    digest = file_sha256(Path(path))
+    parts = {spec.name: {"policy": spec.fingerprint(), "scenario_file": digest} for spec in specs}
+    cached = {spec.name: cache.load("closed_loop", parts[spec.name]) for spec in specs}
+    todo = [spec for spec in specs if cached[spec.name] is None]
+    if todo:
+        fresh = replay([spec.evaluable() for spec in todo], data, config.workers, source=str(path))
+        for spec in todo:
+            cached[spec.name] = {"protocol": fresh["protocol"], **fresh["policies"][spec.name]}
+            cache.store("closed_loop", parts[spec.name], cached[spec.name])
+    protocol = dict(next(iter(cached.values()))["protocol"])
+    counts = {s: sum(e["scenario"] == s for e in data["scenarios"]) for s in protocol["scenarios"]}
+    protocol.update({"suites": [str(path)], "episodes_per_scenario": max(counts.values(), default=0),
+                     "seed_base": min((int(e["seed"]) for e in data["scenarios"]), default=0),
+                     "seeds": {s: [int(e["seed"]) for e in data["scenarios"] if e["scenario"] == s]
+                               for s in protocol["scenarios"]},
+                     "difficulty": 0.5, "mined": True, "route": "speed_limit x duration"})
+    policies = {}
+    for spec in specs:
+        value = dict(cached[spec.name])
+        value.pop("protocol")
+        policies[spec.name] = value
+    return {"protocol": protocol, "policies": policies}
+
+
 def closed_loop_results(specs: list[PolicySpec], suites: list[str], config: ClosedLoopConfig,
                         cache: EvaluationCache) -> dict[str, Any]:
     """Every policy on the same held-out episodes, reusing cached policies.
@@ -119,6 +152,8 @@ def closed_loop_results(specs: list[PolicySpec], suites: list[str], config: Clos
         ``{"protocol": compare_closed_loop's protocol, "policies": {name: {"env_config", "table", "records",
         "wall_s"}}}`` in the order of ``specs``.
     """
+    if len(suites) == 1 and str(suites[0]).endswith(".json"):
+        return mined_results(specs, suites[0], config, cache)
     protocol_key = {"suites": list(suites), "scenarios": suite_scenarios(suites),
                     "seeds": held_out_seeds(config.episodes_per_scenario, config.seed_base),
                     "difficulty": float(config.difficulty), "duration": float(config.duration)}
