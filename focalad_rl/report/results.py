@@ -112,6 +112,12 @@ def open_loop_results(specs: list[PolicySpec], data: str, splits: list[str], eva
     return out
 
 
+def _result(protocol: dict[str, Any], specs: list[PolicySpec], cached: dict[str, dict]) -> dict[str, Any]:
+    """``{"protocol", "policies": {name: cached value without its protocol}}`` in the order of ``specs``."""
+    return {"protocol": protocol,
+            "policies": {spec.name: {k: v for k, v in cached[spec.name].items() if k != "protocol"} for spec in specs}}
+
+
 def mined_results(specs: list[PolicySpec], path: str, config: ClosedLoopConfig, cache: EvaluationCache
                   ) -> dict[str, Any]:
     """Every policy on the scenarios of a mined file (``focalad-rl mine``), cached per policy and file content.
@@ -136,12 +142,7 @@ def mined_results(specs: list[PolicySpec], path: str, config: ClosedLoopConfig, 
                      "seeds": {s: [int(e["seed"]) for e in data["scenarios"] if e["scenario"] == s]
                                for s in protocol["scenarios"]},
                      "difficulty": 0.5, "mined": True, "route": "speed_limit x duration"})
-    policies = {}
-    for spec in specs:
-        value = dict(cached[spec.name])
-        value.pop("protocol")
-        policies[spec.name] = value
-    return {"protocol": protocol, "policies": policies}
+    return _result(protocol, specs, cached)
 
 
 def closed_loop_results(specs: list[PolicySpec], suites: list[str], config: ClosedLoopConfig,
@@ -169,9 +170,4 @@ def closed_loop_results(specs: list[PolicySpec], suites: list[str], config: Clos
             value = {"protocol": protocol, **fresh["policies"][spec.name]}
             cache.store("closed_loop", parts[spec.name], value)
             cached[spec.name] = value
-    policies = {}
-    for spec in specs:
-        value = dict(cached[spec.name])
-        value.pop("protocol")
-        policies[spec.name] = value
-    return {"protocol": protocol, "policies": policies}
+    return _result(protocol, specs, cached)
