@@ -26,7 +26,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from focalad_rl.config import ConfigError, load_config_dict
+from focalad_rl.config import ConfigError, InputError, load_config_dict
 from focalad_rl.model import FocalAD, ModelConfig
 
 FORMAT_VERSION = 1
@@ -35,7 +35,7 @@ CONFIG = "config.json"
 TRAINING_STATE = "training_state.pt"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint that cannot be loaded; the message names the file and the problem."""
 
 

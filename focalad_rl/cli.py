@@ -17,7 +17,7 @@ import importlib
 import sys
 from dataclasses import dataclass, fields, is_dataclass
 
-from focalad_rl.config import ConfigError, load_config
+from focalad_rl.config import ConfigError, InputError, load_config
 
 DEVICE_CHOICES = ("auto", "cpu", "cuda")
 
@@ -158,12 +158,7 @@ def main(argv: list[str] | None = None) -> int:
             if config is not None and distributed.is_main():
                 run_dir.save_config(config)
             return int(module.run(args, config, run_dir) or 0)
-    except ConfigError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except ValueError as err:  # CheckpointError, DatasetError, SceneError: one line naming file and problem
-        if type(err).__name__ not in ("CheckpointError", "DatasetError", "SceneError"):
-            raise
+    except InputError as err:  # ConfigError, CheckpointError, DatasetError, SceneError, ScenarioFileError
         print(f"error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

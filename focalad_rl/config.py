@@ -25,7 +25,12 @@ import yaml
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class InputError(ValueError):
+    """Bad input a user gave (a config, a checkpoint, a dataset, a scene, a scenario file): the message is one line
+    naming the culprit, and the CLI prints it as is (exit 2) instead of a traceback."""
+
+
+class ConfigError(InputError):
     """A bad config key, type or value; the message is one line naming key, value and source."""
 
 

@@ -42,6 +42,8 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from focalad_rl.config import InputError
+
 POLICY_DT = 0.5  # s between ego decisions
 SIMULATION_FREQUENCY = 10  # Hz
 POLICY_FREQUENCY = 2  # Hz
@@ -103,7 +105,7 @@ OBSERVATION_KEYS = tuple(k for k, f in SCENE_FIELDS.items() if not f.data_only)
 META_KEYS = ("scenario", "seed", "episode", "step", "adversary")
 
 
-class SceneError(ValueError):
+class SceneError(InputError):
     """A scene that breaks the contract; the message names the key and what is wrong."""
 
 

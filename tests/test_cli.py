@@ -1,8 +1,13 @@
 """The CLI: subcommands listed, unknown config keys refused by name, package layout."""
 
+import importlib
 import subprocess
 import sys
+import types
 
+import pytest
+
+from focalad_rl import cli
 from focalad_rl.cli import COMMANDS, main
 
 
@@ -42,3 +47,22 @@ def test_a_damaged_checkpoint_is_one_line_not_a_traceback(capsys, tmp_path):
                  "--out", str(tmp_path / "ev")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "config.json: not valid JSON" in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("error", ["focalad_rl.checkpoint:CheckpointError", "focalad_rl.data.shards:DatasetError",
+                                   "focalad_rl.scene:SceneError",
+                                   "focalad_rl.evaluation.scenario_file:ScenarioFileError"])
+def test_every_input_error_is_one_line_and_exit_2(error, monkeypatch, tmp_path, capsys):
+    """The CLI recognises bad input by its class (config.InputError), not by a list of class names."""
+    module_name, class_name = error.split(":")
+    cls = getattr(importlib.import_module(module_name), class_name)
+    fake = types.ModuleType("fake_command")
+
+    def run(args, config, run_dir):
+        raise cls("bad.json: key 'x' = 3 is out of range [0, 1]")
+
+    fake.run = run
+    monkeypatch.setitem(sys.modules, "fake_command", fake)
+    monkeypatch.setitem(cli.COMMANDS, "fake", cli.Command("fake_command", "a command that gets bad input", 0))
+    assert cli.main(["fake", "--out", str(tmp_path / "run")]) == 2
+    assert capsys.readouterr().err == "error: bad.json: key 'x' = 3 is out of range [0, 1]\n"

@@ -34,6 +34,7 @@ import torch
 from tensordict import TensorDict
 
 from focalad_rl import scene as S
+from focalad_rl.config import InputError
 from focalad_rl.runs import write_json_atomic
 
 FORMAT = "focalad-rl/dataset"
@@ -43,7 +44,7 @@ TEMP_PREFIX = ".tmp-"
 TENSORDICT_TYPE = "<class 'tensordict._td.TensorDict'>"  # the only class a shard's meta.json may name
 
 
-class DatasetError(ValueError):
+class DatasetError(InputError):
     """A dataset that cannot be read as written; the message names the file and what is wrong."""
 
 

@@ -27,12 +27,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from focalad_rl.config import InputError
+
 FORMAT = "focalad-mined-scenarios"
 VERSION = 1
 DURATION_RANGE = (1.0, 300.0)  # s, as the env's ``duration``
 
 
-class ScenarioFileError(ValueError):
+class ScenarioFileError(InputError):
     """A scenario file that cannot be replayed; the message is one line naming file, key, value and range."""
 
 
