@@ -26,13 +26,19 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import gymnasium as gym
+import highway_env  # noqa: F401  (a spawned worker imports this module, and needs highway-env's registry)
 import numpy as np
 
+import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids, in spawned workers too)
 from focalad_rl import scene as S
 from focalad_rl.algos.pretrain import PretrainConfig, pretrain
 from focalad_rl.config import ConfigError, param, to_dict
 from focalad_rl.data.config import sample_steps
+from focalad_rl.data.samples import episode_samples
 from focalad_rl.data.shards import MANIFEST, ShardWriter, write_manifest
+from focalad_rl.envs.lookahead import expert_future_poses
+from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.runs import RunDir, make_run_dir
 
 SEED_RANGE = (50_000, 100_000)  # inside the training range (0 … 99_999), above collection's nominal-train seeds
@@ -74,14 +80,6 @@ def relabel_episode(job: RelabelJob) -> tuple[dict[str, np.ndarray], dict]:
     ``ego_future_valid`` [K, 6] replaced by the expert's path in the decision-time ego frame — invalid where the
     expert itself failed in the copy — and a summary dict).
     """
-    import gymnasium as gym
-    import highway_env  # noqa: F401  (a spawned worker starts with an empty registry)
-
-    import focalad_rl.envs  # noqa: F401
-    from focalad_rl.data.samples import episode_samples
-    from focalad_rl.envs.lookahead import expert_future_poses
-    from focalad_rl.evaluation.policies import FocalADPolicy
-
     policy = _POLICY.setdefault(job.checkpoint, FocalADPolicy(job.checkpoint))
     env = gym.make("focalad/nominal-v0", config={"duration": job.duration})
     obs, info = env.reset(seed=job.seed)

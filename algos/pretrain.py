@@ -35,8 +35,15 @@ from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
 from focalad_rl import distributed
-from focalad_rl.checkpoint import load_checkpoint, load_training_state, save_checkpoint
-from focalad_rl.config import ConfigError, param
+from focalad_rl.checkpoint import CONFIG as CHECKPOINT_CONFIG
+from focalad_rl.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    load_training_state,
+    read_checkpoint_info,
+    save_checkpoint,
+)
+from focalad_rl.config import ConfigError, load_config_dict, param
 from focalad_rl.data.dataset import ShardedSplit, open_split
 from focalad_rl.evaluation.open_loop import evaluate_open_loop
 from focalad_rl.losses.config import LossConfig
@@ -323,13 +330,10 @@ def _resume(last: Path, model, optimizer, schedule, device) -> tuple[int, int, l
 def _check_same_model(checkpoint: Path, config: ModelConfig, what: str = "--resume") -> None:
     """A resume must rebuild the checkpoint's architecture: one line naming the differing ``model.*`` keys
     (instead of torch's size-mismatch traceback)."""
-    from focalad_rl.checkpoint import CONFIG, CheckpointError, read_checkpoint_info
-    from focalad_rl.config import load_config_dict
-
     try:
         saved = asdict(load_config_dict(ModelConfig, read_checkpoint_info(checkpoint)["model"]))
     except ConfigError as err:
-        raise CheckpointError(f"{checkpoint / CONFIG}: {err}") from None
+        raise CheckpointError(f"{checkpoint / CHECKPOINT_CONFIG}: {err}") from None
     wanted = asdict(config)
     differ = [k for k in wanted if saved.get(k) != wanted[k]]
     if differ:

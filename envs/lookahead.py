@@ -21,6 +21,7 @@ from dataclasses import replace
 import numpy as np
 
 from focalad_rl import scene as S
+from focalad_rl.envs.actions import trajectory_space
 
 HORIZON_STEPS = S.PLAN_STEPS  # decisions simulated in the copy: 6 × 0.5 s = the plan's 3 s
 HISTORY_SNAPSHOTS = S.HISTORY_FRAMES  # the copy keeps only the log it needs to step on
@@ -86,8 +87,6 @@ class LookaheadExpert:
         self.last_future_failed = False
 
     def plan(self, env) -> np.ndarray:
-        from focalad_rl.envs.actions import trajectory_space
-
         ego = env.unwrapped.vehicle
         world, self.last_future_failed = expert_future(env, self.steps)
         if self.steps < S.PLAN_STEPS:  # hold the last segment's velocity to fill the plan

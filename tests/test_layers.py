@@ -70,9 +70,6 @@ LAZY_ALLOWED: dict[str, str] = {
     "focalad_rl.envs.scenarios": _UNDER_EDIT + " (14)",
     "focalad_rl.algos.adversary_pool": _UNDER_EDIT + " (14)",
     "focalad_rl.algos.finetune": _UNDER_EDIT + " (14)",
-    "focalad_rl.algos.pretrain": _UNDER_EDIT + " (13)",
-    "focalad_rl.algos.dagger": _UNDER_EDIT + " (13)",
-    "focalad_rl.envs.lookahead": _UNDER_EDIT + " (13)",
     "focalad_rl.data.collect": _UNDER_EDIT + " (13)",
     "focalad_rl.data.rollout": _UNDER_EDIT + " (13)",
 }
