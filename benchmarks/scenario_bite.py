@@ -37,11 +37,12 @@ def run_episode(job: tuple[str, str, int, float]) -> dict:
                                                       "difficulty": difficulty})
     obs, info = env.reset(seed=seed)
     done, steps = False, 0
+    planner = IDMPlanner()
     while not done:
         if driver == "expert":
             action = null_action()
         else:
-            action = IDMPlanner().plan(obs) if driver == "idm-planner" else constant_velocity_plan(obs)
+            action = planner.plan(obs) if driver == "idm-planner" else constant_velocity_plan(obs)
         obs, _, term, trunc, info = env.step(action)
         steps += 1
         done = term or trunc

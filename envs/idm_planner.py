@@ -27,16 +27,16 @@ import numpy as np
 
 from focalad_rl import scene as S
 from focalad_rl.envs.actions import trajectory_space
+from focalad_rl.envs.policies import LANE_RETURN_TIME  # s to steer back to the lane centre
+from focalad_rl.envs.road import LANE_WIDTH
+from focalad_rl.envs.tracker import MAX_BRAKING  # m/s², what the ego can execute
 
-LANE_WIDTH = 4.0  # m
 LANE_LOOKAHEAD = 60.0  # m a lane must continue ahead to count (the merge ramp ends)
 CUT_IN_HORIZON = 1.0  # s of lateral extrapolation of neighbours
 CORRIDOR_MARGIN = 0.2  # m added to the half lane when testing overlap
-LANE_RETURN_TIME = 2.0  # s to steer back to the lane centre
 LANE_CHANGE_TIME = 3.0  # s for a lane change
 SUBSTEP = 0.1  # s, the simulator's step
 STOP_MARGIN = 4.0  # m kept to the leader's stopping point
-MAX_BRAKING = 9.0  # m/s², the tracker's limit
 
 
 @dataclass(frozen=True)

@@ -80,18 +80,12 @@ class LookaheadExpert:
 
     name = "lookahead-expert"
 
-    def __init__(self, steps: int = HORIZON_STEPS):
-        if not 1 <= steps <= S.PLAN_STEPS:
-            raise ValueError(f"LookaheadExpert: steps = {steps} is out of range [1, {S.PLAN_STEPS}]")
-        self.steps = steps
+    def __init__(self):
         self.last_future_failed = False
 
     def plan(self, env) -> np.ndarray:
         ego = env.unwrapped.vehicle
-        world, self.last_future_failed = expert_future(env, self.steps)
-        if self.steps < S.PLAN_STEPS:  # hold the last segment's velocity to fill the plan
-            step = world[-1] - (world[-2] if len(world) > 1 else ego.position)
-            world = np.vstack([world, world[-1] + step * np.arange(1, S.PLAN_STEPS - self.steps + 1)[:, None]])
+        world, self.last_future_failed = expert_future(env)
         plan, _ = S.world_to_ego(world, 0.0, ego.position, ego.heading)
         box = trajectory_space()
         return np.clip(plan.reshape(-1), box.low, box.high).astype(np.float32)

@@ -19,6 +19,8 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
+from focalad_rl.envs.tracker import MAX_BRAKING
+
 LANE_WIDTH = StraightLane.DEFAULT_WIDTH  # 4 m
 ROAD_LENGTH = 10_000.0  # m
 MAIN_EDGE = ("0", "1")
@@ -29,7 +31,7 @@ DROP_MARGIN = 20.0  # m beyond the window before a vehicle is removed
 #: highway-env's 6 m/s² IDM limit and with a reaction delay, because IDM ramps its braking up as the gap closes
 SPAWN_BRAKING = 5.0  # m/s²
 SPAWN_REACTION = 0.5  # s
-EGO_BRAKING = 9.0  # m/s², the hardest the ego can stop (tracker and expert limit)
+EGO_BRAKING = MAX_BRAKING  # m/s², the hardest the ego can stop (the tracker's and the expert's limit)
 
 
 class TrafficVehicle(IDMVehicle):

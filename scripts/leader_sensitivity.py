@@ -108,8 +108,7 @@ def main() -> None:
             "leader_recall": scored["leader_recall"], "leaders": scored["leaders"]}
     expert = line["expert_shortening_m"]
     line["meets_sensitivity"] = expert is not None and line["model_shortening_m"] >= 0.5 * expert
-    line["meets_recall"] = bool(line["leader_recall"] >= 0.95) if line["leader_recall"] == line["leader_recall"] \
-        else False
+    line["meets_recall"] = bool(line["leader_recall"] >= 0.95)  # nan (no leader seen) compares False
     print(json.dumps(line))
 
 
