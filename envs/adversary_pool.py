@@ -20,14 +20,14 @@ import math
 import os
 from pathlib import Path
 
+from focalad_rl.envs.adversaries import PARAMS
+
 FORMAT = "focalad-adversary-pool"
 VERSION = 1
 
 
 def check_pool(data, path: str) -> list[dict]:
     """The entries of a pool file's content ``data``; one-line ``ValueError`` naming ``path`` and the key."""
-    from focalad_rl.envs.adversaries import PARAMS
-
     if not isinstance(data, dict) or data.get("format") != FORMAT or data.get("version") != VERSION:
         raise ValueError(f"{path}: not an adversary pool (expected format '{FORMAT}', version {VERSION})")
     entries = data.get("entries")

@@ -20,6 +20,7 @@ from focalad_rl import scene as S
 from focalad_rl.envs import adversaries, rewards
 from focalad_rl.envs.actions import TrajectoryAction, check_trajectory
 from focalad_rl.envs.ego import EgoVehicle
+from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle
 from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
 from focalad_rl.envs.params import check_config_type, check_env_config, default_env_config
@@ -103,8 +104,6 @@ class FocalADEnv(AbstractEnv):
                                        adversary_id=adversary.agent_id if adversary is not None else -1,
                                        adversary_params=params)
         if self.config["fast_simulation"]:
-            from focalad_rl.envs.fast import enable_fast_simulation
-
             enable_fast_simulation(self.road)
         self._warm_up()
 
@@ -136,8 +135,6 @@ class FocalADEnv(AbstractEnv):
         if isinstance(vehicle, adversaries.ScriptedVehicle):
             vehicle._dt = 1.0 / self.config["simulation_frequency"]
         if self.config["fast_simulation"] and getattr(self, "ground_truth", None) is not None:
-            from focalad_rl.envs.fast import fast_vehicle
-
             vehicle = fast_vehicle(vehicle)
         return vehicle
 

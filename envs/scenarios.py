@@ -11,9 +11,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from gymnasium.utils import seeding
 
 from focalad_rl import scene as S
 from focalad_rl.envs import adversaries as A
+from focalad_rl.envs.adversary_pool import PoolReader
 from focalad_rl.envs.base_env import EGO_START_X, FocalADEnv
 from focalad_rl.envs.road import RAMP_EDGE, Ramp, main_lane
 
@@ -192,8 +194,6 @@ class AdversarialMixtureEnv(FocalADEnv):
         super().configure(config)
         self._curriculum = _check_curriculum(self.config.get("curriculum"))
         self._frames = self._curriculum["frames_done"] if self._curriculum else 0
-        from focalad_rl.envs.adversary_pool import PoolReader
-
         pool = self.config["adversary_pool"]
         self._pool = PoolReader(pool["file"]) if pool["file"] and pool["share"] > 0 else None
         self._pool_rng = np.random.default_rng(self.POOL_SALT)
@@ -211,8 +211,6 @@ class AdversarialMixtureEnv(FocalADEnv):
         self._weights = weights
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        from gymnasium.utils import seeding
-
         if self._resume_state is not None:  # a pool episode borrowed the stream: continue where it was
             self.np_random.bit_generator.state = self._resume_state
             self._resume_state = None

@@ -18,6 +18,7 @@ import sys
 from dataclasses import dataclass, fields, is_dataclass
 
 from focalad_rl.config import ConfigError, InputError, load_config
+from focalad_rl.runs import make_run_dir, refuse_overwrite
 
 DEVICE_CHOICES = ("auto", "cpu", "cuda")
 
@@ -100,7 +101,7 @@ def _device(args, config):
     config.yaml says what ran), and ``cuda`` without a GPU fails here, before any data or model is touched."""
     if config is None or not hasattr(config, "device"):
         return None
-    from focalad_rl.runtime import resolve_device
+    from focalad_rl.runtime import resolve_device  # torch (~2 s): not for --help
 
     if getattr(args, "device", None):
         config.device = args.device
@@ -112,8 +113,6 @@ def _refuse_overwrite(name: str, args, clear: bool) -> None:
     ``--overwrite`` (``clear``: rank 0 only)."""
     if not hasattr(args, "overwrite") or not (args.out or args.name):
         return  # a timestamped run directory is new
-    from focalad_rl.runs import refuse_overwrite
-
     root = args.out if args.out else f"runs/{name}/{args.name}"
     refuse_overwrite(name, root, resume=getattr(args, "resume", False), overwrite=args.overwrite, clear=clear)
 
@@ -140,8 +139,8 @@ def main(argv: list[str] | None = None) -> int:
         if schema is None and (args.config or args.overrides):
             raise ConfigError(f"focalad-rl {name} takes no config, got --config/--set")
         device = _device(args, config)
+        # torch (~2 s): imported when a command runs, not with cli.py, so --help stays fast (see DEFERRED)
         from focalad_rl import distributed
-        from focalad_rl.runs import make_run_dir
 
         if distributed.launched() and not getattr(module, "DATA_PARALLEL", False):
             raise ConfigError(f"focalad-rl {name}: runs as one process; of the subcommands only pretrain "

@@ -16,8 +16,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from focalad_rl.checkpoint import load_checkpoint, read_checkpoint_info
 from focalad_rl.config import ConfigError, param
-from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
+from focalad_rl.data.dataset import open_split
+from focalad_rl.evaluation.closed_loop import (
+    ClosedLoopConfig,
+    compare_closed_loop,
+    held_out_seeds,
+    suite_scenarios,
+)
+from focalad_rl.evaluation.open_loop import evaluate_open_loop
+from focalad_rl.evaluation.policies import FocalADPolicy, policy_from_spec
+from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
+from focalad_rl.metrics import format_motion_table, format_planning_table
+from focalad_rl.metrics.table import format_closed_loop_table
+from focalad_rl.runtime import resolve_device, seed_everything
 
 
 @dataclass
@@ -53,11 +66,6 @@ def add_arguments(parser) -> None:
 
 def evaluate_checkpoint(checkpoint: str, data: str, splits: list[str], config: EvaluateConfig) -> dict:
     """Open-loop metrics of ``checkpoint`` on each split: {split: flat metrics dict}."""
-    from focalad_rl.checkpoint import load_checkpoint
-    from focalad_rl.data.dataset import open_split
-    from focalad_rl.evaluation.open_loop import evaluate_open_loop
-    from focalad_rl.runtime import resolve_device, seed_everything
-
     seed_everything(0, config.threads)
     device = resolve_device(config.device)
     model, _, _ = load_checkpoint(checkpoint, map_location=device)
@@ -67,8 +75,6 @@ def evaluate_checkpoint(checkpoint: str, data: str, splits: list[str], config: E
 
 
 def print_tables(name: str, results: dict) -> None:
-    from focalad_rl.metrics import format_motion_table, format_planning_table
-
     for split, m in results.items():
         print(f"\n## {name} on {split} ({int(m['samples'])} samples)\n")
         for convention in ("stp3", "uniad"):
@@ -83,11 +89,6 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
                                 config: ClosedLoopConfig, device: str = "cpu", trust_pickle: bool = False) -> dict:
     """The checkpoint and the baselines on the same held-out closed-loop episodes (``compare_closed_loop``);
     the networks act on ``device`` (auto, cpu or cuda); ``trust_pickle`` lets an SB3 .zip be unpickled."""
-    from focalad_rl.checkpoint import read_checkpoint_info
-    from focalad_rl.evaluation.closed_loop import compare_closed_loop, held_out_seeds, suite_scenarios
-    from focalad_rl.evaluation.policies import FocalADPolicy, policy_from_spec
-    from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
-
     files = [s for s in suites if s.endswith(".json")]  # a mined scenario file (focalad-rl mine) is replayed
     try:  # bad words on the command line: one line, not a traceback; errors while driving stay tracebacks
         if config.episodes_per_scenario < 1 or config.workers < 1:
@@ -122,8 +123,6 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
         metrics.update({"data": args.data, "open_loop": results})
         print_tables(args.checkpoint, results)
     if args.closed_loop:
-        from focalad_rl.metrics.table import format_closed_loop_table
-
         closed = evaluate_closed_loop_suites(args.checkpoint, args.closed_loop, args.baselines,
                                              config.closed_loop, config.device,
                                              trust_pickle=getattr(args, "trust_pickle", False))

@@ -16,6 +16,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from focalad_rl.config import ConfigError
+from focalad_rl.evaluation.closed_loop import suite_scenarios
+from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
+from focalad_rl.evaluation.policies import policy_from_spec
+from focalad_rl.evaluation.scenario_file import scenario_file
+from focalad_rl.runs import write_json_atomic
+from focalad_rl.scene import SCENARIOS
 
 #: ``--out`` names the scenario file, not the run directory (see focalad_rl/cli.py)
 OUT_IS_FILE = True
@@ -47,13 +53,6 @@ def format_asr_table(asr: dict) -> str:
 
 
 def run(args, config, run_dir) -> int:
-    from focalad_rl.evaluation.closed_loop import suite_scenarios
-    from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
-    from focalad_rl.evaluation.policies import policy_from_spec
-    from focalad_rl.evaluation.scenario_file import scenario_file
-    from focalad_rl.runs import write_json_atomic
-    from focalad_rl.scene import SCENARIOS
-
     try:  # bad words on the command line: one line, not a traceback
         scenarios = suite_scenarios(args.scenarios)
         if "nominal" in scenarios:

@@ -53,32 +53,25 @@ OPTIONAL = (
 DEFERRED: dict[tuple[str, str], str] = {
     ("focalad_rl.runs", "torchrl.record.loggers"):
         "runs.py is imported by every command and by dataset loading; torchrl (~1 s) only for training logs",
+    # cli.py imports only the chosen command's module (importlib), so `focalad-rl --help` reads no torch (~2 s)
+    ("focalad_rl.cli", "focalad_rl.runtime"): "torch, once a command runs; --help stays at ~0.1 s",
+    ("focalad_rl.cli", "focalad_rl.distributed"): "torch, once a command runs; --help stays at ~0.1 s",
 }
 
-_UNDER_EDIT = "function-level imports kept while this file is under active edit (issues 13/14); hoist them after"
-#: Modules whose function-level imports stay for now, module → why. An entry that no longer has one fails the
-#: test, so this list only shrinks.
+#: Modules whose function-level imports stay, module → why. An entry that no longer has one fails the test, so
+#: this list only shrinks.
 LAZY_ALLOWED: dict[str, str] = {
-    "focalad_rl.cli": _UNDER_EDIT + " (14)",
-    "focalad_rl.evaluate": _UNDER_EDIT + " (14)",
-    "focalad_rl.mine": _UNDER_EDIT + " (14)",
-    "focalad_rl.evaluation.closed_loop": _UNDER_EDIT + " (14)",
-    "focalad_rl.evaluation.mining": _UNDER_EDIT + " (14)",
-    "focalad_rl.evaluation.scenario_file": _UNDER_EDIT + " (14)",
-    "focalad_rl.envs.adversary_pool": _UNDER_EDIT + " (14)",
-    "focalad_rl.envs.base_env": _UNDER_EDIT + " (14); see also EDGE_ALLOWED",
-    "focalad_rl.envs.scenarios": _UNDER_EDIT + " (14)",
-    "focalad_rl.algos.adversary_pool": _UNDER_EDIT + " (14)",
-    "focalad_rl.algos.finetune": _UNDER_EDIT + " (14)",
-    "focalad_rl.data.collect": _UNDER_EDIT + " (13)",
-    "focalad_rl.data.rollout": _UNDER_EDIT + " (13)",
+    "focalad_rl.envs.base_env": "FocalADEnv._reset imports scenarios.py, which subclasses FocalADEnv: the cycle "
+                                "of EDGE_ALLOWED",
+    "focalad_rl.algos.adversary_pool": "function-level imports kept while the PPO rewrite edits algos/; hoist after",
+    "focalad_rl.algos.finetune": "function-level imports kept while the PPO rewrite edits algos/; hoist after",
 }
 
 #: Upward or cyclic edges that stay for now, each with the reason. Same rule: a stale entry fails.
 EDGE_ALLOWED: dict[tuple[str, str], str] = {
     # FocalADEnv._reset looks the scenario's setup up in scenarios.SETUPS (imported inside the method), and
     # scenarios.py subclasses FocalADEnv. Breaking the cycle means moving the env classes out of scenarios.py
-    # (setups and classes in two modules): a restructuring of two files issue 14 is editing now. Do it after.
+    # (setups and classes in two modules), a restructuring of two files left for later.
     ("focalad_rl.envs.base_env", "focalad_rl.envs.scenarios"): "cycle with scenarios.py, see the comment above",
 }
 

@@ -114,14 +114,14 @@ def test_numbers_in_report_match_metrics_json(workspace):
 
 
 def test_second_report_reuses_the_cache(workspace, monkeypatch):
-    import focalad_rl.evaluate
-    import focalad_rl.evaluation.closed_loop
+    import focalad_rl.report.results
 
     def refuse(*args, **kwargs):
         raise AssertionError("re-evaluated although the cache holds this result")
 
-    monkeypatch.setattr(focalad_rl.evaluation.closed_loop, "compare_closed_loop", refuse)
-    monkeypatch.setattr(focalad_rl.evaluate, "evaluate_checkpoint", refuse)
+    # where the report looks them up (it imports the names, so patching their home modules would guard nothing)
+    monkeypatch.setattr(focalad_rl.report.results, "compare_closed_loop", refuse)
+    monkeypatch.setattr(focalad_rl.report.results, "evaluate_checkpoint", refuse)
     first = json.loads((workspace["out"] / "metrics.json").read_text())
     assert main(report_args(workspace["root"], workspace["root"] / "again")) == 0
     again = json.loads((workspace["root"] / "again" / "metrics.json").read_text())

@@ -18,6 +18,8 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+from tqdm import tqdm
+
 from focalad_rl import scene as S
 from focalad_rl.config import to_dict
 from focalad_rl.data import samples as samples_mod
@@ -115,8 +117,6 @@ def criticality_constants() -> dict:
 def _progress(total: int, enabled: bool):
     if not enabled:
         return None
-    from tqdm import tqdm
-
     return tqdm(total=total, desc="collect", unit="ep", file=sys.stderr, dynamic_ncols=True)
 
 

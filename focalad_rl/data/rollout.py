@@ -10,9 +10,14 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import gymnasium as gym
+import highway_env  # noqa: F401  (registers highway-env's own envs in a fresh worker)
 import numpy as np
 
+import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl import scene as S
+from focalad_rl.data.samples import episode_samples
+from focalad_rl.envs.policies import null_action
 
 _ENVS: dict[tuple, object] = {}  # per-process env cache: building the road network is not free
 
@@ -44,7 +49,7 @@ def env_id(scenario: str) -> str:
     """The registered gymnasium id of a scenario name, e.g. ``cut-in`` → ``focalad/cut-in-v0``."""
     if scenario not in S.SCENARIOS:
         raise ValueError(f"unknown scenario '{scenario}' (known: {', '.join(S.SCENARIOS)})")
-    return f"focalad/{scenario}-v0"
+    return S.env_id(scenario)
 
 
 def env_config(job: EpisodeJob) -> dict:
@@ -56,11 +61,6 @@ def env_config(job: EpisodeJob) -> dict:
 
 
 def _env(job: EpisodeJob):
-    import gymnasium as gym
-    import highway_env  # noqa: F401  (registers highway-env's own envs in a fresh worker)
-
-    import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
-
     config = env_config(job)
     key = (job.scenario, repr(sorted(config.items())))  # repr: the lapse config is a (unhashable) dict
     if key not in _ENVS:
@@ -75,8 +75,6 @@ def run_expert_episode(job: EpisodeJob) -> tuple[list[dict], list[np.ndarray], o
         (observations per decision step, agent slot ids [N] per decision step, the EpisodeLog, summary dict
         with ``survived``, ``crashed``, ``decision_steps``, ``collisions``, ``adversary_id``, ``adversary_params``).
     """
-    from focalad_rl.envs.policies import null_action
-
     env = _env(job)
     obs, info = env.reset(seed=job.seed)
     observations, slot_ids = [obs], [np.array(info["agent_ids"], dtype=np.int64)]
@@ -104,8 +102,6 @@ def run_expert_episode(job: EpisodeJob) -> tuple[list[dict], list[np.ndarray], o
 
 def collect_episode(job: EpisodeJob) -> EpisodeResult:
     """Roll out ``job`` and build its samples (the pool's worker function)."""
-    from focalad_rl.data.samples import episode_samples
-
     observations, slot_ids, log, summary = run_expert_episode(job)
     samples = episode_samples(observations, slot_ids, log, steps=job.steps,
                               scenario=S.SCENARIOS.index(job.scenario), seed=job.seed, episode=job.episode)

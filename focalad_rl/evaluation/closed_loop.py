@@ -31,17 +31,24 @@ keeps one env per (scenario, config) and receives the policies once (they load t
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import gymnasium as gym
+import highway_env  # noqa: F401  (a spawned worker starts with an empty registry)
 import numpy as np
 
+import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.config import param
+from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import EvaluablePolicy
 from focalad_rl.metrics.closed_loop import EpisodeRecord, closed_loop_table
+from focalad_rl.metrics.comfort import comfort_fraction
+from focalad_rl.scene import POLICY_DT, SCENARIOS, env_id
 
 SUITES: dict[str, tuple[str, ...]] = {
     "nominal": ("nominal",),
@@ -83,8 +90,6 @@ class EpisodeJob:
 def suite_scenarios(suites: Sequence[str]) -> list[str]:
     """Scenario names of the given suites ("nominal", "adversarial", or one scenario name such as
     "sudden-brake"), in the order given, without repeats."""
-    from focalad_rl.scene import SCENARIOS
-
     out: list[str] = []
     for suite in suites:
         if suite not in SUITES and suite not in SCENARIOS:
@@ -164,25 +169,14 @@ def _init_worker(policies: list[EvaluablePolicy]) -> None:
 
 
 def _env(scenario: str, config: dict[str, Any]):
-    import json
-
-    import gymnasium as gym
-    import highway_env  # noqa: F401  (a spawned worker starts with an empty registry)
-
-    import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
-
     key = (scenario, json.dumps(config, sort_keys=True))
     if key not in _ENVS:
-        _ENVS[key] = gym.make(f"focalad/{scenario}-v0", config=config)
+        _ENVS[key] = gym.make(env_id(scenario), config=config)
     return _ENVS[key]
 
 
 def run_episode(job: EpisodeJob) -> EpisodeRecord:
     """Play one episode with ``_POLICIES[job.policy]`` and measure it (the pool's worker function)."""
-    from focalad_rl.envs.ground_truth import HEADING, X, Y
-    from focalad_rl.metrics.comfort import comfort_fraction
-    from focalad_rl.scene import POLICY_DT
-
     policy = _POLICIES[job.policy]
     config = {**policy.env_config, "difficulty": job.difficulty, "duration": job.duration}
     env = _env(job.scenario, config)
@@ -202,7 +196,7 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
     base = env.unwrapped
     log = base.ground_truth
     if log.scenario != job.scenario:
-        raise RuntimeError(f"focalad/{job.scenario}-v0 played scenario '{log.scenario}'")
+        raise RuntimeError(f"{env_id(job.scenario)} played scenario '{log.scenario}'")
     ego = np.array([s.states[0, [X, Y, HEADING]] for s in log.snapshots if s.time >= -1e-9])  # [T, 3] world
     return EpisodeRecord(
         scenario=job.scenario, seed=job.seed, episode=job.episode,

@@ -32,9 +32,12 @@ from typing import Any
 
 import numpy as np
 
+from focalad_rl.envs.adversaries import PARAMS
+from focalad_rl.evaluation import closed_loop
 from focalad_rl.evaluation.closed_loop import EpisodeJob, _init_worker, run_episode
 from focalad_rl.evaluation.policies import EvaluablePolicy, LookaheadExpertPolicy
 from focalad_rl.metrics.intervals import wilson_interval
+from focalad_rl.scene import SCENARIOS
 
 SEED_RANGES = {"held-out": (600_000, 700_000), "training": (700_000, 800_000)}  # [low, high)
 SALT = 0x5EA6C4  # separates the candidate stream from every other use of the base seed
@@ -84,9 +87,6 @@ def candidate_params(scenario: str, seed: int, draw: int, budget: int = 8) -> di
     ``mild + t (severe - mild)``. So the draws cover the full ranges, and every budget also tries draws where
     most parameters are severe at once (independent uniform draws almost never do with 5-7 parameters).
     """
-    from focalad_rl.envs.adversaries import PARAMS
-    from focalad_rl.scene import SCENARIOS
-
     rng = np.random.default_rng([int(seed), int(draw), int(budget), SCENARIOS.index(scenario), SALT])
     severity = (draw + rng.random()) / budget
     out = {}
@@ -112,8 +112,6 @@ def mine_base(job: MineJob) -> dict[str, Any]:
     outcome or None, "kept", "wall_s"}, ...]}``; an outcome is ``{"failure", "collided", "off_road",
     "progress_m", "steps"}``.
     """
-    from focalad_rl.evaluation import closed_loop
-
     self_certifying = isinstance(closed_loop._POLICIES[0], LookaheadExpertPolicy)  # deterministic: same result
     draws, found = [], False
     for j in range(job.budget):

@@ -28,6 +28,12 @@ from pathlib import Path
 from typing import Any
 
 from focalad_rl.config import InputError
+from focalad_rl.data.shards import sha256_file
+from focalad_rl.envs.adversaries import PARAMS
+from focalad_rl.evaluation.closed_loop import EpisodeJob, _record_dict, _run_jobs
+from focalad_rl.evaluation.mining import CERTIFICATE
+from focalad_rl.evaluation.policies import FocalADPolicy, SB3Policy
+from focalad_rl.metrics.closed_loop import closed_loop_table
 
 FORMAT = "focalad-mined-scenarios"
 VERSION = 1
@@ -41,9 +47,6 @@ class ScenarioFileError(InputError):
 def weights_sha256(policy) -> str | None:
     """SHA-256 of the weights a policy acts with (FocalAD ``model.safetensors`` or the SB3 export); ``None``
     for rule-based and privileged planners, which have no weights."""
-    from focalad_rl.data.shards import sha256_file
-    from focalad_rl.evaluation.policies import FocalADPolicy, SB3Policy
-
     if isinstance(policy, FocalADPolicy):
         return sha256_file(Path(policy.checkpoint) / "model.safetensors")
     if isinstance(policy, SB3Policy):
@@ -53,8 +56,6 @@ def weights_sha256(policy) -> str | None:
 
 def scenario_file(policy, spec: str, result: dict[str, Any], search: dict[str, Any]) -> dict[str, Any]:
     """The file's content for a :func:`~focalad_rl.evaluation.mining.mine` ``result`` against ``policy``."""
-    from focalad_rl.evaluation.mining import CERTIFICATE
-
     kept = [{"scenario": b["scenario"], "seed": b["seed"], "draw": d["draw"], "adversary": d["adversary"],
              "policy": d["policy"], "certificate": d["certificate"]}
             for b in result["bases"] for d in b["draws"] if d["kept"]]
@@ -71,8 +72,6 @@ def scenario_file(policy, spec: str, result: dict[str, Any], search: dict[str, A
 
 def load_scenario_file(path: str | Path) -> dict[str, Any]:
     """Read and check a scenario file; raises :class:`ScenarioFileError` (one line) on anything it cannot replay."""
-    from focalad_rl.envs.adversaries import PARAMS
-
     path = Path(path)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
@@ -123,9 +122,6 @@ def _number(value: Any) -> bool:
 
 def replay(policies: Sequence, data: dict[str, Any], workers: int = 1, source: str = "") -> dict[str, Any]:
     """Play every mined scenario of ``data`` (a loaded file) with every policy; the closed-loop result shape."""
-    from focalad_rl.evaluation.closed_loop import EpisodeJob, _record_dict, _run_jobs
-    from focalad_rl.metrics.closed_loop import closed_loop_table
-
     duration = float(data["search"]["duration"])
     entries = data["scenarios"]
     jobs = [EpisodeJob(k, e["scenario"], int(e["seed"]), i, 0.5, duration, tuple(e["adversary"].items()))
