@@ -81,7 +81,7 @@ def relabel_episode(job: RelabelJob) -> tuple[dict[str, np.ndarray], dict]:
     expert itself failed in the copy — and a summary dict).
     """
     policy = _POLICY.setdefault(job.checkpoint, FocalADPolicy(job.checkpoint))
-    env = gym.make("focalad/nominal-v0", config={"duration": job.duration})
+    env = gym.make(S.env_id("nominal"), config={"duration": job.duration})
     obs, info = env.reset(seed=job.seed)
     observations, slot_ids, labels = [obs], [np.array(info["agent_ids"], dtype=np.int64)], []
     terminated = truncated = False

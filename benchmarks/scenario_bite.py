@@ -32,9 +32,10 @@ def run_episode(job: tuple[str, str, int, float]) -> dict:
     import focalad_rl.envs  # noqa: F401  (registers the ids in spawned workers)
     from focalad_rl.envs.idm_planner import IDMPlanner
     from focalad_rl.envs.policies import constant_velocity_plan, null_action
+    from focalad_rl.scene import env_id
 
-    env = gym.make(f"focalad/{scenario}-v0", config={"ego_driver": "expert" if driver == "expert" else "policy",
-                                                      "difficulty": difficulty})
+    env = gym.make(env_id(scenario), config={"ego_driver": "expert" if driver == "expert" else "policy",
+                                             "difficulty": difficulty})
     obs, info = env.reset(seed=seed)
     done, steps = False, 0
     planner = IDMPlanner()

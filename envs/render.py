@@ -33,7 +33,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.envs.policies import constant_velocity_plan, null_action
-from focalad_rl.scene import SCENARIOS
+from focalad_rl.scene import SCENARIOS, env_id
 
 ADVERSARY_COLOR = (230, 40, 40)
 SUPPORT_COLOR = (240, 150, 40)  # the blocking / slowing cars that set the trap
@@ -262,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("SDL_VIDEODRIVER=dummy renders black frames: unset it or use 'offscreen'")
     for scenario in SCENARIOS if args.all else (args.scenario,):
         path = args.out / f"{scenario}-{args.driver}-seed{args.seed}.gif"
-        frames = record_episode(f"focalad/{scenario}-v0", args.seed, args.driver, path)
+        frames = record_episode(env_id(scenario), args.seed, args.driver, path)
         print(f"{path}  ({len(frames)} frames)")
     return 0
 

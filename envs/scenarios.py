@@ -279,12 +279,12 @@ def _check_curriculum(curriculum) -> dict | None:
     return dict(curriculum)
 
 
-ENV_CLASSES = {
-    "focalad/nominal-v0": NominalEnv,
-    "focalad/cut-in-v0": CutInEnv,
-    "focalad/sudden-brake-v0": SuddenBrakeEnv,
-    "focalad/tailgate-v0": TailgateEnv,
-    "focalad/blind-spot-v0": BlindSpotEnv,
-    "focalad/merge-v0": MergeEnv,
-    "focalad/adversarial-v0": AdversarialMixtureEnv,
-}
+ENV_CLASSES = {S.env_id(name): cls for name, cls in {
+    "nominal": NominalEnv,
+    "cut-in": CutInEnv,
+    "sudden-brake": SuddenBrakeEnv,
+    "tailgate": TailgateEnv,
+    "blind-spot": BlindSpotEnv,
+    "merge": MergeEnv,
+    S.MIXTURE: AdversarialMixtureEnv,
+}.items()}

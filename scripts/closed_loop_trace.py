@@ -54,11 +54,12 @@ def main() -> None:
 
     import focalad_rl.envs  # noqa: F401
     from focalad_rl.evaluation.policies import policy_from_spec
+    from focalad_rl.scene import env_id
 
     torch.set_num_threads(1)
     policy = policy_from_spec(args.policy)
     config = {"duration": args.duration, "difficulty": args.difficulty, **policy.env_config}
-    env = gym.make(f"focalad/{args.scenario}-v0", config=config)
+    env = gym.make(env_id(args.scenario), config=config)
     obs, _ = env.reset(seed=args.seed)
     if not args.json:
         print("    t  speed  accel  lead_gap  lead_vx  plan_x3s  plan_v_end")

@@ -7,10 +7,11 @@ import pytest
 import focalad_rl.envs  # noqa: F401
 from focalad_rl.envs.idm_planner import IDMPlanner
 from focalad_rl.envs.policies import constant_velocity_plan
+from focalad_rl.scene import env_id
 
 
 def phases(scenario: str, driver, seeds, seconds: float = 8.0) -> list[str]:
-    env = gym.make(f"focalad/{scenario}-v0", config={"difficulty": 0.5, "duration": seconds})
+    env = gym.make(env_id(scenario), config={"difficulty": 0.5, "duration": seconds})
     out = []
     for seed in seeds:
         obs, _ = env.reset(seed=seed)

@@ -11,11 +11,12 @@ from focalad_rl.envs.lookahead import LookaheadExpert, expert_future, simulator_
 from focalad_rl.envs.policies import constant_velocity_plan, null_action
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import REFERENCE_POLICIES, policy_from_spec
+from focalad_rl.scene import env_id
 
 
 @pytest.mark.parametrize("scenario", ["cut-in", "sudden-brake"])
 def test_the_copys_future_is_the_real_future_bit_for_bit(scenario):
-    env = gym.make(f"focalad/{scenario}-v0", config={"ego_driver": "expert"})
+    env = gym.make(env_id(scenario), config={"ego_driver": "expert"})
     env.reset(seed=3)
     for _ in range(4):
         env.step(null_action())
@@ -41,7 +42,7 @@ def test_expert_future_leaves_the_real_env_untouched():
 
 
 def play(scenario, seed, act, difficulty=0.5):
-    env = gym.make(f"focalad/{scenario}-v0", config={"difficulty": difficulty})
+    env = gym.make(env_id(scenario), config={"difficulty": difficulty})
     obs, _ = env.reset(seed=seed)
     done = term = False
     while not done:
