@@ -3,7 +3,7 @@
 :class:`AdversaryPool` owns one pool file under the run directory (``<run>/pool/pool.json``, format in
 ``envs/adversary_pool.py``). ``refresh(model, iteration)`` snapshots the current weights
 (``<run>/pool/policy``), mines ``base_seeds`` fresh base episodes of each scenario at budget ``budget`` with
-:func:`focalad_rl.evaluation.mining.mine` (the deterministic argmax-plan-mode policy, the lookahead-expert
+:func:`focalad_rl.evaluation.mining.mine` (the deterministic policy: argmax plan mode, mean refinement, the lookahead-expert
 certificate), puts the certified failures first in the pool (kept up to ``max_entries``, newest first) and
 rewrites the file atomically; every mixture env copy re-reads it at its next reset (``env_config()`` points the
 envs at it). Base seeds come from the *training* mining range (700_000 …), refresh k taking the next block, so
@@ -73,8 +73,10 @@ class AdversaryPool:
         start = low + (refresh * n) % (high - low - n)
         return list(range(start, start + n))
 
-    def refresh(self, model, iteration: int) -> dict[str, Any]:
-        """Mine against ``model``'s current weights, update and rewrite the pool; returns this refresh's stats."""
+    def refresh(self, model, iteration: int, extra_modules: dict | None = None, meta: dict | None = None
+                ) -> dict[str, Any]:
+        """Mine against ``model``'s current weights (with ``extra_modules``, e.g. the fine-tuned refinement head,
+        and the ``meta`` that rebuilds them), update and rewrite the pool; returns this refresh's stats."""
         import torch
 
         from focalad_rl.checkpoint import save_checkpoint
@@ -83,7 +85,8 @@ class AdversaryPool:
         from focalad_rl.runs import write_json_atomic
 
         start = time.perf_counter()
-        snapshot = save_checkpoint(self.directory / "policy", model, meta={"pool_iteration": iteration})
+        snapshot = save_checkpoint(self.directory / "policy", model, meta={**(meta or {}), "pool_iteration": iteration},
+                                   extra_modules=extra_modules)
         policy = FocalADPolicy(snapshot, name="current", threads=torch.get_num_threads())
         refresh = len(self.refreshes)
         result = mine(policy, self.config.scenarios, self.base_seeds(refresh), self.config.budget,

@@ -1,19 +1,24 @@
-"""``focalad-rl finetune``: PPO fine-tuning of a pretrained FocalAD in the adversarial suite, keeping the prior.
+"""``focalad-rl finetune``: PPO fine-tuning of a pretrained FocalAD over what it executes.
 
-The story, top to bottom (torchrl's sota PPO layout):
+The story, top to bottom:
 
-1. load the pretrained checkpoint and wrap it as an actor-critic (exact PlanDistribution actor, ELAI value head);
-2. freeze a copy as the imitation prior; open the expert dataset for the auxiliary imitation loss;
-3. build the mixture envs (curriculum: the adversarial share ramps 0.1 → 0.9 over the first half) and the
-   ``ppo.collector`` backend that steps them (single process, worker processes or Ray actors);
-4. for each collected batch: GAE → minibatch epochs of ClipPPOLoss + KL-to-prior + imitation loss →
-   clipped Adam step (the first ``critic_warmup_iters`` batches train only the critic);
-5. log return, collision rate, KL to the prior, clip fraction, explained variance, frames/s; checkpoint.
+1. load the pretrained checkpoint, freeze it, and put a fresh refinement head (the actor: the executed plan's
+   acceleration, optionally its lateral offset, and the plan-mode logits; mean 0 = the pretrained plan) and a
+   critic on its ELAI features beside it (``algos/actor.py``);
+2. keep a frozen copy of the fresh head as the prior (``algos/prior.py``);
+3. one Adam group per part — head, log σ, critic — each with its own learning rate and schedule;
+4. build the mixture envs (curriculum: the adversarial share ramps 0.1 → 0.9; optional online adversary pool)
+   and the ``ppo.collector`` backend that steps them;
+5. for each collected batch: cache the backbone's outputs for the next states, normalise rewards, GAE; the first
+   ``critic_warmup_iters`` batches fit only the critic, on λ = 1 Monte-Carlo targets re-estimated as it learns;
+   afterwards ``ppo_update`` (``algos/ppo_update.py``); adapt the KL coefficient;
+6. log return, failure rate, explained variance (before the update), KL to the prior, clip fraction, gradient
+   norms per term, what the policy executes (mean acceleration, braking share), frames/s; every ``eval_every``
+   iterations score the deterministic and the stochastic policy on held-out episodes; checkpoint.
 
-A minibatch whose loss or gradient is not finite is skipped and counted (``skipped_steps``); ``max_bad_steps``
-of them in a row abort the run, the last checkpoint untouched. SIGINT/SIGTERM finish the batch in hand, write a
-checkpoint and exit 130/143 with the resume command. A resumed run continues weights, optimizer, frame count and
-curriculum, but not the simulators' mid-episode state, so it is not bit-identical (docs/reliability.md).
+Non-finite steps are skipped and counted (``algos/training_run.py``); SIGINT/SIGTERM finish the batch in hand,
+write a checkpoint and exit 130/143 with the resume command. A resumed run continues weights, optimizer, return
+statistics, KL coefficient, frame count and curriculum, not the simulators' mid-episode state.
 
     focalad-rl finetune --config configs/finetune.yaml --init pretrained/focalad-highway --out runs/finetune/x
 """
@@ -21,23 +26,46 @@ curriculum, but not the simulators' mid-episode state, so it is not bit-identica
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import torch
 from tqdm import tqdm
 
+from focalad_rl.algos.actor import CHOICE_KEY, FocalADActorCritic, collection_policy, make_actor_critic
 from focalad_rl.algos.adversary_pool import AdversaryPool, PoolConfig
+from focalad_rl.algos.collectors import make_collector
 from focalad_rl.algos.finetune_env import env_factories
 from focalad_rl.algos.ppo_config import PPOConfig
-from focalad_rl.algos.prior import ImitationPrior, auxiliary_imitation_loss, kl_to_prior
+from focalad_rl.algos.ppo_update import (
+    UpdateInputs,
+    cache_next_features,
+    estimate_advantages,
+    explained_variance,
+    ppo_update,
+)
+from focalad_rl.algos.prior import AdaptiveKLCoefficient, RefinementPrior
+from focalad_rl.algos.return_scale import ReturnScale
+from focalad_rl.algos.training_run import FaultCounter, resume_checkpoint
+from focalad_rl.checkpoint import load_checkpoint, load_refinement, load_training_state, save_checkpoint
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs import SUITE_IDS
+from focalad_rl.envs.params import check_env_config, default_env_config
+from focalad_rl.evaluation.closed_loop import compare_closed_loop
+from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.runtime import resolve_device, seed_everything
 from focalad_rl.signals import GracefulStop, resume_command, stop_message
+
+#: seeds of the held-out episodes scored during fine-tuning: outside training, validation, mining and the
+#: standard evaluation range (500_000 …), so the suite's final numbers stay untouched by model selection
+VALIDATION_SEED_BASE = 400_000
+#: env keys the finetune section sets itself
+OWN_ENV_KEYS = ("difficulty", "duration", "curriculum", "adversary_pool")
+WARMUP_REFITS = 4  # critic warm-up: re-estimate the λ = 1 targets this many times per batch as the critic learns
+BRAKING = -2.0  # m/s²: a refinement below this counts as braking in the logged braking share
 
 
 @dataclass
@@ -47,16 +75,30 @@ class FinetuneConfig:
     env_id: str = param("focalad/adversarial-v0", choices=SUITE_IDS, doc="the scenario mixture PPO trains in")
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty of the training episodes")
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
+    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
+                                doc="further env config of the training envs (envs/params.py: reward weights, "
+                                    "scenario_weights, …); difficulty and duration are set above")
     ppo: PPOConfig = field(default_factory=PPOConfig)
     pool: PoolConfig = field(default_factory=PoolConfig)
-    data: str = param("data/highway", doc="expert dataset for the auxiliary imitation loss")
-    imitation_split: str = param("nominal-train", doc="split the imitation batches come from")
-    imitation_batch_size: int = param(32, low=1, doc="expert samples per imitation step")
     checkpoint_every: int = param(5, low=1, doc="batches between checkpoints")
     max_bad_steps: int = param(20, low=1, doc="abort after this many non-finite losses or gradients in a row")
     device: str = param("auto", choices=("auto", "cpu", "cuda"), doc="auto = cuda when available")
     threads: int = param(2, low=1, high=256, doc="torch CPU threads")
     progress: bool = param(True, doc="show a progress bar")
+
+    def __post_init__(self) -> None:
+        clash = sorted(set(self.env) & set(OWN_ENV_KEYS))
+        if clash:
+            raise ConfigError(f"finetune: env.{clash[0]} is set by the finetune section itself "
+                              f"(difficulty, duration, ppo.curriculum, pool), not under env")
+        try:  # the env layer's own validator, run now so a typo fails before any model loads
+            check_env_config({**default_env_config(), **self.env})
+        except ValueError as err:
+            raise ConfigError(f"finetune: env: {err}") from None
+
+    def env_config(self) -> dict[str, Any]:
+        """The training envs' config (before the curriculum and the pool are added)."""
+        return {**self.env, "difficulty": self.difficulty, "duration": self.duration}
 
 
 CONFIG = FinetuneConfig
@@ -89,59 +131,49 @@ def run(args, config: FinetuneConfig, run_dir) -> int:
 
 def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -> dict:
     """Run PPO and return the final metrics (also written to ``run_dir/metrics.json``)."""
-    from torchrl.objectives import ClipPPOLoss
-    from torchrl.objectives.value import GAE
-
-    from focalad_rl.algos.actor import make_actor_critic
-    from focalad_rl.algos.collectors import make_collector
-    from focalad_rl.checkpoint import load_checkpoint, load_training_state
-
     ppo = config.ppo
     seed_everything(ppo.seed, config.threads)
     device = resolve_device(config.device)
     last = run_dir.checkpoints / "last"
-    previous = last.with_name(last.name + ".prev")
-    if resume and not last.exists() and previous.exists():  # a kill hit between the renames of a checkpoint swap
-        last = previous
-    start_from = last if resume else Path(init)
-    if resume and not last.exists():
-        raise ConfigError(f"--resume: no checkpoint at {last}")
+    start_from = resume_checkpoint(last) if resume else Path(init)
 
-    # 1. the pretrained network as an actor-critic
+    # 1. the pretrained network, frozen, with the refinement head that acts and the critic
     model, info, extra = load_checkpoint(start_from, map_location=device)
-    actor_critic = make_actor_critic(model, init_log_std=ppo.init_log_std,
-                                     critic_trains_backbone=ppo.critic_trains_backbone).to(device)
-    policy, critic = actor_critic.get_policy_operator(), actor_critic.get_value_operator()
-    if extra:  # a fine-tuning checkpoint also carries σ and the value head
-        actor_critic.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items()}, strict=False)
-    model.eval()  # dropout off for collection and loss: train-mode dropout alone moves the PPO ratio off 1
-
-    # 2. the imitation prior (always the *pretrained* policy) and the expert data
-    prior_model, _, _ = load_checkpoint(info["meta"].get("init", init) if resume else init, map_location=device)
-    prior = ImitationPrior(make_actor_critic(prior_model, init_log_std=ppo.init_log_std).to(device)
-                           .get_policy_operator())
-    expert = None
-    if ppo.imitation_coeff > 0:
-        from focalad_rl.data.dataset import open_split
-
-        expert = open_split(config.data, config.imitation_split, verify=False)
-
-    # 3. optimiser, counters, env, collector
-    loss_module = ClipPPOLoss(policy, critic, clip_epsilon=ppo.clip_epsilon, entropy_coeff=ppo.entropy_coeff,
-                              critic_coeff=ppo.critic_coeff, normalize_advantage=True)
-    advantage = GAE(gamma=ppo.gamma, lmbda=ppo.gae_lambda, value_network=critic, average_gae=False,
-                    deactivate_vmap=True)  # vmap has no CPU batching rule for FocalAD's attention
-    critic_params = list(actor_critic.module[2].parameters())
-    critic_ids = {id(p) for p in critic_params}
-    actor_params = [p for p in loss_module.parameters() if id(p) not in critic_ids]
-    optimizer = torch.optim.Adam([{"params": actor_params, "lr": ppo.lr, "base_lr": ppo.lr},
-                                  {"params": critic_params, "lr": ppo.critic_lr, "base_lr": ppo.critic_lr}])
-    frames_done, iteration, history = 0, 0, []
     if resume:
-        state = load_training_state(last)
+        init = info["meta"].get("init", init)
+    actor_critic = make_actor_critic(model, tuple(ppo.refinement), ppo.init_std(), ppo.hidden_dim, ppo.hidden_dim)
+    fine_tuned = load_refinement(model, info, extra)
+    if fine_tuned is not None:  # continue from a fine-tuned head (a resume, or fine-tuning a fine-tuned model)
+        if fine_tuned.dims != actor_critic.refinement.dims:
+            raise ConfigError(f"finetune: {start_from} refines {list(fine_tuned.dims)}, ppo.refinement is "
+                              f"{ppo.refinement}")
+        actor_critic.refinement.load_state_dict(fine_tuned.state_dict())
+        if "value_head.net.0.weight" in extra:
+            actor_critic.value_head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items()
+                                                     if k.startswith("value_head.")})
+
+    # 2. the prior: the head before the first update
+    prior = RefinementPrior(actor_critic.refinement)
+
+    # 3. optimiser (one group per part, each its own rate), return statistics, KL coefficient, counters
+    groups = [("actor", actor_critic.actor_parameters(), ppo.lr),
+              ("log_std", [actor_critic.refinement.log_std], ppo.log_std_lr),
+              ("critic", list(actor_critic.value_head.parameters()), ppo.critic_lr)]
+    optimizer = torch.optim.Adam([{"name": name, "params": params, "lr": lr, "base_lr": lr}
+                                  for name, params, lr in groups])
+    return_scale = ReturnScale(ppo.num_envs, ppo.gamma) if ppo.normalize_returns else None
+    kl_coeff = AdaptiveKLCoefficient(ppo.kl_coeff, ppo.kl_target)
+    frames_done, iteration, history, evaluations, skipped = 0, 0, [], [], {}
+    if resume:
+        state = load_training_state(start_from)
         optimizer.load_state_dict(state["optimizer"])
-        frames_done, iteration, history = int(state["frames"]), int(state["iteration"]), list(state["history"])
-        print(f"finetune: resuming at {frames_done} frames (iteration {iteration}) from {last}")
+        prior.load_state_dict(state["prior"])
+        if return_scale is not None:
+            return_scale.load_state_dict(state["return_scale"])
+        kl_coeff.value = float(state["kl_coeff"])
+        frames_done, iteration = int(state["frames"]), int(state["iteration"])
+        history, evaluations, skipped = list(state["history"]), list(state["evaluations"]), state["skipped"]
+        print(f"finetune: resuming at {frames_done} frames (iteration {iteration}) from {start_from}")
     remaining = ppo.total_frames - frames_done
     if remaining <= 0 and resume and run_dir.metrics_path.is_file():
         # the resume landed on a finished checkpoint: keep its metrics.json (real speed), do not rewrite it
@@ -149,172 +181,170 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     if remaining <= 0:
         raise ConfigError(f"finetune: the run already has {frames_done} >= total_frames={ppo.total_frames}; "
                           "raise ppo.total_frames to train on")
+    faults = FaultCounter("finetune", config.max_bad_steps, last, skipped)
+    meta = {"command": "finetune", "init": str(init), "env_id": config.env_id, "seed": ppo.seed,
+            "refinement": actor_critic.refinement.spec(), "executes": "deterministic: argmax mode, mean refinement"}
+
+    # 4. envs and the collector
     pool = None  # adversaries mined against the current policy (algos/adversary_pool.py)
     if config.pool.enabled:
         pool = AdversaryPool(config.pool, run_dir.root / "pool", config.duration, config.env_id)
-        pool.refresh(model, iteration)
-    factories = env_factories(config.env_id, {"difficulty": config.difficulty, "duration": config.duration,
-                                              **(pool.env_config() if pool else {})},
-                              ppo.num_envs, model.config.plan_modes, curriculum=asdict(ppo.curriculum),
-                              frames_done=frames_done, total_frames=ppo.total_frames)
-    collector = make_collector(ppo, factories, policy, total_frames=remaining, seed=ppo.seed + iteration,
-                               device=device)  # single | multisync | ray (algos/collectors.py)
+        pool.refresh(model, iteration, extra_modules={"refinement": actor_critic.refinement},
+                     meta={"refinement": actor_critic.refinement.spec()})
+    factories = env_factories(config.env_id, {**config.env_config(), **(pool.env_config() if pool else {})},
+                              ppo.num_envs, curriculum=asdict(ppo.curriculum), frames_done=frames_done,
+                              total_frames=ppo.total_frames)
+    collector = make_collector(ppo, factories, collection_policy(actor_critic), total_frames=remaining,
+                               seed=ppo.seed + iteration, device=device)  # single | multisync | ray
     logger = run_dir.logger("finetune")
-    imitation_gen = torch.Generator().manual_seed(ppo.seed + iteration)
-    meta = {"command": "finetune", "init": str(init), "env_id": config.env_id, "seed": ppo.seed}
 
-    # 4. collect → advantage → epochs of minibatch updates
+    # 5. collect → advantages → update
     started, frames_at_start = time.perf_counter(), frames_done
-    faults = {"in_a_row": 0, "total": sum(int(h.get("skipped_steps", 0)) for h in history)}
     bar = tqdm(total=ppo.total_frames, initial=frames_done, desc="finetune", unit="frame",
                disable=not config.progress)
-    last = run_dir.checkpoints / "last"  # saves always go to `last`, also after resuming from `last.prev`
+
+    def save() -> None:
+        save_checkpoint(last, model, meta={**meta, "frames": frames_done, "iteration": iteration},
+                        extra_modules={"refinement": actor_critic.refinement, "value_head": actor_critic.value_head},
+                        training_state={"optimizer": optimizer.state_dict(), "prior": prior.state_dict(),
+                                        "return_scale": return_scale.state_dict() if return_scale else None,
+                                        "kl_coeff": kl_coeff.value, "frames": frames_done, "iteration": iteration,
+                                        "history": _plain(history), "evaluations": evaluations,
+                                        "skipped": dict(faults.skipped)})
+
     with GracefulStop() as stop:
         try:
             for batch in collector:
                 progress = frames_done / ppo.total_frames
-                for group in optimizer.param_groups:
-                    group["lr"] = ppo.learning_rate(progress)
+                for group in optimizer.param_groups:  # every group decays from its own base rate
+                    group["lr"] = ppo.learning_rate(progress, base=group["base_lr"])
                 warming_up = iteration < ppo.critic_warmup_iters
-                with torch.no_grad():
-                    advantage(batch)
-                flat = batch.reshape(-1)
-                stats = _update(flat, loss_module, optimizer, ppo, prior, policy, model, expert, imitation_gen,
-                                config.imitation_batch_size, warming_up, faults, config.max_bad_steps, last)
+                cache_next_features(batch, actor_critic)
+                if return_scale is not None:
+                    return_scale.update(batch["next", "reward"].squeeze(-1), batch["next", "done"].squeeze(-1))
+                lmbda = 1.0 if warming_up else ppo.gae_lambda  # warm-up: Monte-Carlo returns of the prior
+                estimate_advantages(batch, actor_critic, ppo.gamma, lmbda, return_scale)
+                ev_before = explained_variance(batch)
+                inputs = UpdateInputs(batch.reshape(-1), actor_critic, prior, optimizer, ppo, kl_coeff.value,
+                                      faults, train_actor=not warming_up, epochs=ppo.epochs)
+                if warming_up:  # the targets bootstrap from the critic itself: re-estimate as it learns
+                    for _ in range(WARMUP_REFITS):
+                        inputs.epochs = max(1, ppo.critic_warmup_epochs // WARMUP_REFITS)
+                        stats = ppo_update(inputs)
+                        estimate_advantages(batch, actor_critic, ppo.gamma, lmbda, return_scale)
+                else:
+                    stats = ppo_update(inputs)
+                    kl_coeff.update(stats.get("kl_prior", float("nan")))
                 collector.update_policy_weights_()  # workers of multisync/ray act with the new weights
-                frames_done += flat.numel()
+                frames_done += batch.numel()
                 iteration += 1
-                bar.update(flat.numel())
+                bar.update(batch.numel())
                 if pool is not None and pool.due(iteration):
-                    pool.refresh(model, iteration)
+                    pool.refresh(model, iteration, extra_modules={"refinement": actor_critic.refinement},
+                                 meta={"refinement": actor_critic.refinement.spec()})
 
-                # 5. log and checkpoint
+                # 6. log, evaluate, checkpoint
                 record = {"iteration": iteration, "frames": frames_done, "warmup": warming_up,
                           "adversarial_share": ppo.curriculum.adversarial_share(progress),
-                          "frames_per_s": (frames_done - frames_at_start)
-                          / max(time.perf_counter() - started, 1e-9),
-                          "batch": flat.numel(),
-                          **_episode_stats(flat), **stats, "explained_variance": _explained_variance(flat),
-                          **(pool.stats() if pool else {})}
+                          "frames_per_s": (frames_done - frames_at_start) / max(time.perf_counter() - started, 1e-9),
+                          "batch": batch.numel(), **_episode_stats(batch),
+                          **_executed_stats(batch, actor_critic.refinement.dims), **stats,
+                          "explained_variance": ev_before, "kl_coeff": kl_coeff.value,
+                          "return_std": return_scale.std if return_scale else 1.0,
+                          "log_std": [float(v) for v in actor_critic.refinement.log_std.detach()],
+                          "lr": {g["name"]: g["lr"] for g in optimizer.param_groups},
+                          "skipped_steps": faults.total, **(pool.stats() if pool else {})}
+                finished = frames_done >= ppo.total_frames
+                if not warming_up and (finished or (ppo.eval_every and iteration % ppo.eval_every == 0)):
+                    evaluations.append(evaluate_during_training(actor_critic, config, iteration, frames_done))
+                    record.update({f"eval_{k}": v for k, v in evaluations[-1].items()
+                                   if k not in ("iteration", "frames")})
                 history.append(record)
                 for key, value in record.items():
                     if isinstance(value, (int, float)) and key not in ("iteration", "frames"):
                         logger.log_scalar(f"train/{key}", float(value), step=frames_done)
-                bar.set_postfix(ret=f"{record['episode_return']:.2f}", col=f"{record['collision_rate']:.2f}",
-                                kl=f"{record['kl_prior']:.3f}")
-                if iteration % config.checkpoint_every == 0 or frames_done >= ppo.total_frames or stop.requested:
-                    _save(last, model, actor_critic, optimizer, frames_done, iteration, history, meta)
+                bar.set_postfix(ret=f"{record['episode_return']:.2f}", fail=f"{record['failure_rate']:.2f}",
+                                ev=f"{ev_before:.2f}")
+                if iteration % config.checkpoint_every == 0 or finished or stop.requested:
+                    save()
                 if stop.requested:
                     break
         except RuntimeError:
             # Ctrl-C also reaches spawned env workers, which die; the weights are those of the last whole update
             if not stop.requested:
                 raise
-            _save(last, model, actor_critic, optimizer, frames_done, iteration, history, meta)
+            save()
         finally:
             bar.close()
             collector.shutdown()
     wall = time.perf_counter() - started
     metrics = {"command": "finetune", "frames": frames_done, "iterations": iteration, "wall_s": wall,
-               "frames_per_s": record["frames_per_s"] if history else 0.0, "history": history,
-               "init": str(init), "config": asdict(config), "skipped_steps": faults["total"]}
+               "frames_per_s": history[-1]["frames_per_s"] if history else 0.0, "history": _plain(history),
+               "evaluations": evaluations, "init": str(init), "config": asdict(config),
+               "skipped_steps": faults.total, "skipped": dict(faults.skipped)}
     if stop.requested:  # not finished: no metrics.json, the caller prints how to resume
         return {**metrics, "stopped": stop.signal_name, "exit_code": stop.exit_code}
     run_dir.write_metrics(metrics)
     return metrics
 
 
-def _update(flat, loss_module, optimizer, ppo: PPOConfig, prior, policy, model, expert, generator,
-            imitation_batch: int, warming_up: bool, faults: dict, max_bad_steps: int, last: Path) -> dict:
-    """``ppo.epochs`` passes of shuffled minibatches; returns the batch's mean loss statistics.
-
-    ``faults`` ({"in_a_row", "total"}) counts skipped non-finite steps across batches; ``max_bad_steps`` in a
-    row raise ``FloatingPointError``.
-    """
-    sums: dict[str, float] = {}
-    steps = 0
-    clip = ppo.max_grad_norm if ppo.max_grad_norm > 0 else math.inf  # inf: measure the norm, never clip
-    for _ in range(ppo.epochs):
-        order = torch.randperm(flat.numel())
-        for start in range(0, flat.numel() - ppo.minibatch_size + 1, ppo.minibatch_size):
-            minibatch = flat[order[start:start + ppo.minibatch_size]]
-            out = loss_module(minibatch)
-            loss = out["loss_critic"]
-            kl = kl_to_prior(policy, prior, minibatch).mean()
-            terms = {"loss_critic": out["loss_critic"].item(), "kl_prior": kl.item(),
-                     "clip_fraction": out["clip_fraction"].item(), "kl_approx": out["kl_approx"].item()}
-            if not warming_up:  # a fresh critic's advantages are noise: train it alone first
-                loss = loss + out["loss_objective"] + out.get("loss_entropy", 0.0) + ppo.kl_coeff * kl
-                terms["loss_objective"] = out["loss_objective"].item()
-                if expert is not None:
-                    index = torch.randint(len(expert), (imitation_batch,), generator=generator)
-                    imitation = auxiliary_imitation_loss(model, expert[index], ppo.imitation_coeff)
-                    loss = loss + imitation["loss_imitation"]
-                    terms["imitation"] = float(imitation["imitation_total"])
-            fault = None
-            if not torch.isfinite(loss):
-                fault = "skipped_loss"  # never let a NaN reach the weights
-            else:
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                if not torch.isfinite(torch.nn.utils.clip_grad_norm_(loss_module.parameters(), clip)):
-                    fault = "skipped_grad"  # a finite loss can still back-propagate inf * 0 = NaN
-                    optimizer.zero_grad(set_to_none=True)
-            if fault is not None:
-                sums["skipped_steps"] = sums.get("skipped_steps", 0.0) + 1
-                sums[fault] = sums.get(fault, 0.0) + 1
-                faults["in_a_row"] += 1
-                faults["total"] += 1
-                if faults["in_a_row"] >= max_bad_steps:
-                    raise FloatingPointError(
-                        f"finetune: {faults['in_a_row']} non-finite losses/gradients in a row ({faults['total']} "
-                        f"skipped in all); last good checkpoint: {last if last.exists() else 'none yet'}")
-                continue
-            faults["in_a_row"] = 0
-            optimizer.step()
-            steps += 1
-            for key, value in terms.items():
-                sums[key] = sums.get(key, 0.0) + value
-    counts = ("skipped_steps", "skipped_loss", "skipped_grad")
-    means = {k: v / max(steps, 1) for k, v in sums.items() if k not in counts}
-    means.update({k: sums.get(k, 0.0) for k in counts})
-    means.setdefault("kl_prior", 0.0)
-    return means
+def evaluate_during_training(actor_critic: FocalADActorCritic, config: FinetuneConfig, iteration: int,
+                             frames: int) -> dict[str, Any]:
+    """Failure rate of the deterministic and of the stochastic policy on ``eval_episodes`` held-out episodes per
+    scenario (seeds from :data:`VALIDATION_SEED_BASE`, the training difficulty), in this process."""
+    model, head = actor_critic.model, actor_critic.refinement
+    policies = [FocalADPolicy.from_modules(model, head, "deterministic"),
+                FocalADPolicy.from_modules(model, head, "stochastic", stochastic=True, seed=iteration)]
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one scene at a time: more threads only add overhead
+    try:
+        result = compare_closed_loop(policies, episodes_per_scenario=config.ppo.eval_episodes,
+                                     seed_base=VALIDATION_SEED_BASE, difficulty=config.difficulty,
+                                     duration=config.duration, workers=1)
+    finally:
+        torch.set_num_threads(threads)
+    out: dict[str, Any] = {"iteration": iteration, "frames": frames}
+    for name, entry in result["policies"].items():
+        table = entry["table"]
+        out[f"{name}_failure_rate"] = float(table["all"]["failure"]["rate"])
+        out[f"{name}_episodes"] = int(table["all"]["n"])
+        for scenario, row in table["scenarios"].items():
+            out[f"{name}_failure_{scenario}"] = float(row["failure"]["rate"])
+    return out
 
 
-def _episode_stats(flat) -> dict:
-    """Mean return and collision rate of the episodes that ended in this batch (nan when none ended)."""
-    done = flat["next", "done"].squeeze(-1)
+def _episode_stats(batch) -> dict:
+    """Return, failure and collision rates of the episodes that ended in this batch (nan when none ended)."""
+    done = batch["next", "done"].squeeze(-1)
     if not done.any():
-        return {"episode_return": float("nan"), "collision_rate": float("nan"), "episodes": 0}
-    returns = flat["next", "episode_reward"].squeeze(-1)[done]
-    crashed = flat["next", "crashed"].squeeze(-1)[done].float()
-    return {"episode_return": float(returns.mean()), "collision_rate": float(crashed.mean()),
+        return {"episode_return": float("nan"), "failure_rate": float("nan"), "collision_rate": float("nan"),
+                "other_failure_rate": float("nan"), "episodes": 0}
+    failed = batch["next", "terminated"].squeeze(-1)[done]  # any ending but the time limit
+    crashed = batch["next", "crashed"].squeeze(-1)[done]
+    return {"episode_return": float(batch["next", "episode_reward"].squeeze(-1)[done].mean()),
+            "failure_rate": float(failed.float().mean()), "collision_rate": float(crashed.float().mean()),
+            "other_failure_rate": float((failed & ~crashed).float().mean()),  # off-road, mostly
             "episodes": int(done.sum())}
 
 
-def _explained_variance(flat) -> float:
-    """1 − Var(target − V) / Var(target): how much of the return the critic explains."""
-    target, value = flat["value_target"].flatten(), flat["state_value"].flatten()
-    var = target.var()
-    return float(1 - (target - value).var() / var) if var > 0 else float("nan")
+def _executed_stats(batch, dims: tuple[str, ...]) -> dict:
+    """What the policy executed: mean refinement per dimension, braking share, plan-mode frequencies."""
+    choice = batch[CHOICE_KEY].reshape(-1, batch[CHOICE_KEY].shape[-1])
+    out = {f"executed_{dim}": float(choice[:, 1 + i].mean()) for i, dim in enumerate(dims)}
+    if "acceleration" in dims:
+        out["braking_share"] = float((choice[:, 1 + dims.index("acceleration")] < BRAKING).float().mean())
+    modes = choice[:, 0].round().long()
+    out["mode_frequencies"] = torch.bincount(modes, minlength=batch["plan_logits"].shape[-1]).float().div(
+        modes.numel()).tolist()
+    return out
 
 
-def _save(directory: Path, model, actor_critic, optimizer, frames: int, iteration: int, history: list,
-          meta: dict) -> None:
-    from focalad_rl.checkpoint import save_checkpoint
-
-    heads = {"policy_head": actor_critic.module[1], "value_head": actor_critic.module[2]}
-    plain = [{k: (float(v) if isinstance(v, (int, float)) else v) for k, v in h.items()} for h in history]
-    save_checkpoint(directory, model, meta={**meta, "frames": frames, "iteration": iteration},
-                    extra_modules={"actor_critic": _Heads(heads)},
-                    training_state={"optimizer": optimizer.state_dict(), "frames": frames, "iteration": iteration,
-                                    "history": plain})
-
-
-class _Heads(torch.nn.Module):
-    """The policy and value heads under the names ``actor_critic.module.{1,2}`` use, for one state dict."""
-
-    def __init__(self, heads: dict):
-        super().__init__()
-        self.module = torch.nn.ModuleDict({"1": heads["policy_head"], "2": heads["value_head"]})
+def _plain(history: list[dict]) -> list[dict]:
+    """History entries as JSON-safe plain values."""
+    def plain(value):
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [plain(v) for v in value]
+        return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    return [plain(h) for h in history]

@@ -1,7 +1,7 @@
 """The fine-tuning environment: the suite's mixture env as torchrl sees it during PPO.
 
-``GymWrapper`` (reading ``crashed`` from info) → ``PlanModeAction`` (the 13-entry action: waypoints + plan mode;
-only the waypoints reach the simulator) → ``RewardSum`` (episode return in ``episode_reward``). ``num_envs``
+``GymWrapper`` (reading ``crashed`` from info; the action is the 12 executed waypoints) →
+``RewardSum`` (episode return in ``episode_reward``). ``num_envs``
 copies, each with its share of the curriculum: the adversarial probability ramps over ``ramp_frames / num_envs``
 of its own steps, so the schedule is the same whichever process steps the copy. A collector worker (or the
 single process) runs its copies in a ``SerialEnv`` built by :class:`BatchedEnvFactory`.
@@ -19,9 +19,8 @@ from torchrl.envs import GymWrapper, RewardSum, SerialEnv, TransformedEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 
 import focalad_rl.envs as suite
-from focalad_rl.algos.action_transform import PlanModeAction
 
-CRASHED_SPEC = Categorical(2, shape=(), dtype=torch.bool)
+BOOL_SPEC = Categorical(2, shape=(), dtype=torch.bool)
 
 
 @dataclass(eq=False)  # hashable by identity: torchrl puts the factories in a set
@@ -31,18 +30,17 @@ class FinetuneEnvFactory:
     Picklable and spawn-safe: a spawned worker that unpickles it imports this module, which imports
     ``highway_env`` and ``focalad_rl.envs`` (registering the ids). ``env_id`` is one of
     ``focalad_rl.envs.SUITE_IDS`` (anything else: ``ValueError``); ``config`` holds env config overrides
-    (envs/params.py); ``plan_modes`` is the actor's Kp, the range of the 13th action entry.
+    (envs/params.py).
     """
 
     env_id: str
     config: dict[str, Any] = field(default_factory=dict)
-    plan_modes: int = 6
 
     def __call__(self):
         base = GymWrapper(suite.make(self.env_id, config=dict(self.config)))
         # declared bool (the env's info is a bool): inferred, the spec said float32 and check_env_specs failed
-        base.set_info_dict_reader(default_info_dict_reader(["crashed"], spec={"crashed": CRASHED_SPEC}))
-        return TransformedEnv(base, PlanModeAction(self.plan_modes)).append_transform(RewardSum())
+        base.set_info_dict_reader(default_info_dict_reader(["crashed"], spec={"crashed": BOOL_SPEC}))
+        return TransformedEnv(base, RewardSum())
 
 
 @dataclass(eq=False)
@@ -58,7 +56,7 @@ class BatchedEnvFactory:
         return env
 
 
-def env_factories(env_id: str, env_config: dict, num_envs: int, plan_modes: int, curriculum: dict | None,
+def env_factories(env_id: str, env_config: dict, num_envs: int, curriculum: dict | None,
                   frames_done: int, total_frames: int) -> list[FinetuneEnvFactory]:
     """One factory per fine-tuning env, each carrying its own slice of the curriculum.
 
@@ -74,7 +72,7 @@ def env_factories(env_id: str, env_config: dict, num_envs: int, plan_modes: int,
                 "start": float(curriculum["start"]), "end": float(curriculum["end"]),
                 "ramp_frames": int(curriculum["ramp_fraction"] * total_frames) // num_envs,
                 "frames_done": frames_done // num_envs}
-        factories.append(FinetuneEnvFactory(env_id, config, plan_modes))
+        factories.append(FinetuneEnvFactory(env_id, config))
     return factories
 
 

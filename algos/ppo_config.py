@@ -1,16 +1,16 @@
 """PPOConfig: the typed schema of PPO fine-tuning (optimiser, GAE, clipped loss, prior, collection, curriculum).
 
-Defaults are sized for the 2-core CPU machine and a pretrained FocalAD: small steps and a prior pull, because
-the policy starts good and PPO's job is to make it robust, not to learn driving from scratch. Each field's
-``doc`` says why its default is what it is.
+Defaults are sized for the 2-core CPU machine and a pretrained FocalAD whose backbone stays frozen: PPO trains a
+small refinement head and a critic on cached backbone outputs, so updates are cheap and batches can be large.
+Each field's ``doc`` says why its default is what it is.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from focalad_rl.config import ConfigError, param
+from focalad_rl.model.refinement import REFINEMENT_DIMS
 
 #: the adversarial share never exceeds this, so at least 10 % of episodes stay nominal (no forgetting)
 MAX_ADVERSARIAL_SHARE = 0.9
@@ -41,40 +41,51 @@ class CurriculumConfig:
 
 @dataclass
 class PPOConfig:
-    """Hyper-parameters of ``focalad-rl finetune`` (clipped PPO with an imitation prior)."""
+    """Hyper-parameters of ``focalad-rl finetune`` (clipped PPO on the executed refinement, prior KL)."""
 
-    lr: float = param(3e-5, low=0.0, high=1.0,
-                      doc="Adam step; 10x below pretraining so the first updates do not wreck the prior")
-    critic_lr: float = param(1e-3, low=0.0, high=1.0,
-                             doc="the fresh value head learns 10x faster than the pretrained actor moves")
+    refinement: list[str] = param(default_factory=lambda: ["acceleration"], choices=REFINEMENT_DIMS,  # noqa: RUF009
+                                  doc="what the actor refines of the executed plan: acceleration (m/s²) and/or "
+                                      "lateral_offset (m); failures in the suite are late braking, so "
+                                      "longitudinal only by default")
+    acceleration_std: float = param(1.0, low=1e-3, high=10.0,
+                                    doc="initial σ of the acceleration refinement, m/s²: a gentle brake or push")
+    lateral_std: float = param(0.2, low=1e-3, high=5.0,
+                               doc="initial σ of the lateral offset, m (a twentieth of a lane over 3 s)")
+    hidden_dim: int = param(128, low=8, high=4096, doc="width of the refinement head and of the value MLP")
+    lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement head (fresh, small)")
+    log_std_lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement's log σ, its own group")
+    critic_lr: float = param(1e-3, low=0.0, high=1.0, doc="Adam step of the value MLP, its own group")
     lr_schedule: str = param("linear", choices=("constant", "linear"),
-                             doc="linear decay to 0 (the sota PPO recipe) damps late, noisy updates")
+                             doc="linear decay to 0 of every group from its own base rate")
     gamma: float = param(0.99, low=0.0, high=1.0,
                          doc="discount per 0.5 s decision: ~50 s horizon, longer than any episode")
     gae_lambda: float = param(0.95, low=0.0, high=1.0, doc="standard GAE bias/variance trade-off")
     clip_epsilon: float = param(0.2, low=0.0, high=1.0, doc="PPO's usual trust region on the ratio")
     entropy_coeff: float = param(0.0, low=0.0, high=1.0,
-                                 doc="off: σ is learned and the prior KL already keeps the mode weights spread")
-    critic_coeff: float = param(0.5, low=0.0, high=100.0, doc="value loss weight (shared backbone), CleanRL's")
-    kl_coeff: float = param(0.05, low=0.0, high=100.0,
-                            doc="pull toward the pretrained policy; small, so adversarial reward can still move it")
-    imitation_coeff: float = param(0.1, low=0.0, high=100.0,
-                                   doc="auxiliary imitation loss on expert batches keeps motion/ELAI heads trained")
-    epochs: int = param(4, low=1, high=100, doc="passes over each batch; few, since rollouts are expensive on CPU")
-    minibatch_size: int = param(64, low=1, high=1_000_000, doc="frames per gradient step")
-    frames_per_batch: int = param(512, low=1, high=10_000_000,
-                                  doc="frames collected between updates: ~40 short episodes on 2 cores")
-    total_frames: int = param(100_000, low=1, high=1_000_000_000, doc="total env decisions (0.5 s each)")
-    max_grad_norm: float = param(0.5, low=0.0, high=1e6, doc="gradient clipping, the sota PPO value")
-    critic_warmup_iters: int = param(5, low=0, high=1_000_000,
-                                     doc="first batches train only the value head: a fresh critic's GAE is noise")
-    critic_trains_backbone: bool = param(False,
-                                         doc="off: value gradients stop at the ELAI features, so the critic "
-                                             "cannot drag the pretrained actor around")
-    init_log_std: float = param(math.log(0.3), low=-5.0, high=2.0,
-                                doc="log m; 0.3 m waypoint noise, a tenth of a lane, explores without leaving it")
-    num_envs: int = param(2, low=1, high=4096,
-                          doc="envs stepped in parallel (split across workers), about one per CPU core")
+                                 doc="off: σ is learned with its own rate and the prior KL keeps it from collapsing")
+    kl_coeff: float = param(0.01, low=0.0, high=100.0,
+                            doc="weight of KL(π ‖ π_pretrained) over what is executed (mode and refinement)")
+    kl_target: float = param(0.0, low=0.0, high=100.0,
+                             doc="> 0: adapt kl_coeff per batch (x2 above 1.5·target, /2 below target/1.5); "
+                                 "0: fixed coefficient")
+    epochs: int = param(4, low=1, high=100, doc="passes over each batch (cheap: the backbone is cached)")
+    minibatch_size: int = param(256, low=1, high=1_000_000, doc="frames per gradient step")
+    frames_per_batch: int = param(4096, low=1, high=10_000_000,
+                                  doc="frames between updates; critic fits overfit below ~3k frames (issue #15)")
+    total_frames: int = param(102_400, low=1, high=1_000_000_000, doc="total env decisions (0.5 s each)")
+    max_grad_norm_actor: float = param(0.5, low=0.0, high=1e6, doc="actor gradient clipping (0: measure only)")
+    max_grad_norm_critic: float = param(1.0, low=0.0, high=1e6, doc="critic gradient clipping, separately")
+    normalize_returns: bool = param(True, doc="divide rewards by the running std of the discounted return")
+    critic_warmup_iters: int = param(1, low=0, high=1_000_000,
+                                     doc="first batches fit only the critic, on Monte-Carlo returns of the "
+                                         "pretrained policy (its GAE is noise until then)")
+    critic_warmup_epochs: int = param(20, low=1, high=1000, doc="epochs over each critic warm-up batch")
+    eval_every: int = param(5, low=0, high=1_000_000,
+                            doc="iterations between held-out evaluations of the deterministic and the "
+                                "stochastic policy (0: only at the end)")
+    eval_episodes: int = param(4, low=1, high=1000, doc="episodes per scenario in each of those evaluations")
+    num_envs: int = param(4, low=1, high=4096,
+                          doc="envs stepped in parallel (split across workers); one batched forward serves all")
     collector: str = param("single", choices=COLLECTOR_BACKENDS,
                            doc="single-process by default: worker start-up (spawn) dominates on 2 cores; "
                                "multisync = worker processes, ray = Ray actors (docs/scaling.md)")
@@ -90,7 +101,14 @@ class PPOConfig:
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     seed: int = param(0, low=0, doc="seeds torch, the envs and the collector")
 
+    def init_std(self) -> list[float]:
+        """Initial σ per refinement dimension, in ``refinement`` order."""
+        return [self.acceleration_std if d == "acceleration" else self.lateral_std for d in self.refinement]
+
     def __post_init__(self) -> None:
+        if not self.refinement or len(set(self.refinement)) != len(self.refinement):
+            raise ConfigError(f"ppo: refinement={self.refinement} must name distinct dimensions of "
+                              f"{', '.join(REFINEMENT_DIMS)}")
         if self.minibatch_size > self.frames_per_batch:  # a minibatch larger than the batch never fills
             raise ConfigError(f"ppo: minibatch_size={self.minibatch_size} exceeds "
                               f"frames_per_batch={self.frames_per_batch}")

@@ -35,6 +35,7 @@ from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
 from focalad_rl import distributed
+from focalad_rl.algos.training_run import FaultCounter, resume_checkpoint
 from focalad_rl.checkpoint import CONFIG as CHECKPOINT_CONFIG
 from focalad_rl.checkpoint import (
     CheckpointError,
@@ -172,8 +173,10 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     for _ in range(start_epoch):  # the batch order of a resumed run continues where it stopped
         torch.randperm(len(train), generator=generator)
     started, samples_seen, last_loss = time.perf_counter(), 0, None
-    bad_in_a_row = position.get("bad_in_a_row", 0)
-    skipped = dict(position.get("skipped", {"loss": 0, "grad": 0}))  # steps dropped for non-finite loss/grad
+    # steps dropped for a non-finite loss/grad, and how many in a row (algos/training_run.py)
+    faults = FaultCounter("pretrain", config.optim.max_bad_steps, last, position.get("skipped"),
+                          position.get("bad_in_a_row", 0))
+    skipped = faults.skipped
     clip = config.optim.max_grad_norm or math.inf  # inf: measure the norm, never clip
 
     def save(epoch_done: int, batch_in_epoch: int) -> None:
@@ -184,7 +187,7 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
         where = {"epoch": epoch_done, "batch": batch_in_epoch, "step": step}
         meta = {"command": "pretrain", **where, "seed": config.seed, "data": config.data}
         state = {"optimizer": optimizer.state_dict(), "schedule": schedule.state_dict(), **where,
-                 "rng": rng[0], "bad_in_a_row": bad_in_a_row, "skipped": dict(skipped),
+                 "rng": rng[0], "bad_in_a_row": faults.in_a_row, "skipped": dict(skipped),
                  "history": _plain(history), **({"rng_ranks": rng} if len(rng) > 1 else {})}
         save_checkpoint(last, model, meta=meta, training_state=state)
 
@@ -220,15 +223,9 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
                         fault = "grad"  # a finite loss can still back-propagate inf * 0 = NaN
                         optimizer.zero_grad(set_to_none=True)
                 if fault is not None:
-                    bad_in_a_row += 1
-                    skipped[fault] += 1
-                    if bad_in_a_row >= config.optim.max_bad_steps:
-                        raise FloatingPointError(
-                            f"pretrain: {bad_in_a_row} non-finite losses/gradients in a row at step {step} "
-                            f"(skipped so far: {skipped['loss']} losses, {skipped['grad']} gradients); "
-                            f"last good checkpoint: {last if last.exists() else 'none yet'}")
+                    faults.fault(fault, where=f"step {step}")
                 else:
-                    bad_in_a_row = 0
+                    faults.ok()
                     optimizer.step()
                     schedule.step()
                     step += 1
@@ -301,11 +298,7 @@ def _rank_batches(train, batch_size: int, generator: torch.Generator, skip: int)
 
 def _resume(last: Path, model, optimizer, schedule, device) -> tuple[int, int, list, dict]:
     """Load ``last`` (or ``last.prev`` when a kill hit between the two renames of a checkpoint swap)."""
-    previous = last.with_name(last.name + ".prev")
-    if not last.exists() and previous.exists():
-        last = previous
-    if not last.exists():
-        raise ConfigError(f"--resume: no checkpoint at {last}")
+    last = resume_checkpoint(last)
     _check_same_model(last, model.config)
     loaded, _, _ = load_checkpoint(last, map_location=device)
     model.load_state_dict(loaded.state_dict())

@@ -1,62 +1,64 @@
-"""The imitation prior: keep the fine-tuned policy near the pretrained one.
+"""The prior: keep the fine-tuned policy near the pretrained one, over what is executed.
 
-Two regularisers, both added to the PPO loss by the training loop:
+``kl_coeff · KL(π ‖ π_prior)`` is added to the PPO loss, with π_prior the refinement head as it was before the
+first update (mean 0: the pretrained plan exactly, and the pretrained mode logits). Both read the same cached
+backbone outputs (the backbone is frozen), so the KL is the closed-form KL of the executed choice — mode
+categorical plus refinement Gaussian — and costs no backbone pass. The old prior's KL was 94% about waypoints
+2–5, which the tracker never executes (issue #15).
 
-* ``kl_coeff · KL(π_new ‖ π_prior)``: the exact KL of the joint (k, traj) against a frozen copy of the pretrained
-  policy (:func:`~focalad_rl.algos.plan_distribution.plan_kl`, closed form), averaged over the batch's states;
-* ``imitation_coeff · L_imitation``: the pretraining loss of the live model on offline expert batches
-  (:func:`auxiliary_imitation_loss`).
+No imitation term: with the backbone frozen the pretraining loss has no trainable parameter left to pull, and
+the one it used to include (the plan classifier) pulled mode choice back to a classifier found broken.
 """
 
 from __future__ import annotations
 
 import copy
+import math
+from collections.abc import Mapping
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import ProbabilisticTensorDictSequential
 
-from focalad_rl.algos.plan_distribution import PlanDistribution, plan_kl
-from focalad_rl.losses.config import LossConfig
-from focalad_rl.losses.imitation import imitation_loss
-from focalad_rl.model import FocalAD
+from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
+from focalad_rl.model.refinement import PlanRefinement
 
 
-class ImitationPrior:
-    """A frozen copy of a policy operator (backbone + plan head, σ included), always in eval mode.
+class RefinementPrior:
+    """A frozen copy of a refinement head (its log σ included).
 
     Args:
-        policy: the policy operator (``ActorValueOperator.get_policy_operator()``) at the pretrained weights;
-            it is deep-copied, so later updates of ``policy`` do not reach the prior.
+        head: the head at the weights to stay near; deep-copied, so later updates do not reach the prior.
     """
 
-    def __init__(self, policy: ProbabilisticTensorDictSequential):
-        self.policy = copy.deepcopy(policy).eval()
-        self.policy.requires_grad_(False)
+    def __init__(self, head: PlanRefinement):
+        self.head = copy.deepcopy(head).eval()
+        self.head.requires_grad_(False)
 
     @torch.no_grad()
-    def distribution(self, tensordict: TensorDictBase) -> PlanDistribution:
-        """The prior's PlanDistribution at the scenes in ``tensordict`` (read only: writes go to a copy)."""
-        return self.policy.get_dist(tensordict.copy())
+    def distribution(self, cached: Mapping[str, torch.Tensor]) -> ExecutedPlanDistribution:
+        return self.head.distribution(cached)
+
+    def kl(self, policy: ExecutedPlanDistribution, cached: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        """[batch] KL(policy ‖ prior) at the states of ``cached``, nats; differentiable in ``policy``."""
+        return executed_kl(policy, self.distribution(cached))
+
+    def state_dict(self) -> dict:
+        return self.head.state_dict()
+
+    def load_state_dict(self, state: dict) -> None:
+        self.head.load_state_dict(state)
 
 
-def kl_to_prior(policy: ProbabilisticTensorDictSequential, prior: ImitationPrior, tensordict: TensorDictBase
-                ) -> torch.Tensor:
-    """[batch] exact KL(π_policy ‖ π_prior) at each state, nats; differentiable in ``policy``'s parameters.
+class AdaptiveKLCoefficient:
+    """``kl_coeff``, doubled when the batch's mean prior KL exceeds 1.5 × ``target`` and halved below
+    ``target`` / 1.5 (PPO-penalty's rule); fixed when ``target`` is 0."""
 
-    ``policy.get_dist`` reruns the live backbone on ``tensordict`` (a shallow copy, so the batch is untouched).
-    """
-    return plan_kl(policy.get_dist(tensordict.copy()), prior.distribution(tensordict))
+    def __init__(self, coeff: float, target: float):
+        self.value, self.target = float(coeff), float(target)
 
-
-def auxiliary_imitation_loss(model: FocalAD, batch: TensorDictBase, coeff: float,
-                             config: LossConfig | None = None) -> dict[str, torch.Tensor]:
-    """``coeff ·`` the imitation loss of the live model on an offline expert batch (scene + futures, batch [B]).
-
-    The model runs in whatever mode it is in (the PPO loop keeps it in eval mode: dropout off).
-
-    Returns:
-        {"loss_imitation": coeff · total (for backward), "imitation_total": the unweighted total, detached}.
-    """
-    losses = imitation_loss(model(batch), batch, config)
-    return {"loss_imitation": coeff * losses["total"], "imitation_total": losses["total"].detach()}
+    def update(self, measured_kl: float) -> float:
+        if self.target > 0 and not math.isnan(measured_kl):  # NaN-safe: a skipped batch changes nothing
+            if measured_kl > 1.5 * self.target:
+                self.value *= 2.0
+            elif measured_kl < self.target / 1.5:
+                self.value /= 2.0
+        return self.value

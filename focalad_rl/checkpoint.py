@@ -28,6 +28,7 @@ from safetensors.torch import load_file, save_file
 
 from focalad_rl.config import ConfigError, InputError, load_config_dict
 from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model.refinement import PlanRefinement
 
 FORMAT_VERSION = 1
 WEIGHTS = "model.safetensors"
@@ -164,3 +165,21 @@ def _first_sentence(text: str, limit: int = 120) -> str:
     """The first sentence of a library message, without ANSI escapes or line breaks, at most ``limit`` chars."""
     plain = re.sub(r"\x1b\[[0-9;]*[A-Za-z]", "", text).replace("\n", " ").replace("\t", " ")
     return plain.split(". ", 1)[0].strip()[:limit]
+
+
+def load_refinement(model: FocalAD, info: dict[str, Any], extra: dict[str, torch.Tensor]
+                    ) -> PlanRefinement | None:
+    """The fine-tuned refinement head a checkpoint carries (``extra_modules`` "refinement"), or None."""
+    if "refinement" not in info.get("extra_modules", []):
+        return None
+    spec = info.get("meta", {}).get("refinement")
+    if not isinstance(spec, dict):
+        raise CheckpointError(f"checkpoint stores a refinement head but no meta.refinement spec (dims, plan_modes, "
+                              f"hidden_dim): {info.get('meta', {}).get('command', 'unknown command')}")
+    try:
+        head = PlanRefinement(model.feature_dim, spec["plan_modes"], spec["dims"], spec["hidden_dim"])
+        head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items() if k.startswith("refinement.")})
+    except (KeyError, ValueError, RuntimeError) as err:
+        raise CheckpointError(f"checkpoint refinement head does not match its spec {spec}: {err}") from None
+    return head.to(next(model.parameters()).device).eval()
+

@@ -37,7 +37,7 @@ from stable_baselines3.common.torch_layers import FlattenExtractor
 
 from focalad_rl import scene as S
 from focalad_rl.action import trajectory_space
-from focalad_rl.checkpoint import check_finite_outputs, load_checkpoint
+from focalad_rl.checkpoint import check_finite_outputs, load_checkpoint, load_refinement
 from focalad_rl.data.shards import sha256_file
 from focalad_rl.envs.idm_planner import IDMPlanner
 from focalad_rl.envs.lookahead import LookaheadExpert
@@ -86,12 +86,15 @@ class ConstantVelocity:
 
 
 class FocalADPolicy:
-    """A FocalAD checkpoint (pretrained, fine-tuned or the no-ELAI baseline), evaluated deterministically.
+    """A FocalAD checkpoint (pretrained, fine-tuned or the no-ELAI baseline).
 
-    The action is the argmax plan mode's waypoints, plan_traj [Kp, 6, 2] at argmax plan_logits [Kp], flattened
-    to [12] (x0, y0, …, x5, y5; ego frame, m) and clamped into the env's box — the first 12 entries of
-    :attr:`focalad_rl.algos.plan_distribution.PlanDistribution.mode`. A fine-tuned checkpoint stores its value
-    head (and other extra modules) beside the model; they are ignored here.
+    Deterministic (default): the argmax plan mode's waypoints, plan_traj [Kp, 6, 2] at argmax plan_logits [Kp],
+    flattened to [12] (x0, y0, …, x5, y5; ego frame, m) and clamped into the env's box. A checkpoint of
+    ``focalad-rl finetune`` also carries its refinement head (:mod:`focalad_rl.model.refinement`): the plan is
+    then refined by the head's mean (and the mode is the argmax of its corrected logits), exactly what
+    fine-tuning's deterministic evaluation executes. ``stochastic=True`` samples mode and refinement instead
+    (the policy PPO collected with; a pretrained checkpoint has no refinement, so only its mode is sampled).
+    The value head in a fine-tuned checkpoint is ignored.
 
     Args:
         checkpoint: checkpoint directory (model.safetensors + config.json).
@@ -99,25 +102,40 @@ class FocalADPolicy:
         threads: torch CPU threads while acting (1: the pool already runs one episode per core).
         device: "cpu" (default: one scene at a time is fastest there), "cuda" or "auto"; resolved where the
             model loads, i.e. in each worker.
+        stochastic: sample instead of taking the argmax mode and mean refinement.
+        seed: seeds the sampling (stochastic only), so a rerun gives the same episodes.
     """
 
     def __init__(self, checkpoint: str | Path, name: str | None = None, threads: int = 1,
-                 device: str = "cpu"):
+                 device: str = "cpu", stochastic: bool = False, seed: int = 0):
         self.env_config: dict[str, Any] = {}
         self.checkpoint = str(checkpoint)
         self.name = name or Path(checkpoint).name
         self.threads = threads
         self.device = device
+        self.stochastic = stochastic
+        self.seed = seed
         self._model = None
+        self._refinement = None
+        self._generator = None
+
+    @classmethod
+    def from_modules(cls, model, refinement, name: str, stochastic: bool = False, seed: int = 0) -> FocalADPolicy:
+        """An in-process adapter over live modules (fine-tuning scores what it trains; not picklable to workers)."""
+        policy = cls(f"<in-memory {name}>", name=name, stochastic=stochastic, seed=seed)
+        policy._model, policy._refinement = model, refinement
+        return policy
 
     def __getstate__(self) -> dict[str, Any]:
-        return {**self.__dict__, "_model": None}  # workers reload from the path instead of unpickling weights
+        # workers reload from the path instead of unpickling weights
+        return {**self.__dict__, "_model": None, "_refinement": None, "_generator": None}
 
     @property
     def model(self):
         if self._model is None:
             torch.set_num_threads(self.threads)
-            self._model, _, _ = load_checkpoint(self.checkpoint, map_location=resolve_device(self.device))
+            self._model, info, extra = load_checkpoint(self.checkpoint, map_location=resolve_device(self.device))
+            self._refinement = load_refinement(self._model, info, extra)
         return self._model
 
     def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -125,12 +143,24 @@ class FocalADPolicy:
         scene = S.scene_from_observation(obs).unsqueeze(0).to(next(model.parameters()).device)
         with torch.no_grad():
             out = model(scene)
-        # a NaN plan would be clipped into the box and driven: refuse it, naming the checkpoint
-        check_finite_outputs(out, ("plan_traj", "plan_logits"), f"{self.checkpoint} (closed loop)")
-        best = int(out["plan_logits"][0].argmax())
-        waypoints = out["plan_traj"][0, best].reshape(-1).cpu().numpy()
+            # a NaN plan would be clipped into the box and driven: refuse it, naming the checkpoint
+            check_finite_outputs(out, ("plan_traj", "plan_logits"), f"{self.checkpoint} (closed loop)")
+            if self._refinement is None:
+                logits = out["plan_logits"][0]
+                best = int(torch.multinomial(logits.softmax(-1), 1, generator=self._rng())) if self.stochastic \
+                    else int(logits.argmax())
+                waypoints = out["plan_traj"][0, best].reshape(-1).cpu().numpy()
+            else:
+                dist = self._refinement.distribution(out)
+                choice = dist.sample(self._rng()) if self.stochastic else dist.deterministic
+                waypoints = self._refinement.waypoints(out["plan_traj"], choice)[0].cpu().numpy()
         box = trajectory_space()
         return np.clip(waypoints, box.low, box.high).astype(np.float32)  # the env refuses points outside
+
+    def _rng(self) -> torch.Generator:
+        if self._generator is None:
+            self._generator = torch.Generator().manual_seed(self.seed)
+        return self._generator
 
 
 class SB3Policy:

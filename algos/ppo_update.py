@@ -1,0 +1,158 @@
+"""One PPO update, top to bottom (CleanRL's ``ppo_continuous_action.py`` layout), with its inputs in one object.
+
+    advantages = estimate_advantages(batch, ...)        # GAE (or λ = 1 Monte-Carlo targets while warming up)
+    stats = ppo_update(UpdateInputs(batch.reshape(-1), actor_critic, prior, optimizer, ppo, kl_coeff, ...))
+
+Per minibatch: the clipped surrogate on log π(choice) — the executed mode and refinement only —, minus the
+entropy bonus, plus ``kl_coeff`` · KL to the pretrained head, plus the L2 value loss; one backward, then the
+actor's and the critic's gradients clipped *separately* (one shared norm let the critic's 35–38 swamp the
+actor's, issue #15). Every term reads the backbone outputs cached in the batch: no backbone pass here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.objectives.value.functional import generalized_advantage_estimate
+
+from focalad_rl.algos.actor import CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, FocalADActorCritic
+from focalad_rl.algos.ppo_config import PPOConfig
+from focalad_rl.algos.prior import RefinementPrior
+from focalad_rl.algos.return_scale import ReturnScale
+from focalad_rl.algos.training_run import FaultCounter, finite_gradients
+
+BACKBONE_CHUNK = 1024  # scenes per no-grad backbone pass over the next observations
+
+
+@torch.no_grad()
+def cache_next_features(batch: TensorDictBase, actor_critic: FocalADActorCritic) -> None:
+    """Write the backbone outputs of every next observation into ``batch["next"]`` (once per batch)."""
+    flat = batch.reshape(-1)
+    parts = [actor_critic.backbone(flat["next"][i:i + BACKBONE_CHUNK]) for i in range(0, flat.numel(),
+                                                                                     BACKBONE_CHUNK)]
+    for key in CACHED_KEYS:
+        batch["next", key] = torch.cat([p[key] for p in parts]).reshape(*batch.shape, *parts[0][key].shape[1:])
+
+
+@torch.no_grad()
+def estimate_advantages(batch: TensorDictBase, actor_critic: FocalADActorCritic, gamma: float, lmbda: float,
+                        scale: ReturnScale | None) -> None:
+    """GAE over ``batch`` [num_envs, T] (time last): writes advantage, value_target, state_value [num_envs, T].
+
+    Rewards are divided by ``scale.std`` (return normalisation) when given; the scale itself is updated by the
+    caller once per collected batch. Needs :func:`cache_next_features` first.
+    """
+    reward = batch["next", "reward"].squeeze(-1)
+    if scale is not None:
+        reward = reward / scale.std
+    value = actor_critic.value(batch)
+    next_value = actor_critic.value(batch["next"])
+    done = batch["next", "done"].squeeze(-1)
+    terminated = batch["next", "terminated"].squeeze(-1)
+    advantage, target = generalized_advantage_estimate(
+        gamma, lmbda, value.unsqueeze(-1), next_value.unsqueeze(-1), reward.unsqueeze(-1), done.unsqueeze(-1),
+        terminated.unsqueeze(-1))
+    batch["advantage"], batch["value_target"] = advantage.squeeze(-1), target.squeeze(-1)
+    batch["state_value"] = value
+
+
+def explained_variance(batch: TensorDictBase) -> float:
+    """1 − Var(target − V) / Var(target) of the values the batch was estimated with (before the update)."""
+    target, value = batch["value_target"].flatten(), batch["state_value"].flatten()
+    var = target.var()
+    return float(1 - (target - value).var() / var) if var > 0 else float("nan")
+
+
+@dataclass
+class UpdateInputs:
+    """Everything one update reads.
+
+    Attributes:
+        batch: flat [N] batch with CACHED_KEYS, choice, choice_log_prob, advantage, value_target.
+        train_actor: False while the critic warms up (only the value loss is stepped).
+        epochs: passes over the batch.
+    """
+
+    batch: TensorDictBase
+    actor_critic: FocalADActorCritic
+    prior: RefinementPrior
+    optimizer: torch.optim.Optimizer
+    ppo: PPOConfig
+    kl_coeff: float
+    faults: FaultCounter
+    train_actor: bool = True
+    epochs: int = 1
+
+
+def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
+    """``inputs.epochs`` passes of shuffled minibatches; the mean of each logged term over the steps taken."""
+    ppo, ac, batch = inputs.ppo, inputs.actor_critic, inputs.batch
+    actor_params = list(ac.refinement.parameters())
+    critic_params = list(ac.value_head.parameters())
+    sums: dict[str, float] = {}
+    first_step: dict[str, float] = {}  # measured once per update, reported as is
+    steps = 0
+    size = min(ppo.minibatch_size, batch.numel())
+    for _ in range(inputs.epochs):
+        order = torch.randperm(batch.numel())
+        for start in range(0, batch.numel() - size + 1, size):
+            minibatch = batch[order[start:start + size]]
+
+            # critic: L2 on the normalised return target
+            loss_critic = 0.5 * (ac.value(minibatch) - minibatch["value_target"]).square().mean()
+            loss = loss_critic
+            terms = {"loss_critic": loss_critic.detach()}
+
+            if inputs.train_actor:
+                # actor: clipped surrogate over the executed choice, entropy, KL to the pretrained head
+                dist = ac.distribution(minibatch)
+                log_ratio = dist.log_prob(minibatch[CHOICE_KEY]) - minibatch[LOG_PROB_KEY]
+                ratio = log_ratio.exp()
+                advantage = minibatch["advantage"]
+                advantage = (advantage - advantage.mean()) / (advantage.std() + 1e-8)
+                surrogate = torch.max(-advantage * ratio,
+                                      -advantage * ratio.clamp(1 - ppo.clip_epsilon, 1 + ppo.clip_epsilon))
+                loss_policy = surrogate.mean()
+                entropy = dist.entropy().mean()
+                kl_prior = inputs.prior.kl(dist, minibatch).mean()
+                loss = loss + loss_policy - ppo.entropy_coeff * entropy + inputs.kl_coeff * kl_prior
+                if not first_step:  # which term drives the actor: gradient norm of each, once per update
+                    first_step = _term_gradient_norms(actor_params, policy=loss_policy,
+                                                      kl=inputs.kl_coeff * kl_prior,
+                                                      entropy=ppo.entropy_coeff * entropy)
+                with torch.no_grad():
+                    terms.update(loss_policy=loss_policy.detach(), entropy=entropy.detach(),
+                                 kl_prior=kl_prior.detach(), approx_kl=((ratio - 1) - log_ratio).mean(),
+                                 clip_fraction=((ratio - 1).abs() > ppo.clip_epsilon).float().mean())
+
+            if not torch.isfinite(loss):
+                inputs.faults.fault("loss")  # never let a NaN reach the weights
+                continue
+            inputs.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            actor_ok, actor_norm = finite_gradients(actor_params, ppo.max_grad_norm_actor)
+            critic_ok, critic_norm = finite_gradients(critic_params, ppo.max_grad_norm_critic)
+            if not (actor_ok and critic_ok):
+                inputs.optimizer.zero_grad(set_to_none=True)  # a finite loss can still back-propagate inf * 0
+                inputs.faults.fault("grad")
+                continue
+            inputs.faults.ok()
+            inputs.optimizer.step()
+            steps += 1
+            terms.update(grad_norm_actor=actor_norm, grad_norm_critic=critic_norm)
+            for key, value in terms.items():
+                sums[key] = sums.get(key, 0.0) + float(value)
+    means = {key: value / steps for key, value in sums.items()} if steps else {}
+    return {**means, **first_step, "gradient_steps": float(steps)}
+
+
+def _term_gradient_norms(params: list[torch.nn.Parameter], **terms: torch.Tensor) -> dict[str, float]:
+    """{"grad_norm_<term>": ‖∂term/∂params‖} without touching ``.grad``."""
+    norms = {}
+    for name, term in terms.items():
+        grads = torch.autograd.grad(term, params, retain_graph=True, allow_unused=True)
+        norms[f"grad_norm_{name}"] = float(torch.sqrt(sum((g.square().sum() for g in grads if g is not None),
+                                                          torch.tensor(0.0))))
+    return norms
