@@ -14,6 +14,7 @@ from focalad_rl.lane_relation import in_lane_leader
 from focalad_rl.losses.score import topk_hits
 from focalad_rl.metrics import planning_errors, planning_sums, scene_motion_sums
 from focalad_rl.model import FocalAD
+from focalad_rl.model.refinement import PlanRefinement
 
 CRITICAL_THRESHOLD = 0.5  # critical label at or above which an agent counts as critical for top-k recall
 
@@ -24,8 +25,11 @@ SCORED_OUTPUTS = ("plan_traj", "plan_logits", "motion_traj", "motion_logits")
 
 @torch.inference_mode()
 def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str | torch.device = "cpu",
-                       source: str = "model") -> dict[str, float]:
+                       source: str = "model", refinement: PlanRefinement | None = None) -> dict[str, float]:
     """Metrics of ``model`` on ``data`` (a contract TensorDict [S] or a ``ShardedSplit``).
+
+    The plan scored is the argmax mode's; with a fine-tuned ``refinement`` head it is the plan the policy
+    executes (corrected mode argmax, refined by the head's mean), so open loop re-scores what closed loop drives.
 
     Returns a flat dict: ``planning.stp3.*`` and ``planning.uniad.*`` (l2_1s … collision_avg; L2 in m,
     collision as a fraction), ``motion.*`` (min_ade, min_fde m; miss_rate, epa), ``topk_recall`` (critical
@@ -42,7 +46,12 @@ def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str 
         out = model(batch).to("cpu")
         check_finite_outputs(out, SCORED_OUTPUTS, f"{source} (samples {start}-{start + len(index) - 1})")
         batch = batch.to("cpu")
-        errors = planning_errors(out["plan_traj"][torch.arange(len(index)), out["plan_logits"].argmax(-1)],
+        if refinement is None:
+            scored = out["plan_traj"][torch.arange(len(index)), out["plan_logits"].argmax(-1)]
+        else:
+            refined = refinement.waypoints(out["plan_traj"], refinement.distribution(out).deterministic)
+            scored = refined.reshape(len(index), -1, 2)
+        errors = planning_errors(scored,
                                  batch["ego_future"], batch["ego_future_valid"], batch["agents_future"],
                                  batch["agents_future_valid"])
         plan = planning_sums(errors)
