@@ -139,9 +139,9 @@ def _merge_override(schema: type, data: dict, parts: list[str], value: Any, full
         raise ConfigError(f"--set: unknown key '{here}' (known: {', '.join(sorted(fields))})")
     hint = _hints(schema)[head]
     if len(parts) == 1:
-        data[head] = _coerce(hint, value, fields[head], key=here, source="--set")
-        if dataclasses.is_dataclass(data[head]):
-            data[head] = dataclasses.asdict(data[head])
+        checked = _coerce(hint, value, fields[head], key=here, source="--set")
+        # a whole section replaces the file's section; _build overlays it onto the field's default instance
+        data[head] = value if dataclasses.is_dataclass(checked) else checked
         return
     if not dataclasses.is_dataclass(hint):
         raise ConfigError(f"--set: key '{here}' is a value, not a section, so '{full_key}' does not exist")
@@ -155,7 +155,19 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
-def _build(schema: type[T], data: Any, prefix: str, source: str) -> T:
+def _default_instance(field: dataclasses.Field) -> Any:
+    """A field's default value (a fresh one from its factory), or None when it has none."""
+    if field.default_factory is not dataclasses.MISSING:
+        return field.default_factory()
+    return None if field.default is dataclasses.MISSING else field.default
+
+
+def _build(schema: type[T], data: Any, prefix: str, source: str, base: Any = None) -> T:
+    """A ``schema`` instance from the mapping ``data``: given keys are checked and set, the others come from
+    ``base`` (an instance of ``schema``) when given, else from the schema's defaults. A nested section is
+    overlaid onto that field's default instance (``base``'s value, or the field's default), so a preset can be
+    an instance such as ``field(default_factory=lambda: Split(episodes=64))`` and a YAML file or ``--set`` that
+    gives one of its keys keeps the others."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: key '{prefix.rstrip('.')}' must be a mapping, got {data!r}")
     fields = {f.name: f for f in dataclasses.fields(schema)}
@@ -169,16 +181,21 @@ def _build(schema: type[T], data: Any, prefix: str, source: str) -> T:
             continue
         hint = hints[name]
         if dataclasses.is_dataclass(hint):
-            kwargs[name] = _build(hint, data[name] or {}, prefix=f"{prefix}{name}.", source=source)
+            default = getattr(base, name) if base is not None else _default_instance(field)
+            kwargs[name] = _build(hint, data[name] or {}, prefix=f"{prefix}{name}.", source=source,
+                                  base=default if isinstance(default, hint) else None)
         else:
             kwargs[name] = _coerce(hint, data[name], field, key=f"{prefix}{name}", source=source)
+    given = set(kwargs)
+    if base is not None:
+        kwargs = {**{f.name: getattr(base, f.name) for f in fields.values() if f.init}, **kwargs}
     try:
         instance = schema(**kwargs)
     except TypeError as err:  # a required field without a default
         raise ConfigError(f"{source}: {err}") from None
     # defaults are checked too: a schema whose default breaks its own bounds is a bug worth seeing at once
     for name, field in fields.items():
-        if name not in kwargs and not dataclasses.is_dataclass(hints[name]):
+        if name not in given and not dataclasses.is_dataclass(hints[name]):
             _check_bounds(getattr(instance, name), field, key=f"{prefix}{name}", source="defaults")
     return instance
 

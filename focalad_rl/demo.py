@@ -46,7 +46,8 @@ or point the demo at another checkpoint: focalad-rl demo --set pretrained=DIR"""
 
 @dataclass
 class Budget:
-    """How much work one demo does. Defaults are :class:`FullBudget`'s / :class:`QuickBudget`'s."""
+    """How much work one demo does. The defaults are the full demo's (``budgets.full``, at most 10 minutes);
+    ``budgets.quick`` (``--quick``, at most 3 minutes) is :func:`quick_budget`."""
 
     minutes: float = param(10.0, low=0.5, high=600.0, doc="the time promised up front (2 CPU cores)")
     train_episodes: int = param(24, low=1, high=10_000, doc="nominal-train expert episodes (imitation term)")
@@ -63,33 +64,17 @@ class Budget:
     closed_loop_duration: float = param(15.0, low=1.0, high=300.0, doc="s per closed-loop episode")
 
 
-@dataclass
-class FullBudget(Budget):
-    """``focalad-rl demo``: at most 10 minutes."""
-
-
-@dataclass
-class QuickBudget(Budget):
+def quick_budget() -> Budget:
     """``focalad-rl demo --quick``: at most 3 minutes."""
-
-    minutes: float = param(3.0, low=0.5, high=600.0, doc="the time promised up front (2 CPU cores)")
-    train_episodes: int = param(6, low=1, high=10_000, doc="nominal-train expert episodes (imitation term)")
-    val_episodes: int = param(2, low=1, high=10_000, doc="held-out nominal-val episodes (open loop)")
-    adversarial_val_episodes: int = param(5, low=1, high=10_000, doc="held-out adversarial-val episodes")
-    episode_duration: float = param(8.0, low=6.5, high=300.0, doc="s per collected episode")
-    finetune_frames: int = param(128, low=1, high=10_000_000, doc="PPO decisions in total")
-    frames_per_batch: int = param(64, low=1, high=1_000_000, doc="PPO decisions per batch")
-    minibatch_size: int = param(32, low=1, high=1_000_000, doc="frames per gradient step")
-    epochs: int = param(1, low=1, high=100, doc="passes over each batch")
-    finetune_duration: float = param(8.0, low=1.0, high=300.0, doc="s per training episode")
-    closed_loop_episodes: int = param(2, low=1, high=10_000, doc="held-out episodes per scenario")
-    closed_loop_duration: float = param(10.0, low=1.0, high=300.0, doc="s per closed-loop episode")
+    return Budget(minutes=3.0, train_episodes=6, val_episodes=2, adversarial_val_episodes=5, episode_duration=8.0,
+                  finetune_frames=128, frames_per_batch=64, minibatch_size=32, epochs=1, finetune_duration=8.0,
+                  closed_loop_episodes=2, closed_loop_duration=10.0)
 
 
 @dataclass
 class Budgets:
-    full: FullBudget = field(default_factory=FullBudget)
-    quick: QuickBudget = field(default_factory=QuickBudget)
+    full: Budget = field(default_factory=Budget)
+    quick: Budget = field(default_factory=quick_budget)
 
 
 @dataclass

@@ -99,3 +99,36 @@ def test_cross_field_checks_see_all_overrides_at_once():
     assert (cfg.total, cfg.per_batch) == (8, 4)
     with pytest.raises(ConfigError, match="per_batch=9 exceeds total=8"):
         load_config(Batch, None, ["total=8", "per_batch=9"])
+
+
+@dataclass
+class Presets:
+    """Two sections of one type with different defaults: presets as instances, not subclasses."""
+
+    fast: PPO = field(default_factory=lambda: PPO(lr=0.1, epochs=9, mode="kl"))
+    slow: PPO = field(default_factory=PPO)
+    nested: Root = field(default_factory=lambda: Root(seed=5, ppo=PPO(epochs=7)))
+
+
+def test_a_section_is_overlaid_onto_the_fields_default_instance(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("fast:\n  lr: 0.2\nnested:\n  ppo:\n    lr: 0.3\n")
+    for cfg in (load_config(Presets, path),
+                load_config(Presets, None, ["fast.lr=0.2", "nested.ppo.lr=0.3"]),
+                load_config(Presets, None, ["fast={lr: 0.2}", "nested={ppo: {lr: 0.3}}"])):
+        assert cfg.fast == PPO(lr=0.2, epochs=9, mode="kl")  # the preset's epochs and mode, not the class's
+        assert cfg.slow == PPO()
+        assert cfg.nested == Root(seed=5, ppo=PPO(lr=0.3, epochs=7))
+    # a whole section given with --set replaces the file's section: what it leaves out is the preset's
+    cfg = load_config(Presets, path, ["fast={epochs: 2}"])
+    assert cfg.fast == PPO(lr=0.1, epochs=2, mode="kl")
+
+
+@dataclass
+class BadPreset:
+    ppo: PPO = field(default_factory=lambda: PPO(epochs=0))
+
+
+def test_a_presets_own_values_are_checked_against_the_bounds():
+    with pytest.raises(ConfigError, match=r"defaults: key 'ppo.epochs' = 0 is out of range"):
+        load_config(BadPreset, None, ["ppo.lr=0.5"])

@@ -18,8 +18,8 @@ adversarial-val     100       200000..     the 5 adversarial types    episodes t
                                                                       only solvable scenes)
 ==================  ========  ===========  =========================  ==============================================
 
-Each split is its own dataclass type (same fields, different defaults) so that a YAML file or ``--set`` that
-gives one field keeps that split's other defaults.
+Each split is a :class:`SplitConfig` instance with its own defaults; a YAML file or ``--set`` that gives one
+field keeps that split's other defaults (the config loader overlays a section onto the field's default).
 """
 
 from __future__ import annotations
@@ -50,33 +50,13 @@ class SplitConfig:
 
 
 @dataclass
-class NominalTrainSplit(SplitConfig):
-    episodes: int = param(512, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
-    seed_offset: int = param(0, low=0, doc="episode i uses seed seed_offset + i")
-
-
-@dataclass
-class NominalValSplit(SplitConfig):
-    episodes: int = param(64, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
-    seed_offset: int = param(100_000, low=0, doc="episode i uses seed seed_offset + i")
-
-
-@dataclass
-class AdversarialValSplit(SplitConfig):
-    episodes: int = param(100, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
-    seed_offset: int = param(200_000, low=0, doc="episode i uses seed seed_offset + i")
-    scenarios: list[str] = param(default_factory=lambda: list(ADVERSARIAL_SCENARIOS),  # noqa: RUF009
-                                 choices=S.SCENARIOS,
-                                 doc="episode i plays scenarios[i % len]")
-
-
-@dataclass
 class CollectConfig:
     """``focalad-rl collect``: splits, episode length, parallelism and shard size."""
 
-    nominal_train: NominalTrainSplit = field(default_factory=NominalTrainSplit)
-    nominal_val: NominalValSplit = field(default_factory=NominalValSplit)
-    adversarial_val: AdversarialValSplit = field(default_factory=AdversarialValSplit)
+    nominal_train: SplitConfig = field(default_factory=lambda: SplitConfig(episodes=512, seed_offset=0))
+    nominal_val: SplitConfig = field(default_factory=lambda: SplitConfig(episodes=64, seed_offset=100_000))
+    adversarial_val: SplitConfig = field(default_factory=lambda: SplitConfig(
+        episodes=100, seed_offset=200_000, scenarios=list(ADVERSARIAL_SCENARIOS)))
     episode_duration: float = param(21.0, low=FUTURE_HORIZON + S.POLICY_DT, high=300.0,
                                     doc="s per episode; samples come from t <= duration - 6 s so each has its "
                                         "full 6 s future")
