@@ -36,7 +36,7 @@ COMMANDS: dict[str, Command] = {
     "dagger": Command("focalad_rl.algos.dagger", "on-policy imitation: roll out, relabel with the lookahead "
                       "expert, retrain", 13),
     "finetune": Command("focalad_rl.algos.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior", 5),
-    "evaluate": Command("focalad_rl.evaluate", "open-loop and closed-loop metrics of a checkpoint", 4),
+    "evaluate": Command("focalad_rl.evaluate_command", "open-loop and closed-loop metrics of a checkpoint", 4),
     "mine": Command("focalad_rl.mine", "search adversary parameters for certified failures of a policy", 14),
     "report": Command("focalad_rl.report.build", "before-and-after robustness report", 6),
     "demo": Command("focalad_rl.demo", "the main job on the shipped defaults (what `make demo` runs)", 6),

@@ -16,7 +16,7 @@ from focalad_rl.config import describe
 from focalad_rl.data.config import CollectConfig
 from focalad_rl.demo import DemoConfig
 from focalad_rl.envs.params import ENV_SPECS, NESTED_SPECS
-from focalad_rl.evaluate import EvaluateConfig
+from focalad_rl.evaluate_command import EvaluateConfig
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "config.md"
 SCHEMAS = {"collect": CollectConfig, "pretrain": PretrainConfig, "finetune": FinetuneConfig,

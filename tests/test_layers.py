@@ -33,7 +33,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("evaluation", ("focalad_rl.evaluation",)),
     ("algos", ("focalad_rl.algos",)),
     ("application", (
-        "focalad_rl.report", "focalad_rl.demo", "focalad_rl.cli", "focalad_rl.evaluate", "focalad_rl.mine",
+        "focalad_rl.report", "focalad_rl.demo", "focalad_rl.cli", "focalad_rl.evaluate_command", "focalad_rl.mine",
         "focalad_rl.bench",
         "focalad_rl.__main__",
     )),

@@ -49,7 +49,7 @@ from typing import Any
 from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import load_manifest
 from focalad_rl.data.shards import DatasetError
-from focalad_rl.evaluate import EvaluateConfig
+from focalad_rl.evaluate_command import EvaluateConfig
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
 from focalad_rl.metrics.closed_loop import collision_increase_factor
 from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
