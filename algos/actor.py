@@ -38,6 +38,7 @@ CHOICE_KEY = "choice"  # [.., 1 + R]: plan mode, refinement — what PPO's log-p
 LOG_PROB_KEY = "choice_log_prob"
 ACTION_KEY = "action"  # [.., 12]: the waypoints the env executes
 VALUE_KEY = "state_value"
+STEP_KEY = "step_count"  # decisions since the episode's reset (torchrl's StepCounter in algos/finetune_env.py)
 
 
 class FocalADActorCritic(nn.Module):
@@ -82,24 +83,39 @@ class FocalADActorCritic(nn.Module):
 
 
 class CollectionPolicy(nn.Module):
-    """``forward(*scene tensors)`` → (*CACHED_KEYS, choice, choice_log_prob, action): sample and execute."""
+    """``forward(*scene tensors, step_count)`` → (*CACHED_KEYS, choice, choice_log_prob, action): sample, execute.
 
-    def __init__(self, actor_critic: FocalADActorCritic):
+    ``hold_decisions`` M > 1 holds each env's refinement noise ε for M decisions (redrawn when the episode's step
+    count is a multiple of M): r = mean(s) + σ·ε still follows the state, but a push to brake lasts M · 0.5 s —
+    temporally consistent exploration. The stored log-prob is π's density at the executed choice, so the ratio at
+    unchanged parameters stays 1.
+    """
+
+    def __init__(self, actor_critic: FocalADActorCritic, hold_decisions: int = 1):
         super().__init__()
         self.actor_critic = actor_critic
+        self.hold_decisions = int(hold_decisions)
+        self._noise: torch.Tensor | None = None
 
     @torch.no_grad()
-    def forward(self, *scene: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        *scene, step_count = inputs
         cached = self.actor_critic.backbone(dict(zip(SCENE_KEYS, scene, strict=True)))
         dist = self.actor_critic.distribution(cached)
-        choice = dist.sample()
+        fresh = torch.randn_like(dist.mean)
+        if self.hold_decisions > 1 and self._noise is not None and self._noise.shape == fresh.shape:
+            redraw = (step_count.reshape(*fresh.shape[:-1], 1) % self.hold_decisions) == 0
+            fresh = torch.where(redraw, fresh, self._noise)
+        self._noise = fresh
+        choice = dist.sample(noise=fresh)
         action = self.actor_critic.refinement.waypoints(cached["plan_traj"], choice)
         return (*(cached[k] for k in CACHED_KEYS), choice, dist.log_prob(choice), action)
 
 
-def collection_policy(actor_critic: FocalADActorCritic) -> TensorDictModule:
-    """The torchrl policy the collector runs: scene keys in, cached outputs + choice + log-prob + action out."""
-    return TensorDictModule(CollectionPolicy(actor_critic), in_keys=list(SCENE_KEYS),
+def collection_policy(actor_critic: FocalADActorCritic, hold_decisions: int = 1) -> TensorDictModule:
+    """The torchrl policy the collector runs: scene keys and the env's step_count in, cached outputs + choice +
+    log-prob + action out."""
+    return TensorDictModule(CollectionPolicy(actor_critic, hold_decisions), in_keys=[*SCENE_KEYS, STEP_KEY],
                             out_keys=[*CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, ACTION_KEY])
 
 

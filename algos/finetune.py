@@ -194,7 +194,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     factories = env_factories(config.env_id, {**config.env_config(), **(pool.env_config() if pool else {})},
                               ppo.num_envs, curriculum=asdict(ppo.curriculum), frames_done=frames_done,
                               total_frames=ppo.total_frames)
-    collector = make_collector(ppo, factories, collection_policy(actor_critic), total_frames=remaining,
+    collector = make_collector(ppo, factories, collection_policy(actor_critic, ppo.hold_decisions),
+                               total_frames=remaining,
                                seed=ppo.seed + iteration, device=device)  # single | multisync | ray
     logger = run_dir.logger("finetune")
 

@@ -1,7 +1,8 @@
 """The fine-tuning environment: the suite's mixture env as torchrl sees it during PPO.
 
-``GymWrapper`` (reading ``crashed`` from info; the action is the 12 executed waypoints) →
-``RewardSum`` (episode return in ``episode_reward``). ``num_envs``
+``GymWrapper`` (reading ``crashed`` from info; the action is the 12 executed waypoints) → ``StepCounter``
+(``step_count``, which the collection policy reads to hold its exploration noise) → ``RewardSum`` (episode return
+in ``episode_reward``). ``num_envs``
 copies, each with its share of the curriculum: the adversarial probability ramps over ``ramp_frames / num_envs``
 of its own steps, so the schedule is the same whichever process steps the copy. A collector worker (or the
 single process) runs its copies in a ``SerialEnv`` built by :class:`BatchedEnvFactory`.
@@ -15,7 +16,7 @@ from typing import Any
 import highway_env  # noqa: F401  (spawned workers start with an empty registry)
 import torch
 from torchrl.data import Categorical
-from torchrl.envs import GymWrapper, RewardSum, SerialEnv, TransformedEnv
+from torchrl.envs import Compose, GymWrapper, RewardSum, SerialEnv, StepCounter, TransformedEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 
 import focalad_rl.envs as suite
@@ -40,7 +41,7 @@ class FinetuneEnvFactory:
         base = GymWrapper(suite.make(self.env_id, config=dict(self.config)))
         # declared bool (the env's info is a bool): inferred, the spec said float32 and check_env_specs failed
         base.set_info_dict_reader(default_info_dict_reader(["crashed"], spec={"crashed": BOOL_SPEC}))
-        return TransformedEnv(base, RewardSum())
+        return TransformedEnv(base, Compose(StepCounter(), RewardSum()))  # step_count: held exploration noise
 
 
 @dataclass(eq=False)

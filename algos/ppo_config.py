@@ -51,6 +51,9 @@ class PPOConfig:
                                     doc="initial σ of the acceleration refinement, m/s²: a gentle brake or push")
     lateral_std: float = param(0.2, low=1e-3, high=5.0,
                                doc="initial σ of the lateral offset, m (a twentieth of a lane over 3 s)")
+    hold_decisions: int = param(1, low=1, high=100,
+                                doc="decisions each refinement noise draw is held for while collecting (1: a new "
+                                    "draw every 0.5 s; 4: a push to brake lasts 2 s)")
     hidden_dim: int = param(128, low=8, high=4096, doc="width of the refinement head and of the value MLP")
     lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement head (fresh, small)")
     log_std_lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement's log σ, its own group")

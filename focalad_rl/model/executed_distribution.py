@@ -54,11 +54,14 @@ class ExecutedPlanDistribution:
         return torch.cat([mode.unsqueeze(-1).to(refinement.dtype), clamped], dim=-1)
 
     @torch.no_grad()
-    def sample(self, generator: torch.Generator | None = None) -> torch.Tensor:
-        """[..., 1 + R]: k ~ Categorical(logits), r ~ N(mean, σ) clamped into the box."""
+    def sample(self, generator: torch.Generator | None = None, noise: torch.Tensor | None = None) -> torch.Tensor:
+        """[..., 1 + R]: k ~ Categorical(logits), r = mean + σ·noise clamped into the box, noise ~ N(0, 1)
+        unless given (a caller holding its exploration noise over several decisions passes it)."""
         probs = self.log_mode_probs.exp().reshape(-1, self.logits.shape[-1])
         mode = torch.multinomial(probs, 1, generator=generator).reshape(self.logits.shape[:-1])
-        noise = torch.randn(self.mean.shape, generator=generator, dtype=self.mean.dtype, device=self.mean.device)
+        if noise is None:
+            noise = torch.randn(self.mean.shape, generator=generator, dtype=self.mean.dtype,
+                                device=self.mean.device)
         return self._choice(mode, self.mean + self.log_std.exp() * noise)
 
     @property

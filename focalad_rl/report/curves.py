@@ -21,8 +21,11 @@ from typing import Any
 CURVES = {"episode_return": "episode return (ended episodes)",
           "failure_rate": "failure rate (ended episodes)",
           "collision_rate": "collision rate (ended episodes)",
-          "kl_prior": "KL to the imitation prior (nats)",
-          "explained_variance": "explained variance of the critic"}
+          "eval_deterministic_failure_rate": "held-out failure rate, deterministic policy (what is shipped)",
+          "eval_stochastic_failure_rate": "held-out failure rate, stochastic policy (what PPO collects with)",
+          "kl_prior": "KL to the pretrained policy (nats)",
+          "explained_variance": "explained variance of the critic (before each update)",
+          "executed_acceleration": "mean executed acceleration refinement (m/s²)"}
 #: read as context for the panels, not drawn as panels of their own
 CONTEXT = ("warmup", "adversarial_share")
 LOG_DIR = Path("logs") / "finetune" / "scalars" / "train"
