@@ -31,7 +31,7 @@ def run_episode(job: tuple[str, str, int, float]) -> dict:
 
     import focalad_rl.envs  # noqa: F401  (registers the ids in spawned workers)
     from focalad_rl.envs.idm_planner import IDMPlanner
-    from focalad_rl.envs.policies import constant_velocity_plan, null_action
+    from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
     from focalad_rl.scene import env_id
 
     env = gym.make(env_id(scenario), config={"ego_driver": "expert" if driver == "expert" else "policy",

@@ -27,8 +27,8 @@ import numpy as np
 
 from focalad_rl import scene as S
 from focalad_rl.envs.actions import trajectory_space
-from focalad_rl.envs.policies import LANE_RETURN_TIME  # s to steer back to the lane centre
 from focalad_rl.envs.road import LANE_WIDTH
+from focalad_rl.envs.simple_plans import LANE_RETURN_TIME  # s to steer back to the lane centre
 from focalad_rl.envs.tracker import MAX_BRAKING  # m/s², what the ego can execute
 
 LANE_LOOKAHEAD = 60.0  # m a lane must continue ahead to count (the merge ramp ends)

@@ -32,7 +32,7 @@ from matplotlib import font_manager
 from PIL import Image, ImageDraw, ImageFont
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
-from focalad_rl.envs.policies import constant_velocity_plan, null_action
+from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.scene import SCENARIOS, env_id
 
 ADVERSARY_COLOR = (230, 40, 40)

@@ -6,7 +6,7 @@ import pytest
 
 import focalad_rl.envs  # noqa: F401
 from focalad_rl.envs.idm_planner import IDMPlanner
-from focalad_rl.envs.policies import constant_velocity_plan
+from focalad_rl.envs.simple_plans import constant_velocity_plan
 from focalad_rl.scene import env_id
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import focalad_rl.envs as E
-from focalad_rl.envs.policies import constant_velocity_plan
+from focalad_rl.envs.simple_plans import constant_velocity_plan
 from focalad_rl.envs.wrappers import FlattenScene
 from focalad_rl.scene import scene_from_observation, validate_scene
 

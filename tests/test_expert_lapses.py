@@ -10,7 +10,7 @@ from focalad_rl import scene as S
 from focalad_rl.data.rollout import EpisodeJob, run_expert_episode
 from focalad_rl.data.samples import _future_in_lapse, episode_samples
 from focalad_rl.envs.ground_truth import ACCELERATION
-from focalad_rl.envs.policies import null_action
+from focalad_rl.envs.simple_plans import null_action
 
 
 def _expert_run(seed: int, steps: int, **config):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import focalad_rl.envs as E
-from focalad_rl.envs.policies import constant_velocity_plan, null_action
+from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 
 
 def episode(env_id: str, seed: int, fast: bool, driver: str) -> list[np.ndarray]:

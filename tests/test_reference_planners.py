@@ -8,7 +8,7 @@ import pytest
 import focalad_rl.envs  # noqa: F401
 from focalad_rl.envs.idm_planner import IDMParameters, IDMPlanner, idm_acceleration
 from focalad_rl.envs.lookahead import LookaheadExpert, expert_future, simulator_copy
-from focalad_rl.envs.policies import constant_velocity_plan, null_action
+from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import REFERENCE_POLICIES, policy_from_spec
 from focalad_rl.scene import env_id

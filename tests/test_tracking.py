@@ -11,7 +11,7 @@ import pytest
 
 import focalad_rl.envs  # noqa: F401
 from focalad_rl import scene as S
-from focalad_rl.envs.policies import constant_velocity_plan, null_action
+from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.envs.tracker import PlanReference
 
 

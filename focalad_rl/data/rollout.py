@@ -17,7 +17,7 @@ import numpy as np
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl import scene as S
 from focalad_rl.data.samples import episode_samples
-from focalad_rl.envs.policies import null_action
+from focalad_rl.envs.simple_plans import null_action
 
 _ENVS: dict[tuple, object] = {}  # per-process env cache: building the road network is not free
 

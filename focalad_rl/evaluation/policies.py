@@ -41,7 +41,7 @@ from focalad_rl.checkpoint import check_finite_outputs, load_checkpoint, load_re
 from focalad_rl.data.shards import sha256_file
 from focalad_rl.envs.idm_planner import IDMPlanner
 from focalad_rl.envs.lookahead import LookaheadExpert
-from focalad_rl.envs.policies import constant_velocity_plan, null_action
+from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.envs.wrappers import flatten_scene, normalised_to_waypoints
 from focalad_rl.runtime import resolve_device
 

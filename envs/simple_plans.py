@@ -1,4 +1,4 @@
-"""Reference policies that need no training: constant velocity (lane keeping) and the expert's null action.
+"""Plans that need neither training nor the simulator: constant velocity (lane keeping) and the null action.
 
 ``constant_velocity_plan`` is the "bite" baseline: it keeps the current speed and steers back to the lane
 centre, blind to everyone else. The privileged expert is not a function of the observation: it drives the ego
