@@ -1,10 +1,11 @@
-"""The README's generated result tables, from committed files under docs/results/ (no number typed by hand).
+"""The generated result tables of README.md and docs/results/summary.md, from committed files under docs/results/
+(no number typed by hand).
 
     .venv/bin/python scripts/readme_results.py            # print the blocks
-    .venv/bin/python scripts/readme_results.py --write    # replace them in README.md
+    .venv/bin/python scripts/readme_results.py --write    # replace them in README.md and docs/results/summary.md
 
-Each block sits between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` in README.md;
-tests/test_readme_results.py checks that the README holds exactly what this script generates.
+Each block sits between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` in the pages of :data:`PAGES`;
+tests/test_readme_results.py checks that every page holds exactly what this script generates.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 README = ROOT / "README.md"
+SUMMARY = RESULTS / "summary.md"
 #: row order of the closed-loop table: the shipped planners, then the references (best first)
 ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "sb3-discrete", "sb3-trajectory",
         "idm-planner", "lookahead-expert", "expert", "constant-velocity")
@@ -97,6 +99,8 @@ def leader_block() -> str:
 
 BLOCKS = {"closed-loop": closed_loop_block, "bite": bite_block, "asr": asr_block, "ablation": ablation_block,
           "leader": leader_block}
+#: the page → the blocks it holds: the README a short summary, docs/results/summary.md every table
+PAGES = {README: ("closed-loop", "asr"), SUMMARY: tuple(BLOCKS)}
 
 
 def block_pattern(name: str) -> re.Pattern:
@@ -111,17 +115,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", action="store_true", help="replace the blocks in README.md")
     args = parser.parse_args()
-    text = README.read_text()
-    for name, make in BLOCKS.items():
-        block = make()
-        if args.write:
-            text, count = block_pattern(name).subn(lambda m, n=name, b=block: marked(n, b), text)
+    if not args.write:
+        for name, make in BLOCKS.items():
+            print(marked(name, make()) + "\n")
+        return
+    for page, names in PAGES.items():
+        text = page.read_text()
+        for name in names:
+            block = marked(name, BLOCKS[name]())
+            text, count = block_pattern(name).subn(lambda m, b=block: b, text)
             if count != 1:
-                raise SystemExit(f"README.md: expected one '<!-- results:{name} -->' block, found {count}")
-        else:
-            print(marked(name, block) + "\n")
-    if args.write:
-        README.write_text(text)
+                raise SystemExit(f"{page.relative_to(ROOT)}: expected one '<!-- results:{name} -->' block, "
+                                 f"found {count}")
+        page.write_text(text)
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ SLOW_TESTS = frozenset({
     "test_closed_loop_eval.py::test_workers_give_the_same_records_as_one_process",
     "test_envs_torchrl.py::test_check_env_specs_parallel_spawn",
     "test_fast_sim.py::test_whole_episodes_are_bit_identical",
-    "test_hardening_docs.py::test_readme_parallel_env_snippet_runs_as_a_script",
+    "test_hardening_docs.py::test_docs_parallel_env_snippet_runs_as_a_script",
     "test_reference_planners.py::test_lookahead_expert_survives_what_constant_velocity_crashes_into",
     "test_reference_planners.py::test_reference_rows_by_name_in_the_evaluator",
 })

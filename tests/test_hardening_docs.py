@@ -1,5 +1,5 @@
-"""Issue #17.8: the README's ParallelEnv snippet runs as written, reliability.md has no stale gap, and the
-planning metric documents exactly how its ego yaw differs from SparseDrive's."""
+"""Issue #17.8: the ParallelEnv snippet of docs/scenarios.md (once the README's) runs as written, reliability.md
+has no stale gap, and the planning metric documents exactly how its ego yaw differs from SparseDrive's."""
 
 from __future__ import annotations
 
@@ -16,14 +16,14 @@ from focalad_rl.metrics.planning import yaw_from_trajectory
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _readme_snippet() -> str:
-    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.DOTALL)
+def _docs_snippet() -> str:
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "docs" / "scenarios.md").read_text(), flags=re.DOTALL)
     return next(b for b in blocks if "ParallelEnv" in b)
 
 
-def test_readme_parallel_env_snippet_runs_as_a_script(tmp_path):
+def test_docs_parallel_env_snippet_runs_as_a_script(tmp_path):
     """Spawned workers re-import the script: without the ``__main__`` guard they would start workers again."""
-    snippet = _readme_snippet()
+    snippet = _docs_snippet()
     guarded = 'if __name__ == "__main__":' in snippet
     use = "penv.rollout(2, break_when_any_done=False); penv.close(); print('ok')"
     script = tmp_path / "snippet.py"

@@ -1,4 +1,5 @@
-"""The README's results quote the committed result files (a changed result must change the README too)."""
+"""The README's and docs/results/summary.md's results quote the committed result files (a changed result must
+change them too)."""
 
 import importlib.util
 import json
@@ -6,18 +7,22 @@ import math
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-README = (ROOT / "README.md").read_text()
-FLAT = " ".join(README.split())  # prose checks ignore line breaks
 RESULTS = ROOT / "docs" / "results"
+SUMMARY = (RESULTS / "summary.md").read_text()  # the results with their commands; the README shows two tables
+FLAT = " ".join(SUMMARY.split())  # prose checks ignore line breaks
 
 
 def test_generated_tables_are_current():
-    """The closed-loop and bite tables are exactly what scripts/readme_results.py makes of the committed files."""
+    """Every page's tables are exactly what scripts/readme_results.py makes of the committed files."""
     spec = importlib.util.spec_from_file_location("readme_results", ROOT / "scripts" / "readme_results.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    for name, make in module.BLOCKS.items():
-        assert module.marked(name, make()) in README, f"README block '{name}' is stale: run scripts/readme_results.py --write"
+    assert set(module.PAGES[module.SUMMARY]) == set(module.BLOCKS)  # the summary holds every table
+    for page, names in module.PAGES.items():
+        text = page.read_text()
+        for name in names:
+            assert module.marked(name, module.BLOCKS[name]()) in text, \
+                f"{page.relative_to(ROOT)} block '{name}' is stale: run scripts/readme_results.py --write"
     assert "| focalad-highway | " in module.closed_loop_block() and "| lookahead-expert | " in module.closed_loop_block()
 
 
@@ -26,7 +31,7 @@ def test_fast_simulation_ratios_match_the_benchmark_output():
     summary = next(x for x in lines if x.get("summary"))
     ratios = [x["env_ratio"] for x in lines if not x.get("summary")]
     assert f"geometric mean {summary['env_ratio_geomean']:.2f}×" in FLAT
-    assert f"{min(ratios):.2f}×" in README and f"{max(ratios):.2f}×" in FLAT
+    assert f"{min(ratios):.2f}×" in SUMMARY and f"{max(ratios):.2f}×" in FLAT
     assert math.isclose(summary["env_ratio_min"], min(ratios))
 
 
