@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from focalad_rl.checkpoint import load_checkpoint, read_checkpoint_info
+from focalad_rl.checkpoint import load_checkpoint, load_refinement, read_checkpoint_info
 from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import open_split
 from focalad_rl.evaluation.closed_loop import (
@@ -68,10 +68,12 @@ def evaluate_checkpoint(checkpoint: str, data: str, splits: list[str], config: E
     """Open-loop metrics of ``checkpoint`` on each split: {split: flat metrics dict}."""
     seed_everything(0, config.threads)
     device = resolve_device(config.device)
-    model, _, _ = load_checkpoint(checkpoint, map_location=device)
+    model, info, extra = load_checkpoint(checkpoint, map_location=device)
+    refinement = load_refinement(model, info, extra)  # a fine-tuned checkpoint is scored on what it executes
     return {split: evaluate_open_loop(model, open_split(data, split, verify=config.verify_data),
-                                      config.batch_size, device, source=f"{checkpoint} on {split}")
-            for split in splits}
+                                      config.batch_size, device, source=f"{checkpoint} on {split}",
+                                      refinement=refinement.cpu() if refinement is not None else None)
+            for split in splits}  # the head reads the outputs open_loop has moved to the CPU
 
 
 def print_tables(name: str, results: dict) -> None:
