@@ -1,8 +1,8 @@
 """Collection throughput with 1 and 2 workers, side by side in one run, for the multi-process and Ray backends.
 
 Weak scaling: every worker steps ``--envs-per-worker`` envs of the adversarial mixture and runs its own copy of
-the policy, the FocalAD actor of ``--init`` (``make_actor_critic``, as in ``focalad-rl finetune``; sampling, not
-argmax). Each measurement builds the collector through ``algos/collectors.py``, collects one warm-up batch
+the policy, the FocalAD actor of ``--init`` (``collection_policy(make_actor_critic(...))``, as in
+``focalad-rl finetune``; sampling, not argmax). Each measurement builds the collector through ``algos/collectors.py``, collects one warm-up batch
 (worker start-up, reported as ``startup_s``), then times ``--batches`` batches of ``--steps`` decisions per env,
 calling ``update_policy_weights_()`` between batches as the training loop does; no PPO update is timed.
 Configurations run interleaved ``--repeats`` times (load drift hits all alike); medians are reported.
@@ -29,20 +29,20 @@ from _common import repo_path
 
 def measure(backend: str, workers: int, envs_per_worker: int, steps: int, batches: int, init: str) -> dict:
     """One collector run: {"startup_s", "frames_per_s", "frames"} (frames/s over the timed batches only)."""
-    from focalad_rl.algos.actor import make_actor_critic
+    from focalad_rl.algos.actor import collection_policy, make_actor_critic
     from focalad_rl.algos.collectors import make_collector
     from focalad_rl.algos.finetune_env import env_factories
     from focalad_rl.algos.ppo_config import PPOConfig
     from focalad_rl.checkpoint import load_checkpoint
 
     model, _, _ = load_checkpoint(init)
-    policy = make_actor_critic(model.eval()).get_policy_operator()
+    policy = collection_policy(make_actor_critic(model))
     envs = workers * envs_per_worker
     frames_per_batch = envs * steps
     ppo = PPOConfig(collector=backend, num_envs=envs, num_workers=workers, frames_per_batch=frames_per_batch,
                     minibatch_size=frames_per_batch, total_frames=frames_per_batch * (batches + 1))
     factories = env_factories("focalad/adversarial-v0", {"difficulty": 0.5, "duration": 15.0}, envs,
-                              model.config.plan_modes, curriculum=None, frames_done=0, total_frames=ppo.total_frames)
+                              curriculum=None, frames_done=0, total_frames=ppo.total_frames)
     started = time.perf_counter()
     collector = make_collector(ppo, factories, policy, total_frames=ppo.total_frames, seed=0,
                                device=torch.device("cpu"))

@@ -24,7 +24,7 @@ import threading
 import time
 from pathlib import Path
 
-from _common import expert_data, repo_path
+from _common import repo_path
 
 
 def resident_mb() -> tuple[float, str]:
@@ -59,8 +59,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tiny", action="store_true", help="a random tiny model (hidden 16) when --init is absent")
     parser.add_argument("--set", dest="overrides", action="append", default=[], help="finetune config override")
     parser.add_argument("--out", help="run directory (default: a temp dir, removed afterwards)")
-    parser.add_argument("--data", help="expert dataset for the imitation term (default data/highway when it "
-                                       "exists, else PPO alone)")
     args = parser.parse_args(argv)
 
     from focalad_rl.algos.finetune import FinetuneConfig, finetune
@@ -76,15 +74,6 @@ def main(argv: list[str] | None = None) -> int:
         model = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1) if args.tiny else ModelConfig()
         init = str(save_checkpoint(Path(scratch.name) / "init", FocalAD(model)))
     defaults = ["progress=false", "ppo.total_frames=1000000000", "checkpoint_every=1000000"]
-    data = args.data or repo_path(FinetuneConfig().data)
-    if args.data:
-        defaults.append(f"data={expert_data(args.data, Path(scratch.name), 'memory_soak')}")
-    elif (Path(data) / "manifest.json").is_file():
-        defaults.append(f"data={data}")
-    else:  # no expert data here: PPO alone
-        print(f"memory_soak: no expert data at {data}: PPO without the imitation term (pass --data DIR)",
-              file=sys.stderr, flush=True)
-        defaults.append("ppo.imitation_coeff=0")
     config = load_config(FinetuneConfig, None, [*defaults, *args.overrides])
     run_dir = make_run_dir("finetune", out=args.out or Path(scratch.name) / "run")
 

@@ -3,16 +3,16 @@
 Three runs on the adversarial mixture with the same env-step budget and the same number of envs, one after the
 other in this process (so they share the machine's state), each timed over collection + updates:
 
-* ``focalad``: ``focalad-rl finetune`` (FocalAD actor-critic, exact fast simulation);
+* ``focalad``: ``focalad-rl finetune`` (frozen FocalAD, refinement head and critic, exact fast simulation);
 * ``sb3_stock``: stable-baselines3 PPO, MlpPolicy on the flattened scene, **stock** highway-env code;
 * ``sb3_fast``: the same SB3 run on our fast simulation, separating the simulator's share of the speed-up.
 
-    .venv/bin/python benchmarks/ppo_speed.py --frames 2048 --envs 2 --json [--data data/highway]
+    .venv/bin/python benchmarks/ppo_speed.py --frames 2048 --envs 2 --json
 
 Prints one JSON line per run and a summary line with ``ratio_vs_sb3_stock`` (target >= 2) and
-``ratio_vs_sb3_fast``. Medians over ``--repeats`` runs. The FocalAD run keeps the auxiliary imitation term of
-``configs/finetune.yaml``, so it needs expert batches: ``--data DIR``, else ``data/highway`` when it exists,
-else a small dataset collected into the scratch directory first (untimed, one line on stderr).
+``ratio_vs_sb3_fast``. Medians over ``--repeats`` runs. The FocalAD run is ``configs/finetune.yaml`` at this
+budget; its frames/s is the loop's own (collection + updates), without the held-out evaluation fine-tuning runs
+at its end (``ppo.eval_episodes`` episodes per scenario, two policies: not PPO throughput).
 """
 
 from __future__ import annotations
@@ -24,10 +24,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from _common import expert_data, repo_path
+from _common import repo_path
 
 
-def run_focalad(frames: int, envs: int, init: str, data: str, workdir: Path) -> float:
+def run_focalad(frames: int, envs: int, init: str, workdir: Path) -> float:
     from focalad_rl.algos.finetune import FinetuneConfig, finetune
     from focalad_rl.config import load_config
     from focalad_rl.runs import make_run_dir
@@ -36,10 +36,9 @@ def run_focalad(frames: int, envs: int, init: str, data: str, workdir: Path) -> 
     config = load_config(FinetuneConfig, repo_path("configs/finetune.yaml"), [
         f"ppo.total_frames={frames}", f"ppo.frames_per_batch={per_batch}", f"ppo.num_envs={envs}",
         f"ppo.minibatch_size={min(64, per_batch)}", "ppo.critic_warmup_iters=0", "progress=false",
-        "checkpoint_every=1000", f"data={data}"])
-    start = time.perf_counter()
+        "checkpoint_every=1000", "ppo.eval_every=0", "ppo.eval_episodes=1"])
     metrics = finetune(config, make_run_dir("bench", out=workdir / f"focalad-{time.time_ns()}"), init=init)
-    return metrics["frames"] / (time.perf_counter() - start)
+    return metrics["frames_per_s"]  # measured before the final evaluation
 
 
 def run_sb3(frames: int, envs: int, fast: bool, workdir: Path) -> float:
@@ -60,20 +59,15 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--init", default="pretrained/focalad-highway")
-    parser.add_argument("--data", help="expert dataset for the imitation term (default data/highway, else a "
-                                       "small one collected first)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     results = {"focalad": [], "sb3_stock": [], "sb3_fast": []}
     init = repo_path(args.init)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        default = Path(repo_path("data/highway"))
-        data = expert_data(args.data or (str(default) if (default / "manifest.json").is_file() else None), work,
-                           "ppo_speed")
         for _ in range(args.repeats):  # interleaved, so load drift hits all three alike
             results["sb3_stock"].append(run_sb3(args.frames, args.envs, False, work))
-            results["focalad"].append(run_focalad(args.frames, args.envs, init, data, work))
+            results["focalad"].append(run_focalad(args.frames, args.envs, init, work))
             results["sb3_fast"].append(run_sb3(args.frames, args.envs, True, work))
     medians = {k: statistics.median(v) for k, v in results.items()}
     for name, values in results.items():

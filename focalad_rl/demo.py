@@ -183,11 +183,12 @@ def collect_data(config: DemoConfig, budget: Budget, root: Path) -> Path:
 def finetune_briefly(config: DemoConfig, budget: Budget, data: Path, out: Path) -> Path:
     """PPO from ``config.pretrained`` for ``budget.finetune_frames``; returns the fine-tuned checkpoint."""
     per_batch = min(budget.frames_per_batch, budget.finetune_frames)  # PPOConfig refuses batch > total
+    # eval_every=0, eval_episodes=1: one held-out evaluation at the end, the report scores the checkpoint anyway
     ppo = PPOConfig(total_frames=budget.finetune_frames, frames_per_batch=per_batch,
                     minibatch_size=min(budget.minibatch_size, per_batch), epochs=budget.epochs,
                     critic_warmup_iters=budget.critic_warmup_iters, num_envs=config.num_envs,
-                    seed=config.seed)
-    finetune_config = FinetuneConfig(duration=budget.finetune_duration, ppo=ppo, data=str(data),
+                    eval_every=0, eval_episodes=1, seed=config.seed)
+    finetune_config = FinetuneConfig(duration=budget.finetune_duration, ppo=ppo,
                                      checkpoint_every=10**6, threads=config.threads, device=config.device,
                                      progress=config.progress)
     run_dir = make_run_dir("finetune", out=out)

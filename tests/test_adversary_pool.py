@@ -88,7 +88,7 @@ def test_tiny_finetune_refreshes_its_pool_against_the_current_policy(tmp_path):
     # 8 s episodes: long enough for the lead to brake, so the untrained planner's failures are found
     args = ["finetune", "--init", str(init), "--out", str(run), "--set", "duration=8.0",
             "--set", "ppo.frames_per_batch=16", "--set", "ppo.minibatch_size=8", "--set", "ppo.num_envs=2",
-            "--set", "ppo.critic_warmup_iters=1", "--set", "ppo.imitation_coeff=0", "--set", "progress=false",
+            "--set", "ppo.critic_warmup_iters=1", "--set", "ppo.eval_episodes=1", "--set", "progress=false",
             "--set", "threads=1", "--set", "ppo.total_frames=32", "--set", "pool.enabled=true",
             "--set", "pool.refresh_every=1", "--set", "pool.base_seeds=1", "--set", "pool.budget=1",
             "--set", "pool.scenarios=[sudden-brake]"]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from focalad_rl.action import trajectory_space
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.evaluation.closed_loop import (
@@ -118,7 +119,6 @@ def test_focalad_checkpoint_acts_with_its_argmax_plan_mode(tiny_checkpoint):
 
     import focalad_rl.envs  # noqa: F401
     from focalad_rl import scene as S
-    from focalad_rl.algos.plan_distribution import PlanDistribution
 
     policy = FocalADPolicy(tiny_checkpoint)
     env = gym.make("focalad/nominal-v0", config={"duration": 2.0})
@@ -127,8 +127,10 @@ def test_focalad_checkpoint_acts_with_its_argmax_plan_mode(tiny_checkpoint):
     assert action.shape == (12,) and action.dtype == np.float32
     with torch.no_grad():
         out = policy.model(S.scene_from_observation(obs).unsqueeze(0))
-    mode = PlanDistribution(out["plan_traj"].flatten(-2), out["plan_logits"], torch.zeros(12)).mode[0, :12]
-    np.testing.assert_allclose(action, mode.numpy(), rtol=0, atol=1e-6)
+    best = int(out["plan_logits"][0].argmax())  # a pretrained checkpoint has no refinement head: the argmax mode
+    box = trajectory_space()
+    mode = np.clip(out["plan_traj"][0, best].reshape(-1).numpy(), box.low, box.high)
+    np.testing.assert_allclose(action, mode, rtol=0, atol=1e-6)
     env.step(action)  # the env accepts it
 
 

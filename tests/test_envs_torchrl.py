@@ -1,5 +1,5 @@
-"""torchrl compatibility of the env PPO trains in (FinetuneEnvFactory: GymWrapper → PlanModeAction → RewardSum):
-check_env_specs alone, in SerialEnv and in ParallelEnv (spawned workers)."""
+"""torchrl compatibility of the env PPO trains in (FinetuneEnvFactory: GymWrapper → RewardSum; the action is the
+12 executed waypoints): check_env_specs alone, in SerialEnv and in ParallelEnv (spawned workers)."""
 
 import pytest
 import torch

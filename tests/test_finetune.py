@@ -1,18 +1,28 @@
-"""A tiny PPO fine-tune end to end from a tiny pretrained model, and --resume continuing frames and optimizer."""
+"""A tiny PPO fine-tune end to end from a tiny pretrained model: per-group learning rates, a frozen backbone,
+--resume continuing frames, optimizer, prior and return statistics, and the checkpoint's policy as evaluated."""
 
 import json
 
+import gymnasium as gym
+import numpy as np
 import pytest
 import torch
+from safetensors.torch import load_file
 
-from focalad_rl.checkpoint import load_training_state, save_checkpoint
+import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
+from focalad_rl.checkpoint import load_checkpoint, load_training_state, save_checkpoint
 from focalad_rl.cli import main
+from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.model import FocalAD, ModelConfig
 
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 ARGS = ["--set", "duration=3.0", "--set", "ppo.frames_per_batch=16", "--set", "ppo.minibatch_size=8",
-        "--set", "ppo.num_envs=2", "--set", "ppo.critic_warmup_iters=1", "--set", "ppo.imitation_coeff=0",
-        "--set", "checkpoint_every=1", "--set", "progress=false", "--set", "threads=1"]
+        "--set", "ppo.num_envs=2", "--set", "ppo.critic_warmup_iters=1", "--set", "ppo.eval_episodes=1",
+        "--set", "checkpoint_every=1", "--set", "progress=false", "--set", "threads=1", "--set", "device=cpu"]
+#: three different base rates, so a schedule that set every group to the actor's rate shows
+RATES = {"actor": 3e-4, "log_std": 2e-4, "critic": 1e-3}
+LR_ARGS = ["--set", f"ppo.lr={RATES['actor']}", "--set", f"ppo.log_std_lr={RATES['log_std']}",
+           "--set", f"ppo.critic_lr={RATES['critic']}"]
 
 
 @pytest.fixture()
@@ -21,35 +31,92 @@ def pretrained(tmp_path):
     return save_checkpoint(tmp_path / "pretrained", FocalAD(TINY), meta={"command": "test"})
 
 
+def _group_rates(state) -> dict:
+    return {g["name"]: g["lr"] for g in state["optimizer"]["param_groups"]}
+
+
 def test_tiny_finetune_runs_and_resumes(pretrained, tmp_path):
     run = tmp_path / "ft"
-    common = ["finetune", "--init", str(pretrained), "--out", str(run), *ARGS]
+    common = ["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, *LR_ARGS]
     assert main([*common, "--set", "ppo.total_frames=32"]) == 0
     metrics = json.loads((run / "metrics.json").read_text())
     first = metrics["history"]
     assert [h["frames"] for h in first] == [16, 32] and first[0]["warmup"] and not first[1]["warmup"]
     assert all(h["skipped_steps"] == 0 for h in first)
-    assert first[0]["kl_prior"] == pytest.approx(0.0, abs=1e-6)  # warm-up leaves the actor at the prior
-    steps_before = load_training_state(run / "checkpoints" / "last")["optimizer"]["state"]
-    assert steps_before, "optimizer state was saved"
+    assert "kl_prior" not in first[0] and "loss_policy" not in first[0]  # warm-up fits the critic alone
+    assert first[1]["kl_prior"] >= 0 and first[1]["gradient_steps"] == 2 * 4  # 2 minibatches x 4 epochs
+    # every group decays from its own base rate: progress 0 at batch 1, 16/32 at batch 2
+    assert first[0]["lr"] == pytest.approx(RATES)
+    assert first[1]["lr"] == pytest.approx({k: v * 0.5 for k, v in RATES.items()})
+    state = load_training_state(run / "checkpoints" / "last")
+    assert _group_rates(state) == pytest.approx({k: v * 0.5 for k, v in RATES.items()})
+    assert {g["name"]: g["base_lr"] for g in state["optimizer"]["param_groups"]} == RATES
+    assert [e["iteration"] for e in metrics["evaluations"]] == [2]  # the final held-out evaluation, both policies
+    assert metrics["evaluations"][0]["deterministic_episodes"] == metrics["evaluations"][0]["stochastic_episodes"]
+    assert state["return_scale"]["count"] == 32 and state["return_scale"]["var"] > 0
+
+    # the backbone stays frozen; the head and the critic moved
+    before = load_file(str(pretrained / "model.safetensors"))
+    _, info, extra = load_checkpoint(run / "checkpoints" / "last")
+    after = load_file(str(run / "checkpoints" / "last" / "model.safetensors"))
+    assert all(torch.equal(before[k], after[k]) for k in before), "PPO moved the frozen backbone"
+    assert set(info["extra_modules"]) == {"refinement", "value_head"}
+    assert extra["refinement.net.4.weight"].abs().max() > 0, "the actor's update reached the head"
+    head_at_stop = {k: v.clone() for k, v in extra.items() if k.startswith("refinement.")}
 
     assert main([*common, "--set", "ppo.total_frames=48", "--resume"]) == 0
     resumed = json.loads((run / "metrics.json").read_text())["history"]
     assert [h["frames"] for h in resumed] == [16, 32, 48]
-    state = load_training_state(run / "checkpoints" / "last")
-    step_counts = [float(s["step"]) for s in state["optimizer"]["state"].values()]
-    before = [float(s["step"]) for s in steps_before.values()]
-    assert max(step_counts) > max(before), "the optimizer continued from its saved state"
+    assert resumed[2]["lr"] == pytest.approx({k: v * (1 - 32 / 48) for k, v in RATES.items()})
+    after_resume = load_training_state(run / "checkpoints" / "last")
+    steps = [float(s["step"]) for s in after_resume["optimizer"]["state"].values()]
+    assert max(steps) > max(float(s["step"]) for s in state["optimizer"]["state"].values())
+    assert after_resume["return_scale"]["count"] == 32 + 16, "return statistics continued, not restarted"
+    # the prior is still the head before the first update, not a copy of the head the resume loaded
+    assert all(torch.equal(after_resume["prior"][k], state["prior"][k]) for k in state["prior"])
+    assert not torch.equal(after_resume["prior"]["net.4.weight"], head_at_stop["refinement.net.4.weight"])
+    assert after_resume["prior"]["net.4.weight"].abs().max() == 0
 
 
-def test_critic_warmup_leaves_the_actor_untouched(pretrained, tmp_path):
-    from safetensors.torch import load_file
-
+@pytest.fixture()
+def warmup_only(pretrained, tmp_path):
+    """A fine-tune that only warmed the critic up: its checkpoint carries a refinement head still at zero."""
     run = tmp_path / "warm"
     assert main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, "--set", "ppo.total_frames=16",
                  "--set", "ppo.critic_warmup_iters=1"]) == 0
-    before = load_file(str(pretrained / "model.safetensors"))
-    after = load_file(str(run / "checkpoints" / "last" / "model.safetensors"))
-    assert all(torch.equal(before[k], after[k]) for k in before), "the critic's warm-up moved the backbone"
-    heads = {k for k in after if k.startswith("actor_critic.module.2")}
-    assert heads, "the value head was saved"
+    return run / "checkpoints" / "last"
+
+
+def _observations(n: int = 3, seed: int = 500_321) -> list:
+    env = gym.make("focalad/nominal-v0", config={"duration": 3.0})
+    obs, _ = env.reset(seed=seed)
+    seen = [obs]
+    straight = np.stack([10.0 * np.arange(1, 7) * 0.5, np.zeros(6)], -1).reshape(-1).astype(np.float32)
+    for _ in range(n - 1):
+        obs, *_ = env.step(straight)  # 10 m/s down the lane
+        seen.append(obs)
+    return seen
+
+
+def test_checkpoint_policy_applies_its_refinement_head(pretrained, warmup_only):
+    _, info, extra = load_checkpoint(warmup_only)
+    assert extra["value_head.net.0.weight"].abs().max() > 0 and extra["refinement.net.4.weight"].abs().max() == 0
+    assert info["meta"]["refinement"]["dims"] == ["acceleration"]
+    observations = _observations()
+    plain, tuned = FocalADPolicy(pretrained), FocalADPolicy(warmup_only)
+    for obs in observations:  # a zero head executes the pretrained plan exactly
+        np.testing.assert_array_equal(tuned.act(obs), plain.act(obs))
+
+    with torch.no_grad():
+        tuned._refinement.net[-1].bias[0] = -4.0  # the acceleration output: brake at 4 m/s²
+    for obs in observations:
+        braked, base = tuned.act(obs).reshape(6, 2), plain.act(obs).reshape(6, 2)
+        assert (braked[:, 0] <= base[:, 0] + 1e-6).all() and braked[-1, 0] < base[-1, 0] - 1.0
+        np.testing.assert_array_equal(braked[:, 1], base[:, 1])  # longitudinal only: y untouched
+
+    runs = [[FocalADPolicy(warmup_only, stochastic=True, seed=seed) for _ in range(2)] for seed in (3, 4)]
+    actions = [[np.stack([p.act(obs) for obs in observations]) for p in pair] for pair in runs]
+    np.testing.assert_array_equal(actions[0][0], actions[0][1])  # same seed: the same draws
+    assert not np.array_equal(actions[0][0], actions[1][0])  # another seed: other draws
+    deterministic = np.stack([FocalADPolicy(warmup_only).act(obs) for obs in observations])
+    assert not np.array_equal(actions[0][0], deterministic)  # σ = 1 m/s² noise reaches the waypoints

@@ -57,7 +57,7 @@ def test_non_utf8_yaml_is_one_line(tmp_path, capsys):
 
 
 def test_finetune_env_id_lists_the_choices(tmp_path, capsys):
-    code = main(["finetune", "--set", "env_id=focalad/foo-v0", "--set", "ppo.imitation_coeff=0",
+    code = main(["finetune", "--set", "env_id=focalad/foo-v0",
                  "--set", "device=cpu", "--out", str(tmp_path / "run")])
     err = _one_line(capsys)
     assert code == 2 and "env_id" in err and "focalad/foo-v0" in err

@@ -64,7 +64,6 @@ LAZY_ALLOWED: dict[str, str] = {
     "focalad_rl.envs.base_env": "FocalADEnv._reset imports scenarios.py, which subclasses FocalADEnv: the cycle "
                                 "of EDGE_ALLOWED",
     "focalad_rl.algos.adversary_pool": "function-level imports kept while the PPO rewrite edits algos/; hoist after",
-    "focalad_rl.algos.finetune": "function-level imports kept while the PPO rewrite edits algos/; hoist after",
 }
 
 #: Upward or cyclic edges that stay for now, each with the reason. Same rule: a stale entry fails.

@@ -33,7 +33,7 @@ PRETRAIN = [*TINY, "--set", "optim.epochs=2", "--set", "optim.batch_size=2", "--
             "--set", "threads=1", "--set", "device=cpu", "--set", "progress=false",
             "--set", "checkpoint_every_steps=1"]
 FINETUNE = ["--set", "duration=3.0", "--set", "ppo.frames_per_batch=16", "--set", "ppo.minibatch_size=8",
-            "--set", "ppo.num_envs=2", "--set", "ppo.imitation_coeff=0", "--set", "checkpoint_every=1",
+            "--set", "ppo.num_envs=2", "--set", "ppo.eval_episodes=1", "--set", "checkpoint_every=1",
             "--set", "progress=false", "--set", "threads=1", "--set", "device=cpu"]
 
 
@@ -179,10 +179,9 @@ def test_finetune_sigint_checkpoints_and_resumes(tmp_path):
 
 @pytest.fixture()
 def tiny_policy():
-    from focalad_rl.algos.actor import make_actor_critic
+    from focalad_rl.algos.actor import collection_policy, make_actor_critic
 
-    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)).eval()
-    return model, make_actor_critic(model).get_policy_operator()
+    return collection_policy(make_actor_critic(FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1))))
 
 
 class DyingEnvFactory(FinetuneEnvFactory):
@@ -209,9 +208,8 @@ def test_dead_env_worker_raises_instead_of_hanging(tiny_policy):
     from torchrl.collectors import Collector
     from torchrl.envs import ParallelEnv
 
-    model, policy = tiny_policy
-    factories = [DyingEnvFactory("focalad/adversarial-v0", {"duration": 3.0}, model.config.plan_modes)
-                 for _ in range(2)]
+    policy = tiny_policy
+    factories = [DyingEnvFactory("focalad/adversarial-v0", {"duration": 3.0}) for _ in range(2)]
     factories[1].die_after = 3
     outcome = {}
 
@@ -293,25 +291,35 @@ def test_pretrain_aborts_after_bad_steps_in_a_row_keeping_last_checkpoint(datase
 
 
 def test_finetune_counts_and_aborts_on_nonfinite_steps(tmp_path, monkeypatch, capsys):
-    from focalad_rl.algos import finetune
+    from focalad_rl.algos.prior import RefinementPrior
 
-    real, calls = finetune.kl_to_prior, [0]
+    real, calls = RefinementPrior.kl, [0]
 
-    def kl(*args):
+    def kl(self, policy, cached):
         calls[0] += 1  # 2 minibatches per batch: call 2 is batch 1's second; calls 5+ are batch 3
-        value = real(*args)
-        return value * float("nan") if calls[0] == 2 or calls[0] >= 5 else value
+        value = real(self, policy, cached)
+        if calls[0] == 2:
+            return value + torch.sqrt(value * 0)  # finite value, gradient inf * 0 = NaN
+        return value * float("nan") if calls[0] >= 5 else value
 
-    monkeypatch.setattr(finetune, "kl_to_prior", kl)
+    monkeypatch.setattr(RefinementPrior, "kl", kl)
     torch.manual_seed(0)
     init = save_checkpoint(tmp_path / "init", FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)))
     run = tmp_path / "ft"
     code = main(["finetune", "--init", str(init), "--out", str(run), *FINETUNE, "--set", "ppo.epochs=1",
                  "--set", "ppo.critic_warmup_iters=0", "--set", "ppo.total_frames=64", "--set", "max_bad_steps=2"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 1 and "2 non-finite losses/gradients in a row (3 skipped in all)" in err[-1], err
-    state = load_training_state(run / "checkpoints" / "last")
-    assert state["iteration"] == 2 and [h["skipped_steps"] for h in state["history"]] == [1.0, 0.0]
+    last = run / "checkpoints" / "last"
+    assert code == 1 and err[-1] == (f"error: finetune: 2 non-finite losses/gradients in a row (skipped so far: "
+                                     f"2 losses, 1 gradients); last good checkpoint: {last}"), err
+    assert calls[0] == 6, "aborted at the second bad step of batch 3"
+    state = load_training_state(last)
+    assert state["iteration"] == 2 and state["skipped"] == {"loss": 0, "grad": 1}
+    assert [h["skipped_steps"] for h in state["history"]] == [1.0, 1.0]  # cumulative
+    assert [h["gradient_steps"] for h in state["history"]] == [1.0, 2.0]
+    _, _, extra = load_checkpoint(last)
+    assert all(torch.isfinite(v).all() for v in extra.values()), "a NaN reached the saved weights"
+    assert not (run / "metrics.json").exists()
 
 
 # ---------------------------------------------------------------- hostile inputs: never executed
