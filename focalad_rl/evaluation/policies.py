@@ -158,8 +158,9 @@ class FocalADPolicy:
         return np.clip(waypoints, box.low, box.high).astype(np.float32)  # the env refuses points outside
 
     def _rng(self) -> torch.Generator:
-        if self._generator is None:
-            self._generator = torch.Generator().manual_seed(self.seed)
+        if self._generator is None:  # on the model's device: sampling CUDA tensors with a CPU generator raises
+            device = next(self.model.parameters()).device
+            self._generator = torch.Generator(device=device).manual_seed(self.seed)
         return self._generator
 
 
