@@ -1,18 +1,20 @@
 """Whole-loop PPO throughput: our torchrl fine-tuning vs what a user would run today, side by side in one run.
 
-Three runs on the adversarial mixture with the same env-step budget and the same number of envs, one after the
-other in this process (so they share the machine's state), each timed over collection + updates:
+Runs on the adversarial mixture with the same env-step budget and the same number of envs, one after the other
+in this process (so they share the machine's state), each timed over collection + updates:
 
-* ``focalad``: ``focalad-rl finetune`` (frozen FocalAD, refinement head and critic, exact fast simulation);
-* ``sb3_stock``: stable-baselines3 PPO, MlpPolicy on the flattened scene, **stock** highway-env code;
-* ``sb3_fast``: the same SB3 run on our fast simulation, separating the simulator's share of the speed-up.
+* ``focalad``: ``focalad-rl finetune`` with ``configs/finetune.yaml`` (frozen FocalAD, refinement head and
+  critic, exact fast simulation), one process (``ppo.collector=single``);
+* ``focalad_multisync``: the same with ``ppo.collector=multisync`` over ``--workers`` processes (both cores);
+* ``sb3_fast``: stable-baselines3 PPO, MlpPolicy on the flattened scene, on the same fast simulation;
+* ``sb3_stock`` (``--stock``): the same SB3 run on **stock** highway-env code (slow: ~17 frames/s here).
 
-    .venv/bin/python benchmarks/ppo_speed.py --frames 2048 --envs 2 --json
+    .venv/bin/python benchmarks/ppo_speed.py --frames 8192 --envs 4 --json
 
-Prints one JSON line per run and a summary line with ``ratio_vs_sb3_stock`` (target >= 2) and
-``ratio_vs_sb3_fast``. Medians over ``--repeats`` runs. The FocalAD run is ``configs/finetune.yaml`` at this
-budget; its frames/s is the loop's own (collection + updates), without the held-out evaluation fine-tuning runs
-at its end (``ppo.eval_episodes`` episodes per scenario, two policies: not PPO throughput).
+Prints one JSON line per run and a summary line with ``ratio_vs_sb3_fast`` of the faster FocalAD run (issue #15
+target >= 1.0, and >= 150 frames/s). Medians over ``--repeats`` runs. The FocalAD runs use the shipped batch
+(4096 frames, minibatch 256) when ``--frames`` allows two batches; their frames/s is the loop's own, without the
+held-out evaluation fine-tuning runs at its end (not PPO throughput).
 """
 
 from __future__ import annotations
@@ -27,16 +29,18 @@ from pathlib import Path
 from _common import repo_path
 
 
-def run_focalad(frames: int, envs: int, init: str, workdir: Path) -> float:
+def run_focalad(frames: int, envs: int, init: str, workdir: Path, workers: int = 1) -> float:
     from focalad_rl.algos.finetune import FinetuneConfig, finetune
     from focalad_rl.config import load_config
     from focalad_rl.runs import make_run_dir
 
-    per_batch = min(512, frames)
+    envs = envs if envs % workers == 0 else envs * workers  # each worker steps an equal share of the envs
+    per_batch = min(4096, frames // 2 // envs * envs or frames)
+    collector = ["ppo.collector=single"] if workers == 1 else ["ppo.collector=multisync", f"ppo.num_workers={workers}"]
     config = load_config(FinetuneConfig, repo_path("configs/finetune.yaml"), [
         f"ppo.total_frames={frames}", f"ppo.frames_per_batch={per_batch}", f"ppo.num_envs={envs}",
-        f"ppo.minibatch_size={min(64, per_batch)}", "ppo.critic_warmup_iters=0", "progress=false",
-        "checkpoint_every=1000", "ppo.eval_every=0", "ppo.eval_episodes=1"])
+        f"ppo.minibatch_size={min(256, per_batch)}", "ppo.critic_warmup_iters=0", "progress=false",
+        "checkpoint_every=1000", "ppo.eval_every=0", "ppo.eval_episodes=1", *collector])
     metrics = finetune(config, make_run_dir("bench", out=workdir / f"focalad-{time.time_ns()}"), init=init)
     return metrics["frames_per_s"]  # measured before the final evaluation
 
@@ -56,26 +60,34 @@ def run_sb3(frames: int, envs: int, fast: bool, workdir: Path) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=2048, help="env decisions per run")
-    parser.add_argument("--envs", type=int, default=2)
+    parser.add_argument("--envs", type=int, default=4)
+    parser.add_argument("--workers", type=int, default=2, help="processes of the multisync FocalAD run")
+    parser.add_argument("--stock", action="store_true", help="also time SB3 on stock highway-env (slow)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--init", default="pretrained/focalad-highway")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    results = {"focalad": [], "sb3_stock": [], "sb3_fast": []}
+    results = {"focalad": [], "focalad_multisync": [], "sb3_fast": [], **({"sb3_stock": []} if args.stock else {})}
     init = repo_path(args.init)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        for _ in range(args.repeats):  # interleaved, so load drift hits all three alike
-            results["sb3_stock"].append(run_sb3(args.frames, args.envs, False, work))
+        for _ in range(args.repeats):  # interleaved, so load drift hits every run alike
             results["focalad"].append(run_focalad(args.frames, args.envs, init, work))
             results["sb3_fast"].append(run_sb3(args.frames, args.envs, True, work))
+            results["focalad_multisync"].append(run_focalad(args.frames, args.envs, init, work, args.workers))
+            if args.stock:
+                results["sb3_stock"].append(run_sb3(args.frames, args.envs, False, work))
     medians = {k: statistics.median(v) for k, v in results.items()}
     for name, values in results.items():
         print(json.dumps({"run": name, "frames_per_s": medians[name], "repeats": values, "frames": args.frames,
-                          "envs": args.envs}))
-    print(json.dumps({"summary": True, "ratio_vs_sb3_stock": medians["focalad"] / medians["sb3_stock"],
-                      "ratio_vs_sb3_fast": medians["focalad"] / medians["sb3_fast"],
-                      "sb3_fast_over_stock": medians["sb3_fast"] / medians["sb3_stock"], "target": 2.0}))
+                          "envs": args.envs, **({"workers": args.workers} if name == "focalad_multisync" else {})}))
+    best = max(medians["focalad"], medians["focalad_multisync"])
+    summary = {"summary": True, "ratio_vs_sb3_fast": best / medians["sb3_fast"],
+               "ratio_single_vs_sb3_fast": medians["focalad"] / medians["sb3_fast"], "best_frames_per_s": best,
+               "target_ratio": 1.0, "target_frames_per_s": 150.0}
+    if args.stock:
+        summary["ratio_vs_sb3_stock"] = best / medians["sb3_stock"]
+    print(json.dumps(summary))
 
 
 if __name__ == "__main__":

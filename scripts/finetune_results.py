@@ -34,19 +34,28 @@ def main() -> None:
                         help="policy pairs to compare episode by episode (exact McNemar on failure)")
     args = parser.parse_args()
 
-    policies, seeds, difficulty = {}, None, None
+    policies, seeds, difficulty, mined = {}, None, None, None
     for path in args.evaluations:
         block = json.loads(path.read_text())["closed_loop"]
-        these = block["protocol"]["seeds"]
-        if seeds is not None and (these != seeds or block["protocol"]["difficulty"] != difficulty):
+        if "scenario_file" in block["protocol"]:  # a replay of mined scenarios (evaluate --closed-loop FILE.json)
+            these, mined = block["protocol"]["scenario_file"], block["protocol"]
+        else:
+            these = block["protocol"]["seeds"]
+        if seeds is not None and (these != seeds or block["protocol"].get("difficulty") != difficulty):
             raise SystemExit(f"{path}: played other seeds or difficulty than {args.evaluations[0]}; not comparable")
-        seeds, difficulty = these, block["protocol"]["difficulty"]
+        seeds, difficulty = these, block["protocol"].get("difficulty")
         policies.update(block["policies"])
     scenarios = sorted(next(iter(policies.values()))["table"]["scenarios"])
 
-    lines = [f"# {args.title}", "",
-             "Held-out seeds (disjoint from training), the same episodes for every policy: "
-             + ", ".join(f"{s}: {len(v)}" for s, v in seeds.items()) + f"; difficulty {difficulty}.", ""]
+    if mined is not None:
+        counts = {s: sum(r["scenario"] == s for r in next(iter(policies.values()))["records"]) for s in scenarios}
+        where = (f"The {mined['episodes']} mined scenarios of `{mined['scenario_file']}` (mined against "
+                 f"{mined['mined_against'].get('name')}, adversary parameters fixed per episode), the same episodes "
+                 "for every policy: " + ", ".join(f"{s}: {n}" for s, n in counts.items()) + ".")
+    else:
+        where = ("Held-out seeds (disjoint from training), the same episodes for every policy: "
+                 + ", ".join(f"{s}: {len(v)}" for s, v in seeds.items()) + f"; difficulty {difficulty}.")
+    lines = [f"# {args.title}", "", where, ""]
     if args.commands:
         lines += ["Commands:", ""] + [f"    {c}" for c in args.commands] + [""]
     for metric, title in (("failure", "Failure rate (%) per scenario (any ending but the time limit)"),
@@ -73,7 +82,9 @@ def main() -> None:
     lines += ["", "## Nominal episodes", "", "| policy | failure (%) | progress (m) | driving score |",
               "|---|---:|---:|---:|"]
     for name, p in policies.items():
-        n = p["table"]["scenarios"]["nominal"]
+        n = p["table"]["scenarios"].get("nominal")
+        if n is None:  # a mined set has no nominal episodes
+            continue
         lines.append(f"| {name} | {pct(n['failure'])} | {num(n['progress_m'], 0)} | {num(n['driving_score'])} |")
     if args.paired:
         from focalad_rl.report.findings import paired_outcomes
@@ -84,6 +95,8 @@ def main() -> None:
             a, b = pair.split(":")
             for group, keep in (("adversarial", lambda r: r["scenario"] != "nominal"),
                                 ("nominal", lambda r: r["scenario"] == "nominal")):
+                if not any(keep(r) for r in policies[a]["records"]):
+                    continue  # e.g. no nominal episodes in a mined set
                 test = paired_outcomes([r for r in policies[a]["records"] if keep(r)],
                                        [r for r in policies[b]["records"] if keep(r)], "failure")
                 lines.append(f"| {a} → {b}, {group} | {test['episodes']} | {test['fixed']} | {test['broken']} | "
