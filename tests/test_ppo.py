@@ -161,3 +161,26 @@ def test_finetune_env_section_is_validated_by_the_env_layer():
             FinetuneConfig(env={own: 0.5})
     shipped = load_config(FinetuneConfig, "configs/finetune.yaml")
     assert shipped.ppo.frames_per_batch >= 4096 and shipped.env["scenario_weights"]["cut-in"] == 2.0
+
+
+def test_held_noise_lasts_hold_decisions_and_is_redrawn_at_multiples_of_the_step_count():
+    actor_critic = tiny_actor_critic()
+    policy = collection_policy(actor_critic, hold_decisions=3).module
+    env = FinetuneEnvFactory("focalad/nominal-v0", {"duration": 5.0})()
+    env.set_seed(0)
+    td = env.reset()
+    noises = []
+    for step in range(7):
+        scene = [td[k].unsqueeze(0).repeat(2, *[1] * td[k].dim()) for k in SCENE_KEYS]  # two envs, same scene
+        counts = torch.tensor([[step], [step + 1]])  # the second env is one decision ahead
+        *_, choice, log_prob, _ = policy(*scene, counts)
+        cached = actor_critic.backbone(dict(zip(SCENE_KEYS, scene, strict=True)))
+        dist = actor_critic.distribution(cached)
+        noises.append((choice[:, 1] - dist.mean[:, 0]) / dist.log_std.exp()[0])
+        assert torch.allclose(dist.log_prob(choice), log_prob, atol=1e-5)  # the ratio stays 1
+    noises = torch.stack(noises)  # [step, env]
+    # env 0 redraws at steps 0, 3, 6; env 1 (count = step + 1) at steps 2, 5
+    for env_index, redraws in ((0, {3, 6}), (1, {2, 5})):
+        for step in range(1, 7):
+            same = torch.isclose(noises[step, env_index], noises[step - 1, env_index], atol=1e-5)
+            assert bool(same) == (step not in redraws), (env_index, step)
