@@ -78,7 +78,7 @@ def test_stored_action_is_what_the_env_executed(collected):
     assert torch.equal(mode, mode.round()) and mode.min() >= 0 and mode.max() < 6
     accel, lateral = batch[CHOICE_KEY][:, 1], batch[CHOICE_KEY][:, 2]
     assert accel.std() > 0.3 and lateral.std() > 0.05  # sampled around the zero mean with σ 1 and 0.2
-    assert (accel >= -12).all() and (accel <= 3).all() and (lateral.abs() <= 1).all()
+    assert (accel >= -12).all() and (accel <= 3).all() and (lateral.abs() <= 4).all()
 
 
 def _drive(choice: list[float], decisions: int = 4, seed: int = 500_123):

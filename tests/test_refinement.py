@@ -89,7 +89,7 @@ def test_check_dims_and_bounds():
     with pytest.raises(ValueError, match="distinct"):
         check_dims(["acceleration", "acceleration"])
     low, high = refinement_bounds(("acceleration", "lateral_offset"))
-    assert low.tolist() == [-12.0, -1.0] and high.tolist() == [3.0, 1.0]
+    assert low.tolist() == [-12.0, -4.0] and high.tolist() == [3.0, 4.0]
 
 
 # ---------------------------------------------------------------- ExecutedPlanDistribution

@@ -6,7 +6,7 @@ coordinates (issue #15: 0.94 of the 1.03 nats that moved per iteration were in w
 the simulator). A refinement is, per decision,
 
     acceleration   a  (m/s², in :data:`REFINEMENT_BOUNDS`): added to the plan as ½ a t² along x,
-    lateral_offset d  (m): added as d · t / 3 along y, a drift of d over the 3 s horizon,
+    lateral_offset d  (m): added as d · t / 3 along y, a drift of d over the 3 s horizon (±4 m: a lane change),
 
 both of which move waypoints 0 and 1 (so every dimension changes the simulator). The head reads the backbone's
 ELAI features and the plan itself and writes a mean refinement (zero at initialisation: the refined plan is then
@@ -31,7 +31,7 @@ from focalad_rl.action import X_RANGE, Y_RANGE
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution
 
 #: what each refinement dimension means and its range (units: m/s², m)
-REFINEMENT_BOUNDS: dict[str, tuple[float, float]] = {"acceleration": (-12.0, 3.0), "lateral_offset": (-1.0, 1.0)}
+REFINEMENT_BOUNDS: dict[str, tuple[float, float]] = {"acceleration": (-12.0, 3.0), "lateral_offset": (-4.0, 4.0)}
 REFINEMENT_DIMS = tuple(REFINEMENT_BOUNDS)
 #: the backbone outputs the head (and the PPO critic) read, each [..., D]
 FEATURE_KEYS = ("h_ego_prime", "c_ego", "topk_aggregate", "ego_feature")
