@@ -50,7 +50,7 @@ class Budget:
     ``budgets.quick`` (``--quick``, at most 3 minutes) is :func:`quick_budget`."""
 
     minutes: float = param(10.0, low=0.5, high=600.0, doc="the time promised up front (2 CPU cores)")
-    train_episodes: int = param(24, low=1, high=10_000, doc="nominal-train expert episodes (imitation term)")
+    train_episodes: int = param(24, low=1, high=10_000, doc="nominal-train expert episodes (the report's dataset)")
     val_episodes: int = param(6, low=1, high=10_000, doc="held-out nominal-val episodes (open loop)")
     adversarial_val_episodes: int = param(10, low=1, high=10_000, doc="held-out adversarial-val episodes")
     episode_duration: float = param(12.0, low=6.5, high=300.0, doc="s per collected episode")
