@@ -21,7 +21,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
+
+from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.config import ConfigError, param
+from focalad_rl.evaluation.mining import SEED_RANGES, mine
+from focalad_rl.evaluation.policies import FocalADPolicy
+from focalad_rl.runs import write_json_atomic
 
 ADVERSARIAL = ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
 POOL_FORMAT = {"format": "focalad-adversary-pool", "version": 1}
@@ -66,8 +72,6 @@ class AdversaryPool:
 
     def base_seeds(self, refresh: int) -> list[int]:
         """Refresh ``refresh``'s base seeds: the next unused block of the training mining range (wrapping)."""
-        from focalad_rl.evaluation.mining import SEED_RANGES
-
         low, high = SEED_RANGES["training"]
         n = self.config.base_seeds
         start = low + (refresh * n) % (high - low - n)
@@ -77,13 +81,6 @@ class AdversaryPool:
                 ) -> dict[str, Any]:
         """Mine against ``model``'s current weights (with ``extra_modules``, e.g. the fine-tuned refinement head,
         and the ``meta`` that rebuilds them), update and rewrite the pool; returns this refresh's stats."""
-        import torch
-
-        from focalad_rl.checkpoint import save_checkpoint
-        from focalad_rl.evaluation.mining import mine
-        from focalad_rl.evaluation.policies import FocalADPolicy
-        from focalad_rl.runs import write_json_atomic
-
         start = time.perf_counter()
         snapshot = save_checkpoint(self.directory / "policy", model, meta={**(meta or {}), "pool_iteration": iteration},
                                    extra_modules=extra_modules)

@@ -63,7 +63,6 @@ DEFERRED: dict[tuple[str, str], str] = {
 LAZY_ALLOWED: dict[str, str] = {
     "focalad_rl.envs.base_env": "FocalADEnv._reset imports scenarios.py, which subclasses FocalADEnv: the cycle "
                                 "of EDGE_ALLOWED",
-    "focalad_rl.algos.adversary_pool": "function-level imports kept while the PPO rewrite edits algos/; hoist after",
 }
 
 #: Upward or cyclic edges that stay for now, each with the reason. Same rule: a stale entry fails.

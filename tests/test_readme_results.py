@@ -50,6 +50,7 @@ def test_ppo_throughput_matches_the_benchmark_output():
     lines = [json.loads(x) for x in (RESULTS / "ppo_speed.jsonl").read_text().splitlines() if x.strip()]
     summary = next(x for x in lines if x.get("summary"))
     runs = {x["run"]: x["frames_per_s"] for x in lines if "run" in x}
-    assert f"{summary['ratio_vs_sb3_stock']:.2f}× the frames/s" in FLAT
-    assert f"({runs['focalad']:.1f} vs {runs['sb3_stock']:.1f} frames/s" in FLAT
-    assert f"{summary['ratio_vs_sb3_fast']:.2f}× SB3 on our fast" in FLAT
+    assert f"runs at {runs['focalad']:.1f} frames/s in one process" in FLAT
+    assert f"and {runs['focalad_multisync']:.1f} frames/s with two collector workers" in FLAT
+    assert f"{summary['ratio_single_vs_sb3_fast']:.2f}× and {summary['ratio_vs_sb3_fast']:.2f}× SB3 on our fast" in FLAT
+    assert f"({runs['sb3_fast']:.1f} frames/s, same envs and cores" in FLAT
