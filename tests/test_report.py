@@ -15,7 +15,7 @@ import torch
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.model import FocalAD, ModelConfig
-from focalad_rl.report.curves import missing_curves, plotted_curves, read_training_curves
+from focalad_rl.report.curves import CURVES, missing_curves, plotted_curves, read_training_curves
 from focalad_rl.report.qualitative import contrasting_episodes
 from focalad_rl.report.results import REFERENCES
 
@@ -179,7 +179,8 @@ def test_report_opens_with_the_headline_and_says_what_it_left_out(workspace):
     if zero:
         assert "open_loop" not in _drawn_panels(m) and "No open-loop IncreaseRate panel" in report
         assert "Planning collision is 0 at every horizon for every policy on this split" in report
-    assert "Not drawn, no finite value logged: explained variance of the critic." in report
+    not_drawn = report.split("Not drawn, no finite value logged: ")[1].split(".\n")[0]
+    assert CURVES["eval_deterministic_failure_rate"] in not_drawn  # the tiny run ends inside the critic warm-up
     animation = m["qualitative"][0]
     width, height = animation["frame_size"]
     assert width >= 2 * 2 * 15 * 4 and height >= (65 + 20) * 4, "two ego views of 30 m x 85 m at 4 px/m"
@@ -214,7 +215,10 @@ def test_training_curves_fall_back_to_metrics_history(tmp_path):
     curves = read_training_curves(tmp_path)
     assert curves["source"] == "metrics.json" and curves["curves"]["episode_return"] == [[32.0, 2.0]]
     assert [name for name, _ in plotted_curves(curves)] == ["episode_return", "collision_rate", "kl_prior"]
-    assert missing_curves(curves) == ["explained variance of the critic"]  # not logged: said, not drawn
+    # not logged: said, not drawn
+    assert missing_curves(curves) == [CURVES[k] for k in ("eval_deterministic_failure_rate",
+                                                          "eval_stochastic_failure_rate", "explained_variance",
+                                                          "executed_acceleration")]
     history[1]["failure_rate"] = 0.25  # a run that logs failure: its panel replaces the collision one
     (tmp_path / "metrics.json").write_text(json.dumps({"history": history}))
     curves = read_training_curves(tmp_path)
