@@ -17,7 +17,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
-from focalad_rl.algos.actor import CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, FocalADActorCritic
+from focalad_rl.algos.actor import CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, VALUE_KEY, FocalADActorCritic
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import RefinementPrior
 from focalad_rl.algos.return_scale import ReturnScale
@@ -55,12 +55,12 @@ def estimate_advantages(batch: TensorDictBase, actor_critic: FocalADActorCritic,
         gamma, lmbda, value.unsqueeze(-1), next_value.unsqueeze(-1), reward.unsqueeze(-1), done.unsqueeze(-1),
         terminated.unsqueeze(-1))
     batch["advantage"], batch["value_target"] = advantage.squeeze(-1), target.squeeze(-1)
-    batch["state_value"] = value
+    batch[VALUE_KEY] = value
 
 
 def explained_variance(batch: TensorDictBase) -> float:
     """1 − Var(target − V) / Var(target) of the values the batch was estimated with (before the update)."""
-    target, value = batch["value_target"].flatten(), batch["state_value"].flatten()
+    target, value = batch["value_target"].flatten(), batch[VALUE_KEY].flatten()
     var = target.var()
     return float(1 - (target - value).var() / var) if var > 0 else float("nan")
 
