@@ -80,7 +80,10 @@ def as_yaml_text(value) -> str:
 @given(key=st.sampled_from(sorted(LEAVES)), value=values)
 def test_config_override_matches_oracle(key, value):
     text = as_yaml_text(value)
-    parsed = yaml.safe_load(text) if text.strip() else ""
+    try:
+        parsed = yaml.safe_load(text) if text.strip() else ""
+    except yaml.YAMLError:  # e.g. "...", YAML's document end: config._parse_override reads it as the plain string
+        parsed = text
     ok, want = expected(key, parsed)
     if ok:
         config = load_config(Schema, overrides=[f"{key}={text}"])
