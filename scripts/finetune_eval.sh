@@ -12,7 +12,8 @@ OUT=docs/results/finetune
 mkdir -p "$OUT/mined"
 PPO=(ppo-s0=$RUNS/A-s0/checkpoints/last ppo-s1=$RUNS/A-s1/checkpoints/last ppo-s2=$RUNS/A-s2/checkpoints/last)
 SB3=(sb3-discrete=runs/sb3/discrete-100k-d1.0-s0 sb3-trajectory=runs/sb3/trajectory-100k-d1.0-s0)
-PAIRED=(focalad-highway:ppo-s0 focalad-highway:ppo-s1 focalad-highway:ppo-s2 ppo-s0:sb3-discrete ppo-s0:sb3-trajectory)
+PAIRED=(focalad-highway:ppo-s0 focalad-highway:ppo-s1 focalad-highway:ppo-s2 ppo-s0:sb3-discrete ppo-s0:sb3-trajectory
+        ppo-s1:sb3-discrete ppo-s1:sb3-trajectory ppo-s2:sb3-discrete ppo-s2:sb3-trajectory)
 
 # 1. the standard suite, 40 held-out episodes per scenario, at difficulty 0.5 and 1.0
 for D in 0.5 1.0; do
