@@ -53,7 +53,7 @@ from focalad_rl.algos.training_run import FaultCounter, resume_checkpoint
 from focalad_rl.checkpoint import load_checkpoint, load_refinement, load_training_state, save_checkpoint
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs import SUITE_IDS
-from focalad_rl.envs.params import check_env_config, default_env_config
+from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.runtime import resolve_device, seed_everything
@@ -87,14 +87,10 @@ class FinetuneConfig:
     progress: bool = param(True, doc="show a progress bar")
 
     def __post_init__(self) -> None:
-        clash = sorted(set(self.env) & set(OWN_ENV_KEYS))
-        if clash:
-            raise ConfigError(f"finetune: env.{clash[0]} is set by the finetune section itself "
-                              f"(difficulty, duration, ppo.curriculum, pool), not under env")
         try:  # the env layer's own validator, run now so a typo fails before any model loads
-            check_env_config({**default_env_config(), **self.env})
+            check_env_section(self.env, OWN_ENV_KEYS, "finetune")
         except ValueError as err:
-            raise ConfigError(f"finetune: env: {err}") from None
+            raise ConfigError(str(err)) from None
 
     def env_config(self) -> dict[str, Any]:
         """The training envs' config (before the curriculum and the pool are added)."""

@@ -38,6 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 import focalad_rl.envs as suite
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs import SUITE_IDS
+from focalad_rl.envs.params import check_env_section
 from focalad_rl.envs.wrappers import (
     FlattenScene,
     NormalisedTrajectory,
@@ -49,6 +50,8 @@ from focalad_rl.metrics.table import format_closed_loop_table
 from focalad_rl.runtime import resolve_device
 
 VARIANTS = ("trajectory", "discrete")
+#: env keys the baseline's own fields set (the variant sets the action)
+SB3_ENV_KEYS = ("difficulty", "duration", "fast_simulation", "action")
 MODEL_FILE = "model.zip"
 TRAINING_SEEDS = (0, 100_000)  # the project's training seed range, [low, high)
 
@@ -60,6 +63,9 @@ class SB3BaselineConfig:
     env_id: str = param("focalad/adversarial-v0", choices=SUITE_IDS, doc="training scenario (mixture by default)")
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty while training")
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
+    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
+                                doc="further env config of the training envs (envs/params.py: reward weights, "
+                                    "scenario_weights, …), as finetune's env section")
     total_steps: int = param(100_000, low=1, doc="env steps (decisions, 0.5 s each) summed over envs")
     n_envs: int = param(4, low=1, high=64, doc="vectorised envs")
     fast_simulation: bool = param(True, doc="our exact fast layer; false = stock highway-env code")
@@ -79,6 +85,12 @@ class SB3BaselineConfig:
     evaluate: bool = param(True, doc="score the trained model with the closed-loop protocol at the end")
     eval: ClosedLoopConfig = field(default_factory=lambda: ClosedLoopConfig(episodes_per_scenario=10))
 
+    def __post_init__(self) -> None:
+        try:  # the env layer's validator, so a typo fails before training starts
+            check_env_section(self.env, SB3_ENV_KEYS, "baseline-sb3")
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
+
 
 CONFIG = SB3BaselineConfig
 
@@ -92,9 +104,10 @@ class EnvMaker:
     difficulty: float
     duration: float
     fast_simulation: bool = True
+    env: dict[str, Any] = field(default_factory=dict)  # further env config (the config's env section)
 
     def __call__(self) -> gym.Env:
-        config: dict[str, Any] = {"difficulty": self.difficulty, "duration": self.duration,
+        config: dict[str, Any] = {**self.env, "difficulty": self.difficulty, "duration": self.duration,
                                   "fast_simulation": self.fast_simulation}
         if self.variant == "discrete":
             config["action"] = {"type": "DiscreteMetaAction"}
@@ -106,8 +119,8 @@ class EnvMaker:
 
 def make_vec_env(config: SB3BaselineConfig):
     """The vectorised training envs, seeded ``config.seed + i``."""
-    makers = [EnvMaker(config.env_id, config.variant, config.difficulty, config.duration, config.fast_simulation)
-              for _ in range(config.n_envs)]
+    makers = [EnvMaker(config.env_id, config.variant, config.difficulty, config.duration, config.fast_simulation,
+                       dict(config.env)) for _ in range(config.n_envs)]
     vec = DummyVecEnv(makers) if config.vec_env == "dummy" else SubprocVecEnv(makers, start_method="spawn")
     vec.seed(config.seed)
     return vec

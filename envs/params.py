@@ -159,3 +159,18 @@ def check_env_config(config: dict[str, Any], extra_keys: set[str] = frozenset())
     if frames != int(frames):
         raise ValueError(f"env config 'simulation_frequency' = {config.get('simulation_frequency')} must be a "
                          f"multiple of 'policy_frequency' = {config.get('policy_frequency')}")
+
+
+def check_env_section(env: Any, own_keys: tuple[str, ...], command: str) -> None:
+    """A command's ``env:`` section: a mapping of env config keys (validated here, before any env is built) that
+    does not restate the keys the command sets itself (``own_keys``); ``ValueError`` naming the culprit."""
+    check_config_type(env)
+    clash = sorted(set(env) & set(own_keys))
+    if clash:
+        raise ValueError(f"{command}: env.{clash[0]} is set by the {command} section itself ({', '.join(own_keys)}),"
+                         " not under env")
+    try:
+        check_env_config({**default_env_config(), **env})
+    except ValueError as err:
+        raise ValueError(f"{command}: env: {err}") from None
+

@@ -88,3 +88,21 @@ def test_shipped_config_is_the_schema_default():
 
     path = Path(__file__).resolve().parents[1] / "configs" / "sb3_baseline.yaml"
     assert load_config(SB3BaselineConfig, path) == SB3BaselineConfig()
+
+
+def test_env_section_reaches_the_training_envs_and_is_validated_like_finetunes():
+    from focalad_rl.algos.sb3_baseline import EnvMaker, SB3BaselineConfig
+    from focalad_rl.config import ConfigError, load_config
+
+    section = "env={reward: {collision: 30.0}, scenario_weights: {cut-in: 1.0}}"
+    config = load_config(SB3BaselineConfig, overrides=[section, "variant=discrete"])
+    env = EnvMaker(config.env_id, config.variant, config.difficulty, 3.0, True, dict(config.env))()
+    env.reset(seed=0)
+    base = env.unwrapped
+    assert base.config["reward"]["collision"] == 30.0 and base.config["reward"]["offroad"] == 10.0  # overlaid
+    assert base.config["action"] == {"type": "DiscreteMetaAction"}  # the variant still sets the action
+    with pytest.raises(ConfigError, match=r"baseline-sb3: env: env config 'reward\.colision' is unknown"):
+        SB3BaselineConfig(env={"reward": {"colision": 1.0}})
+    for own in ("difficulty", "action"):
+        with pytest.raises(ConfigError, match=f"env.{own} is set by the baseline-sb3 section itself"):
+            SB3BaselineConfig(env={own: 0.5})
