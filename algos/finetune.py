@@ -206,7 +206,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                         training_state={"optimizer": optimizer.state_dict(), "prior": prior.state_dict(),
                                         "return_scale": return_scale.state_dict() if return_scale else None,
                                         "kl_coeff": kl_coeff.value, "frames": frames_done, "iteration": iteration,
-                                        "history": _plain(history), "evaluations": evaluations,
+                                        "history": history, "evaluations": evaluations,
                                         "skipped": dict(faults.skipped)})
 
     with GracefulStop() as stop:
@@ -276,7 +276,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
             collector.shutdown()
     wall = time.perf_counter() - started
     metrics = {"command": "finetune", "frames": frames_done, "iterations": iteration, "wall_s": wall,
-               "frames_per_s": history[-1]["frames_per_s"] if history else 0.0, "history": _plain(history),
+               "frames_per_s": history[-1]["frames_per_s"] if history else 0.0, "history": history,
                "evaluations": evaluations, "init": str(init), "config": asdict(config),
                "skipped_steps": faults.total, "skipped": dict(faults.skipped)}
     if stop.requested:  # not finished: no metrics.json, the caller prints how to resume
@@ -334,14 +334,3 @@ def _executed_stats(batch, dims: tuple[str, ...]) -> dict:
     out["mode_frequencies"] = torch.bincount(modes, minlength=batch["plan_logits"].shape[-1]).float().div(
         modes.numel()).tolist()
     return out
-
-
-def _plain(history: list[dict]) -> list[dict]:
-    """History entries as JSON-safe plain values."""
-    def plain(value):
-        if isinstance(value, dict):
-            return {k: plain(v) for k, v in value.items()}
-        if isinstance(value, (list, tuple)):
-            return [plain(v) for v in value]
-        return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else value
-    return [plain(h) for h in history]
