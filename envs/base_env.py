@@ -25,12 +25,11 @@ from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
 from focalad_rl.envs.params import check_config_type, check_env_config, default_env_config
 from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane
-
-EGO_START_X = 200.0  # m from the road's start, so the window behind the ego is on the road
+from focalad_rl.envs.setups import EGO_START_X, SETUPS, ramp_for
 
 
 class FocalADEnv(AbstractEnv):
-    """Base class of the suite; subclasses set ``SCENARIO`` and implement :meth:`_setup_scenario`."""
+    """Base class of the suite; subclasses set ``SCENARIO`` (its setup: ``SETUPS[SCENARIO]``, envs/setups.py)."""
 
     SCENARIO = "nominal"
 
@@ -87,11 +86,9 @@ class FocalADEnv(AbstractEnv):
             scenario, self.config["difficulty"], rng, self.config["adversary"].get(scenario, {})
             if _nested(self.config["adversary"]) else self.config["adversary"])
         self.scenario = scenario
-        from focalad_rl.envs import scenarios  # the setups import this module's helpers
-
-        setup = scenarios.SETUPS[scenario]
+        setup = SETUPS[scenario]
         self.road = build_road(self.config["lanes_count"], self.config["speed_limit"], rng,
-                               ramp=scenarios.ramp_for(self, scenario, params))
+                               ramp=ramp_for(self, scenario, params))
         self.road.np_random = rng
         ego_lane = setup.ego_lane(self, rng)
         self.vehicle = self._make_ego(ego_lane)

@@ -63,7 +63,7 @@ EGO_STATUS_NAMES = ("speed", "acceleration", "yaw_rate", "lane_offset", "lane_he
 
 #: The scenario registry: scenario types, in a fixed order; ``meta["scenario"]`` stores the index. Everything
 #: else that names scenarios derives from it or is checked against it (tests/test_scene.py): the gymnasium ids
-#: (``envs.SUITE_IDS``), their env classes (``envs/scenarios.ENV_CLASSES``) and setups (``scenarios.SETUPS``).
+#: (``envs.SUITE_IDS``), their env classes (``envs/scenarios.ENV_CLASSES``) and setups (``envs/setups.SETUPS``).
 SCENARIOS = ("nominal", "cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
 ADVERSARIAL_SCENARIOS = SCENARIOS[1:]
 #: the per-episode mixture: nominal, or one of the adversarial scenarios (``focalad/adversarial-v0``)

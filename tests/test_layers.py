@@ -60,18 +60,10 @@ DEFERRED: dict[tuple[str, str], str] = {
 
 #: Modules whose function-level imports stay, module → why. An entry that no longer has one fails the test, so
 #: this list only shrinks.
-LAZY_ALLOWED: dict[str, str] = {
-    "focalad_rl.envs.base_env": "FocalADEnv._reset imports scenarios.py, which subclasses FocalADEnv: the cycle "
-                                "of EDGE_ALLOWED",
-}
+LAZY_ALLOWED: dict[str, str] = {}
 
 #: Upward or cyclic edges that stay for now, each with the reason. Same rule: a stale entry fails.
-EDGE_ALLOWED: dict[tuple[str, str], str] = {
-    # FocalADEnv._reset looks the scenario's setup up in scenarios.SETUPS (imported inside the method), and
-    # scenarios.py subclasses FocalADEnv. Breaking the cycle means moving the env classes out of scenarios.py
-    # (setups and classes in two modules), a restructuring of two files left for later.
-    ("focalad_rl.envs.base_env", "focalad_rl.envs.scenarios"): "cycle with scenarios.py, see the comment above",
-}
+EDGE_ALLOWED: dict[tuple[str, str], str] = {}
 
 
 def _package_dirs() -> dict[str, Path]:
@@ -181,7 +173,8 @@ def _where(module: str, lines: list[int]) -> str:
 def test_the_walk_sees_mapped_packages_and_function_level_imports():
     assert MODULES["focalad_rl.envs"] == ROOT / "envs" / "__init__.py"
     assert MODULES["focalad_rl.algos.finetune"] == ROOT / "algos" / "finetune.py"
-    assert ("focalad_rl.envs.base_env", "focalad_rl.envs.scenarios") in EDGES  # imported inside _reset
+    assert ("focalad_rl.cli", "focalad_rl.runtime", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
+    assert ("focalad_rl.envs.base_env", "focalad_rl.envs.setups") in EDGES  # `from pkg.module import name`
     assert ("focalad_rl.algos.sb3_baseline", "focalad_rl.envs.wrappers") in EDGES  # `from pkg import name`
 
 

@@ -6,7 +6,7 @@ import gymnasium as gym
 import focalad_rl.envs as suite
 from focalad_rl import scene as S
 from focalad_rl.data import config as data_config
-from focalad_rl.envs import adversaries, scenarios
+from focalad_rl.envs import adversaries, scenarios, setups
 
 
 def test_suite_ids_derive_from_the_registry():
@@ -26,7 +26,7 @@ def test_env_classes_and_gym_entry_points_match_the_registry():
 
 
 def test_setups_and_adversary_parameters_cover_exactly_the_registry():
-    assert tuple(scenarios.SETUPS) == S.SCENARIOS
+    assert tuple(setups.SETUPS) == S.SCENARIOS
     assert scenarios.ADVERSARIAL == S.ADVERSARIAL_SCENARIOS
     assert set(adversaries.PARAMS) == set(S.ADVERSARIAL_SCENARIOS)
     assert tuple(data_config.ADVERSARIAL_SCENARIOS) == S.ADVERSARIAL_SCENARIOS
