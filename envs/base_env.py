@@ -23,7 +23,7 @@ from focalad_rl.envs.ego import EgoVehicle
 from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle
 from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
-from focalad_rl.envs.params import check_config_type, check_env_config, default_env_config
+from focalad_rl.envs.params import SECTIONS, check_config_type, check_env_config, default_env_config
 from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane
 from focalad_rl.envs.setups import EGO_START_X, SETUPS, ramp_for
 
@@ -52,7 +52,7 @@ class FocalADEnv(AbstractEnv):
     def configure(self, config: dict | None) -> None:
         check_config_type(config)  # a list or a string would fail below with an AttributeError
         if config:
-            for key in ("reward", "detection_noise", "expert_lapses", "adversary_pool"):
+            for key in SECTIONS:
                 if isinstance(config.get(key), dict):  # partial nested dicts keep the other defaults
                     config = {**config, key: {**self.config.get(key, {}), **config[key]}}
         super().configure(config)
@@ -175,7 +175,7 @@ class FocalADEnv(AbstractEnv):
         return super().step(action)
 
     def _update_lapse(self) -> None:
-        """End a finished expert lapse and maybe start one (at a decision time; see ``LAPSE_SPECS``)."""
+        """End a finished expert lapse and maybe start one (at a decision time; see ``params.ExpertLapseParams``)."""
         spec, ego = self.config["expert_lapses"], self.vehicle
         if spec["rate"] <= 0 or self.config["ego_driver"] != "expert" or not isinstance(ego, EgoVehicle):
             return

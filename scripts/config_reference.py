@@ -15,7 +15,7 @@ from focalad_rl.algos.sb3_baseline import SB3BaselineConfig
 from focalad_rl.config import describe
 from focalad_rl.data.config import CollectConfig
 from focalad_rl.demo import DemoConfig
-from focalad_rl.envs.params import ENV_SPECS, NESTED_SPECS
+from focalad_rl.envs.params import EnvParams
 from focalad_rl.evaluate_command import EvaluateConfig
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "config.md"
@@ -34,14 +34,9 @@ def render() -> str:
             kind = kind.replace("|", "\\|")  # `str | None` would otherwise split the table cell
             lines.append(f"| `{key}` | {kind} | `{default}` | {doc} |")
         lines.append("")
-    lines += ["## Environment config (`gym.make(id, config={...})`, `envs/params.py`)", "",
-              "| key | default | range / choices | meaning |", "|---|---|---|---|"]
-    for key, spec in ENV_SPECS.items():
-        allowed = list(spec.choices) if spec.choices else f"[{spec.low}, {spec.high}]"
-        lines.append(f"| `{key}` | `{spec.default}` | {allowed} | {spec.doc} |")
-    for section, specs in NESTED_SPECS.items():
-        for key, spec in specs.items():
-            lines.append(f"| `{section}.{key}` | `{spec.default}` | [{spec.low}, {spec.high}] | {spec.doc} |")
+    lines += ["## Environment config (`gym.make(id, config={...})`, `envs/params.py` EnvParams)", "",
+              "| key | type | default | meaning |", "|---|---|---|---|"]
+    lines += [f"| `{key}` | {kind} | `{default}` | {doc} |" for key, kind, default, doc in describe(EnvParams)]
     return "\n".join(lines) + "\n"
 
 

@@ -1,0 +1,54 @@
+"""The env config's schema is ``envs.params.EnvParams``, written with ``config.param()`` like every command's
+config: the defaults, bounds and choices the env checks and docs/config.md prints are its fields' metadata."""
+
+import dataclasses
+
+import pytest
+
+from focalad_rl.config import describe, load_config_dict, to_dict
+from focalad_rl.envs.params import KEYS, SECTIONS, EnvParams, check_env_config, default_env_config
+
+
+def _leaves():
+    """(dotted key, field) of every value of the schema."""
+    for name, (field, _) in KEYS.items():
+        yield name, field
+    for section, specs in SECTIONS.items():
+        for name, (field, _) in specs.items():
+            yield f"{section}.{name}", field
+
+
+def _config(key: str, value) -> dict:
+    section, _, name = key.rpartition(".")
+    return {section: {name: value}} if section else {key: value}
+
+
+def test_the_schema_builds_through_the_config_machinery_and_is_the_envs_default():
+    # _build checks every default against its own param() bounds
+    assert load_config_dict(EnvParams, {}, source="env") == EnvParams()
+    assert default_env_config() == to_dict(EnvParams())
+    check_env_config(default_env_config())
+    assert list(default_env_config()) == [f.name for f in dataclasses.fields(EnvParams)]
+    assert [row[0] for row in describe(EnvParams)] == [key for key, _ in _leaves()]
+
+
+@pytest.mark.parametrize("key, field", [(k, f) for k, f in _leaves() if f.metadata["high"] is not None])
+def test_the_env_checks_the_param_bounds(key, field):
+    low, high = field.metadata["low"], field.metadata["high"]
+    if key in ("simulation_frequency", "policy_frequency"):
+        pytest.skip("the two frequencies are also checked against each other")
+    for ok in (low, high):
+        check_env_config(_config(key, ok))
+    for bad in (low - 1, high + 1):
+        with pytest.raises(ValueError, match=rf"^env config '{key}' = {bad!r} is out of range \[{low}, {high}\]$"):
+            check_env_config(_config(key, bad))
+
+
+def test_choices_and_types_come_from_the_schema():
+    with pytest.raises(ValueError, match=r"^env config 'ego_driver' = 'robot' is not one of \['policy', 'expert'\]$"):
+        check_env_config({"ego_driver": "robot"})
+    with pytest.raises(ValueError, match="^env config 'detection_noise.enabled' expects true/false, got 1$"):
+        check_env_config({"detection_noise": {"enabled": 1}})
+    with pytest.raises(ValueError, match="^env config 'lanes_count' expects an integer, got 3.5$"):
+        check_env_config({"lanes_count": 3.5})
+    check_env_config({"lanes_count": 3.0})  # as before: checked, not coerced; an integral float is an integer
