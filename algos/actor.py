@@ -27,13 +27,13 @@ from torch import nn
 from focalad_rl import scene as S
 from focalad_rl.algos.value_head import ValueMLP
 from focalad_rl.model import FocalAD
-from focalad_rl.model.executed_distribution import ExecutedPlanDistribution
-from focalad_rl.model.refinement import FEATURE_KEYS, PlanRefinement
+from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, gumbel_noise
+from focalad_rl.model.refinement import FEATURE_KEYS, LANE_KEY, PlanRefinement, with_lane_options
 
 #: env observation keys the backbone reads (masks arrive as int8 0/1 from the env, bool from datasets)
 SCENE_KEYS = S.OBSERVATION_KEYS
-#: backbone outputs stored in the batch at collection and reused by the update
-CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS)
+#: backbone outputs (and the lanes beside the ego, from the map) stored in the batch at collection, reused by the update
+CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, LANE_KEY)
 CHOICE_KEY = "choice"  # [.., 1 + R]: plan mode, refinement — what PPO's log-prob scores
 LOG_PROB_KEY = "choice_log_prob"
 ACTION_KEY = "action"  # [.., 12]: the waypoints the env executes
@@ -67,7 +67,7 @@ class FocalADActorCritic(nn.Module):
         """{key: tensor} for CACHED_KEYS from scene tensors with batch dims [...] (masks int8 or bool)."""
         fields = S.with_bool_masks({k: scene[k] for k in SCENE_KEYS})
         out = self.model(TensorDict(fields, batch_size=fields["agents"].shape[:-3]))
-        return {k: out.get(k) for k in CACHED_KEYS}
+        return with_lane_options({k: out.get(k) for k in CACHED_KEYS if k != LANE_KEY}, fields)
 
     def distribution(self, cached: Mapping[str, torch.Tensor]) -> ExecutedPlanDistribution:
         """π(· | s) from the backbone outputs ``cached`` (differentiable in the head's parameters)."""
@@ -87,41 +87,59 @@ class CollectionPolicy(nn.Module):
 
     ``hold_decisions`` M > 1 holds each env's refinement noise ε for M decisions (redrawn when the episode's step
     count is a multiple of M): r = mean(s) + σ·ε still follows the state, but a push to brake lasts M · 0.5 s —
-    temporally consistent exploration. The stored log-prob is π's density at the executed choice, so the ratio at
-    unchanged parameters stays 1.
+    temporally consistent exploration. ``hold_mode_decisions`` does the same for the categorical (mode and lane)
+    choice through held Gumbel noise, k = argmax(logits(s) + g): a sampled lane change lasts long enough to cross
+    the lane line. The stored log-prob is π's density at the executed choice, so the ratio at unchanged parameters
+    stays 1.
     """
 
-    def __init__(self, actor_critic: FocalADActorCritic, hold_decisions: int = 1):
+    def __init__(self, actor_critic: FocalADActorCritic, hold_decisions: int = 1, hold_mode_decisions: int = 1):
         super().__init__()
         self.actor_critic = actor_critic
         self.hold_decisions = int(hold_decisions)
+        self.hold_mode_decisions = int(hold_mode_decisions)
         self._noise: torch.Tensor | None = None
+        self._gumbel: torch.Tensor | None = None
+
+    @staticmethod
+    def _held(fresh: torch.Tensor, previous: torch.Tensor | None, step_count: torch.Tensor, every: int
+              ) -> torch.Tensor:
+        """``fresh`` where the step count is a multiple of ``every`` (or nothing is held yet), else ``previous``."""
+        if every <= 1 or previous is None or previous.shape != fresh.shape:
+            return fresh
+        redraw = (step_count.reshape(*fresh.shape[:-1], 1) % every) == 0
+        return torch.where(redraw, fresh, previous)
 
     @torch.no_grad()
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         *scene, step_count = inputs
         cached = self.actor_critic.backbone(dict(zip(SCENE_KEYS, scene, strict=True)))
         dist = self.actor_critic.distribution(cached)
-        fresh = torch.randn_like(dist.mean)
-        if self.hold_decisions > 1 and self._noise is not None and self._noise.shape == fresh.shape:
-            redraw = (step_count.reshape(*fresh.shape[:-1], 1) % self.hold_decisions) == 0
-            fresh = torch.where(redraw, fresh, self._noise)
-        self._noise = fresh
-        choice = dist.sample(noise=fresh)
+        self._noise = self._held(torch.randn_like(dist.mean), self._noise, step_count, self.hold_decisions)
+        gumbel = None
+        if self.hold_mode_decisions > 1:
+            gumbel = self._held(gumbel_noise(dist.logits), self._gumbel, step_count, self.hold_mode_decisions)
+            self._gumbel = gumbel
+        choice = dist.sample(noise=self._noise, gumbel=gumbel)
         action = self.actor_critic.refinement.waypoints(cached["plan_traj"], choice)
         return (*(cached[k] for k in CACHED_KEYS), choice, dist.log_prob(choice), action)
 
 
-def collection_policy(actor_critic: FocalADActorCritic, hold_decisions: int = 1) -> TensorDictModule:
+def collection_policy(actor_critic: FocalADActorCritic, hold_decisions: int = 1, hold_mode_decisions: int = 1
+                      ) -> TensorDictModule:
     """The torchrl policy the collector runs: scene keys and the env's step_count in, cached outputs + choice +
     log-prob + action out."""
-    return TensorDictModule(CollectionPolicy(actor_critic, hold_decisions), in_keys=[*SCENE_KEYS, STEP_KEY],
+    return TensorDictModule(CollectionPolicy(actor_critic, hold_decisions, hold_mode_decisions),
+                            in_keys=[*SCENE_KEYS, STEP_KEY],
                             out_keys=[*CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, ACTION_KEY])
 
 
 def make_actor_critic(model: FocalAD, dims: tuple[str, ...] = ("acceleration",), init_std=None,
-                      hidden_dim: int = 128, value_hidden_dim: int = 128) -> FocalADActorCritic:
-    """A fresh refinement head (mean 0: the pretrained plan exactly) and critic around ``model``."""
-    head = PlanRefinement(model.feature_dim, model.config.plan_modes, dims, hidden_dim, init_std)
+                      hidden_dim: int = 128, value_hidden_dim: int = 128, lane_change: bool = False,
+                      lane_change_logit: float = -3.0) -> FocalADActorCritic:
+    """A fresh refinement head (mean 0 and keep-lane argmax: the pretrained plan exactly) and critic around
+    ``model``."""
+    head = PlanRefinement(model.feature_dim, model.config.plan_modes, dims, hidden_dim, init_std, lane_change,
+                          lane_change_logit)
     device = next(model.parameters()).device
     return FocalADActorCritic(model, head, value_hidden_dim).to(device)

@@ -56,6 +56,7 @@ from focalad_rl.envs import SUITE_IDS
 from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import FocalADPolicy
+from focalad_rl.model.refinement import LANE_OPTIONS
 from focalad_rl.runtime import resolve_device, seed_everything
 from focalad_rl.signals import GracefulStop, resume_command, stop_message
 
@@ -137,12 +138,14 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     model, info, extra = load_checkpoint(start_from, map_location=device)
     if resume:
         init = info["meta"].get("init", init)
-    actor_critic = make_actor_critic(model, tuple(ppo.refinement), ppo.init_std(), ppo.hidden_dim, ppo.hidden_dim)
+    actor_critic = make_actor_critic(model, tuple(ppo.refinement), ppo.init_std(), ppo.hidden_dim, ppo.hidden_dim,
+                                     ppo.lane_change, ppo.lane_change_logit)
     fine_tuned = load_refinement(model, info, extra)
     if fine_tuned is not None:  # continue from a fine-tuned head (a resume, or fine-tuning a fine-tuned model)
-        if fine_tuned.dims != actor_critic.refinement.dims:
-            raise ConfigError(f"finetune: {start_from} refines {list(fine_tuned.dims)}, ppo.refinement is "
-                              f"{ppo.refinement}")
+        if (fine_tuned.dims, fine_tuned.lane_change) != (actor_critic.refinement.dims, ppo.lane_change):
+            raise ConfigError(f"finetune: {start_from} refines {list(fine_tuned.dims)} with lane_change "
+                              f"{fine_tuned.lane_change}, ppo.refinement is {ppo.refinement} with ppo.lane_change "
+                              f"{ppo.lane_change}")
         actor_critic.refinement.load_state_dict(fine_tuned.state_dict())
         if "value_head.net.0.weight" in extra:
             actor_critic.value_head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items()
@@ -190,7 +193,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     factories = env_factories(config.env_id, {**config.env_config(), **(pool.env_config() if pool else {})},
                               ppo.num_envs, curriculum=asdict(ppo.curriculum), frames_done=frames_done,
                               total_frames=ppo.total_frames)
-    collector = make_collector(ppo, factories, collection_policy(actor_critic, ppo.hold_decisions),
+    collector = make_collector(ppo, factories, collection_policy(actor_critic, ppo.hold_decisions,
+                                                                 ppo.hold_mode_decisions),
                                total_frames=remaining,
                                seed=ppo.seed + iteration, device=device)  # single | multisync | ray
     logger = run_dir.logger("finetune")
@@ -245,7 +249,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                           "adversarial_share": ppo.curriculum.adversarial_share(progress),
                           "frames_per_s": (frames_done - frames_at_start) / max(time.perf_counter() - started, 1e-9),
                           "batch": batch.numel(), **_episode_stats(batch),
-                          **_executed_stats(batch, actor_critic.refinement.dims), **stats,
+                          **_executed_stats(batch, actor_critic.refinement), **stats,
                           "explained_variance": ev_before, "kl_coeff": kl_coeff.value,
                           "return_std": return_scale.std if return_scale else 1.0,
                           "log_std": [float(v) for v in actor_critic.refinement.log_std.detach()],
@@ -324,13 +328,17 @@ def _episode_stats(batch) -> dict:
             "episodes": int(done.sum())}
 
 
-def _executed_stats(batch, dims: tuple[str, ...]) -> dict:
-    """What the policy executed: mean refinement per dimension, braking share, plan-mode frequencies."""
+def _executed_stats(batch, head) -> dict:
+    """What the policy executed: mean refinement per dimension, braking share, plan-mode frequencies and, for a
+    lane-changing head, the share of decisions that change lane left and right."""
     choice = batch[CHOICE_KEY].reshape(-1, batch[CHOICE_KEY].shape[-1])
+    dims = head.dims
     out = {f"executed_{dim}": float(choice[:, 1 + i].mean()) for i, dim in enumerate(dims)}
     if "acceleration" in dims:
         out["braking_share"] = float((choice[:, 1 + dims.index("acceleration")] < BRAKING).float().mean())
-    modes = choice[:, 0].round().long()
-    out["mode_frequencies"] = torch.bincount(modes, minlength=batch["plan_logits"].shape[-1]).float().div(
-        modes.numel()).tolist()
+    modes, lanes, _ = head.split_choice(choice)
+    out["mode_frequencies"] = torch.bincount(modes, minlength=head.plan_modes).float().div(modes.numel()).tolist()
+    if lanes is not None:
+        for index, name in enumerate(LANE_OPTIONS[1:], start=1):
+            out[f"lane_{name}_share"] = float((lanes == index).float().mean())
     return out

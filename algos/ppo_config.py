@@ -54,6 +54,13 @@ class PPOConfig:
     hold_decisions: int = param(1, low=1, high=100,
                                 doc="decisions each refinement noise draw is held for while collecting (1: a new "
                                     "draw every 0.5 s; 4: a push to brake lasts 2 s)")
+    lane_change: bool = param(False, doc="also choose keep / left / right lane each decision (a one-lane shift "
+                                        "blended in over 2 s; lanes absent from the map get no probability)")
+    lane_change_logit: float = param(-3.0, low=-20.0, high=0.0,
+                                     doc="initial logit of a lane change against keep's 0 (-3: about 4.5% each)")
+    hold_mode_decisions: int = param(1, low=1, high=100,
+                                     doc="decisions each mode/lane draw (Gumbel noise) is held for while collecting "
+                                         "(2: a sampled change lasts 1 s, which takes the pretrained planner one lane over)")
     hidden_dim: int = param(128, low=8, high=4096, doc="width of the refinement head and of the value MLP")
     lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement head (fresh, small)")
     log_std_lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement's log σ, its own group")

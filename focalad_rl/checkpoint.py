@@ -177,7 +177,9 @@ def load_refinement(model: FocalAD, info: dict[str, Any], extra: dict[str, torch
         raise CheckpointError(f"checkpoint stores a refinement head but no meta.refinement spec (dims, plan_modes, "
                               f"hidden_dim): {info.get('meta', {}).get('command', 'unknown command')}")
     try:
-        head = PlanRefinement(model.feature_dim, spec["plan_modes"], spec["dims"], spec["hidden_dim"])
+        head = PlanRefinement(model.feature_dim, spec["plan_modes"], spec["dims"], spec["hidden_dim"],
+                              lane_change=spec.get("lane_change", False),
+                              lane_change_logit=spec.get("lane_change_logit", -3.0))
         head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items() if k.startswith("refinement.")})
     except (KeyError, ValueError, RuntimeError) as err:
         raise CheckpointError(f"checkpoint refinement head does not match its spec {spec}: {err}") from None

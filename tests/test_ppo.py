@@ -27,28 +27,35 @@ from focalad_rl.algos.finetune_env import FinetuneEnvFactory
 from focalad_rl.algos.ppo_config import CurriculumConfig, PPOConfig
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.model import FocalAD, ModelConfig
-from focalad_rl.model.refinement import FEATURE_KEYS
+from focalad_rl.model.refinement import FEATURE_KEYS, LANE_KEY, LANE_WIDTH
 
 TINY = {"hidden_dim": 16, "heads": 2, "encoder_layers": 1, "decoder_layers": 1}
 FRAMES = 12
 
 
-def tiny_actor_critic(use_elai: bool = True, seed: int = 0, dims=("acceleration",)):
+def tiny_actor_critic(use_elai: bool = True, seed: int = 0, dims=("acceleration",), lane_change: bool = False,
+                      lane_change_logit: float = -3.0):
     torch.manual_seed(seed)
     model = FocalAD(ModelConfig(**TINY, use_elai=use_elai))
-    return make_actor_critic(model, dims, hidden_dim=32, value_hidden_dim=32)
+    return make_actor_critic(model, dims, hidden_dim=32, value_hidden_dim=32, lane_change=lane_change,
+                             lane_change_logit=lane_change_logit)
 
 
 @pytest.fixture(scope="module")
 def collected():
-    """One Collector batch of FRAMES decisions from the fine-tuning env, plus the actions the gym env received."""
-    actor_critic = tiny_actor_critic(dims=("acceleration", "lateral_offset"))
+    """One Collector batch of FRAMES decisions from the fine-tuning env, plus the actions the gym env received.
+
+    The head changes lanes too (its lane logit raised so changes are sampled) with the categorical draw held
+    over 2 decisions: the ratio must stay exact through the lane mask and the held Gumbel noise."""
+    actor_critic = tiny_actor_critic(dims=("acceleration", "lateral_offset"), lane_change=True,
+                                     lane_change_logit=0.0)
     env = FinetuneEnvFactory("focalad/adversarial-v0", {"duration": 3.0})()
     gym_env, executed = env.base_env._env, []
     step = gym_env.step
     gym_env.step = lambda action: (executed.append(np.array(action, copy=True)), step(action))[1]
     env.set_seed(0)
-    collector = Collector(env, collection_policy(actor_critic), frames_per_batch=FRAMES, total_frames=FRAMES,
+    collector = Collector(env, collection_policy(actor_critic, hold_mode_decisions=2), frames_per_batch=FRAMES,
+                          total_frames=FRAMES,
                           auto_register_policy_transforms=False)  # feed-forward policy: no InitTracker
     batch = next(iter(collector)).clone()
     collector.shutdown()
@@ -75,15 +82,17 @@ def test_stored_action_is_what_the_env_executed(collected):
     # and it is the choice applied to the cached plan: the waypoints carry no randomness of their own
     torch.testing.assert_close(batch[ACTION_KEY], ac.refinement.waypoints(batch["plan_traj"], batch[CHOICE_KEY]))
     mode = batch[CHOICE_KEY][:, 0]
-    assert torch.equal(mode, mode.round()) and mode.min() >= 0 and mode.max() < 6
+    assert torch.equal(mode, mode.round()) and mode.min() >= 0 and mode.max() < 6 * 3  # (mode, lane) pairs
+    lanes = mode.long() % 3
+    assert batch[LANE_KEY][torch.arange(FRAMES), lanes].all()  # never a lane the map does not have
     accel, lateral = batch[CHOICE_KEY][:, 1], batch[CHOICE_KEY][:, 2]
     assert accel.std() > 0.3 and lateral.std() > 0.05  # sampled around the zero mean with σ 1 and 0.2
     assert (accel >= -12).all() and (accel <= 3).all() and (lateral.abs() <= 4).all()
 
 
-def _drive(choice: list[float], decisions: int = 4, seed: int = 500_123):
+def _drive(choice: list[float], decisions: int = 4, seed: int = 500_123, lane_change: bool = False):
     """Ego speed and position after ``decisions`` steps of executing ``choice`` on the tiny model's plan."""
-    ac = tiny_actor_critic()
+    ac = tiny_actor_critic(lane_change=lane_change)
     env = gym.make("focalad/nominal-v0", config={"duration": 5.0})
     obs, _ = env.reset(seed=seed)
     for _ in range(decisions):
@@ -101,6 +110,52 @@ def test_the_executed_acceleration_changes_the_simulator():
     assert push[0] == push_again[0] and np.array_equal(push[1], push_again[1])  # same choice: same state
     assert push[0] - brake[0] > 1.0, (push[0], brake[0])  # m/s after 2 s
     assert push[1][0] > brake[1][0]
+
+
+def test_waypoints_past_the_first_second_never_reach_the_simulator():
+    # the refinement is held after 1 s (refinement.EXECUTED_HORIZON); a refinement kept for the whole 3 s, as
+    # the first fine-tuned checkpoints planned it, differs only in waypoints 2-5 and must drive identically
+    ac = tiny_actor_critic()
+    states = []
+    for held in (True, False):
+        env = gym.make("focalad/cut-in-v0", config={"duration": 5.0, "difficulty": 1.0})
+        obs, _ = env.reset(seed=500_321)
+        for _ in range(6):
+            plan = ac.backbone(S.scene_from_observation(obs).unsqueeze(0))["plan_traj"][0, 0]  # [6, 2]
+            if held:
+                waypoints = ac.refinement.waypoints(plan[None, None], torch.tensor([[0.0, -4.0]]))[0]
+            else:
+                times = torch.arange(1, 7) * S.POLICY_DT
+                x = torch.cummax((plan[:, 0] - 2.0 * times**2).clamp_min(0.0), 0).values
+                waypoints = torch.stack([x, plan[:, 1]], -1).flatten()
+                assert not torch.equal(waypoints[4:], ac.refinement.waypoints(plan[None, None],
+                                                                              torch.tensor([[0.0, -4.0]]))[0][4:])
+            obs, *_ = env.step(waypoints.numpy())
+        ego = env.unwrapped.vehicle
+        states.append((float(ego.speed), tuple(ego.position), float(ego.heading)))
+    assert states[0] == states[1]
+
+
+def test_a_lane_change_held_for_one_second_takes_the_ego_one_lane_over():
+    # a lane-following tiny model (its fresh residuals are small: it plans "keep speed, keep lane")
+    torch.manual_seed(0)
+    model = FocalAD(ModelConfig(**TINY, lane_prior=True))
+    ac = make_actor_critic(model, hidden_dim=32, value_hidden_dim=32, lane_change=True)
+    lateral = {}
+    for name, index in (("keep", 0), ("left", 1), ("right", 2)):  # choice index = mode 0 · 3 + lane
+        env = gym.make("focalad/nominal-v0", config={"duration": 8.0})
+        obs, _ = env.reset(seed=500_122)  # the ego starts in a middle lane: both changes exist
+        start = float(env.unwrapped.vehicle.position[1])
+        for decision in range(8):  # the change for 2 decisions (1 s), then keep for 3 s
+            cached = ac.backbone(S.scene_from_observation(obs).unsqueeze(0))
+            if decision == 0:
+                assert cached[LANE_KEY][0].tolist() == [True, True, True]
+            choice = torch.tensor([[index if decision < 2 else 0, 0.0]])
+            obs, _, terminated, truncated, _ = env.step(ac.refinement.waypoints(cached["plan_traj"], choice)[0].numpy())
+            assert not (terminated or truncated), (name, decision)
+        lateral[name] = float(env.unwrapped.vehicle.position[1]) - start  # world y points to the right
+    assert abs(lateral["keep"]) < 0.2
+    assert lateral["left"] == pytest.approx(-LANE_WIDTH, abs=1.0) and lateral["right"] == pytest.approx(LANE_WIDTH, abs=1.0)
 
 
 def test_value_head_reads_every_feature(collected):

@@ -18,7 +18,7 @@ from focalad_rl.algos.prior import AdaptiveKLCoefficient, RefinementPrior
 from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter
 from focalad_rl.model import FocalAD, ModelConfig
-from focalad_rl.model.refinement import FEATURE_KEYS
+from focalad_rl.model.refinement import FEATURE_KEYS, LANE_KEY
 
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 
@@ -253,4 +253,4 @@ def test_actor_parameters_leave_log_std_and_the_frozen_backbone_out():
     assert not any(p.requires_grad for p in ac.model.parameters())
     ac.train()
     assert ac.refinement.training and not ac.model.training  # dropout stays off in the backbone
-    assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS}
+    assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS, LANE_KEY}

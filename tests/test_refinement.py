@@ -12,11 +12,16 @@ from torch.distributions import Categorical, Normal, kl_divergence
 from focalad_rl.action import X_RANGE, Y_RANGE
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
 from focalad_rl.model.refinement import (
+    EXECUTED_HORIZON,
     FEATURE_KEYS,
+    LANE_CHANGE_TIME,
+    LANE_KEY,
+    LANE_WIDTH,
     LOG_STD_BOUNDS,
     PlanRefinement,
     check_dims,
     executed_waypoints,
+    lane_availability,
     refine_plan,
     refinement_bounds,
 )
@@ -32,33 +37,39 @@ def straight_plan(speed: float = 10.0, y: float = 0.0) -> torch.Tensor:
 # ---------------------------------------------------------------- refine_plan / executed_waypoints
 
 
-def test_acceleration_adds_half_a_t_squared_to_x():
+ACTING = TIMES.clamp(max=EXECUTED_HORIZON)  # the refinement acts for 1 s (waypoints 0 and 1), then holds
+
+
+def test_acceleration_adds_half_a_t_squared_to_x_over_the_executed_second():
     plan = straight_plan(10.0)
     refined = refine_plan(plan, torch.tensor([2.0]), ("acceleration",))
-    # x = 10 t + ½ · 2 · t²: 5.25, 11, 17.25, 24, 31.25, 39 m; y unchanged
-    assert refined[:, 0].tolist() == pytest.approx([5.25, 11.0, 17.25, 24.0, 31.25, 39.0])
+    # x = 10 t + ½ · 2 · min(t, 1)²: 5.25, 11, then the plan's 10 m/s again: 16, 21, 26, 31 m; y unchanged
+    assert refined[:, 0].tolist() == pytest.approx([5.25, 11.0, 16.0, 21.0, 26.0, 31.0])
     assert torch.equal(refined[:, 1], plan[:, 1])
-    # a gentle brake: 10 t − ¼ t² (still moving forward after 3 s)
+    # a gentle brake: 10 t − ¼ min(t, 1)²
     braked = refine_plan(plan, torch.tensor([-0.5]), ("acceleration",))
-    assert braked[:, 0].tolist() == pytest.approx((10 * TIMES - 0.25 * TIMES**2).tolist())
+    assert braked[:, 0].tolist() == pytest.approx((10 * TIMES - 0.25 * ACTING**2).tolist())
+    # the two waypoints the tracker reads are ½ a t² exactly, as with a refinement held for all 3 s
+    assert refined[:2, 0].tolist() == pytest.approx((10 * TIMES[:2] + TIMES[:2] ** 2).tolist())
 
 
 def test_lateral_offset_adds_d_t_over_three_to_y():
     plan = straight_plan(10.0, y=0.5)
     refined = refine_plan(plan, torch.tensor([0.0, 0.9]), ("acceleration", "lateral_offset"))
-    assert refined[:, 1].tolist() == pytest.approx((0.5 + 0.9 * TIMES / 3.0).tolist())  # 0.65 … 1.4 m
+    assert refined[:, 1].tolist() == pytest.approx((0.5 + 0.9 * ACTING / 3.0).tolist())  # 0.65, then 0.8 m
     assert refined[:, 0].tolist() == pytest.approx(plan[:, 0].tolist())
     # the dims order is the refinement's order: lateral first, then acceleration
     both = refine_plan(plan, torch.tensor([-0.3, 1.0]), ("lateral_offset", "acceleration"))
-    assert both[-1].tolist() == pytest.approx([30.0 + 0.5 * 9.0, 0.5 - 0.3])
+    assert both[-1].tolist() == pytest.approx([30.0 + 0.5 * 1.0, 0.5 - 0.3 / 3.0])
 
 
 def test_braking_past_standstill_never_reverses():
     plan = straight_plan(5.0)
     refined = refine_plan(plan, torch.tensor([-12.0]), ("acceleration",))
     x = refined[:, 0]
-    # unclamped: 5 t − 6 t² is 1.0, −1.0, … m; the car stops at 1.0 m and stays there
-    assert x.tolist() == pytest.approx([1.0] * 6)
+    # unclamped: 5 t − 6 min(t, 1)² is 1.0, −1.0, 1.5, 4, … m: the car stops at 1.0 m, then takes up the plan's
+    # own speed again once the offset is held
+    assert x.tolist() == pytest.approx([1.0, 1.0, 1.5, 4.0, 6.5, 9.0])
     assert (x >= 0).all() and (x[1:] >= x[:-1]).all()
     # batched: every row non-decreasing and never behind the ego, whatever the brake
     g = torch.Generator().manual_seed(0)
@@ -77,7 +88,7 @@ def test_executed_waypoints_picks_the_mode_and_clamps_into_the_box():
     assert out.shape == (2, 12)
     torch.testing.assert_close(out[0], plan_traj[0, 1].flatten())  # mode 1, no refinement: the plan itself
     wp = out[1].reshape(6, 2)
-    expected_x = (60 * TIMES + 1.5 * TIMES**2).clamp(max=X_RANGE[1])  # 180 m + 13.5 m at 3 s → 130 m
+    expected_x = (60 * TIMES + 1.5 * ACTING**2).clamp(max=X_RANGE[1])  # 180 m + 1.5 m at 3 s → 130 m
     torch.testing.assert_close(wp[:, 0], expected_x)
     assert wp[-1, 0] == X_RANGE[1] and (wp[:, 1] == Y_RANGE[0]).all()  # y = −30 m clamped to −20 m
 
@@ -220,3 +231,105 @@ def test_log_std_is_clamped_and_the_head_reads_its_inputs():
     for key in (*FEATURE_KEYS, "plan_traj"):
         moved = dict(out, **{key: out[key] + 1.0})
         assert (head.distribution(moved).mean - base).abs().max() > 1e-4, key
+
+
+# ---------------------------------------------------------------- lane changes
+
+
+def lane_map(centres: list[float], heading: float = 0.0) -> tuple[torch.Tensor, torch.Tensor]:
+    """[M, P, 4] straight lane centre lines at lateral ``centres`` (ego frame, m) from x = −30 to 90 m, and valid."""
+    x = torch.linspace(-30.0, 90.0, 20)
+    lanes = [torch.stack([x, c + x * math.tan(heading), torch.full_like(x, math.cos(heading)),
+                          torch.full_like(x, math.sin(heading))], dim=-1) for c in centres]
+    lanes += [torch.zeros(20, 4)] * (6 - len(centres))  # padding rows, invalid
+    valid = torch.zeros(6, 20, dtype=torch.bool)
+    valid[:len(centres)] = True
+    return torch.stack(lanes), valid
+
+
+def status(lane_offset: float = 0.0, lane_heading: float = 0.0) -> torch.Tensor:
+    return torch.tensor([20.0, 0.0, 0.0, lane_offset, lane_heading, 30.0])
+
+
+def test_lane_availability_reads_the_lanes_beside_the_ego_from_the_map():
+    middle, valid = lane_map([4.0, 0.0, -4.0])  # a three-lane road, ego in the middle lane
+    assert lane_availability(middle, valid, status()).tolist() == [True, True, True]
+    leftmost, valid = lane_map([0.0, -4.0, -8.0])
+    assert lane_availability(leftmost, valid, status()).tolist() == [True, False, True]
+    rightmost, valid = lane_map([8.0, 4.0, 0.0])
+    assert lane_availability(rightmost, valid, status()).tolist() == [True, True, False]
+    # 1.5 m left of its lane centre in the leftmost lane: the lane to its right is at −5.5 m, still found
+    shifted, valid = lane_map([-1.5, -5.5])
+    assert lane_availability(shifted, valid, status(1.5)).tolist() == [True, False, True]
+    # a slanted road (lane heading 0.1 rad): the centre lines are extrapolated to x = 0, not read at x = −30 m
+    slanted, valid = lane_map([4.0, 0.0], heading=0.1)
+    assert lane_availability(slanted, valid, status()).tolist() == [True, True, False]
+    # batched, and a one-lane road offers nothing but keep
+    single, valid = lane_map([0.0])
+    both = lane_availability(torch.stack([middle, single]), torch.stack([lane_map([4.0, 0.0, -4.0])[1], valid]),
+                             torch.stack([status(), status()]))
+    assert both.tolist() == [[True, True, True], [True, False, False]]
+
+
+def test_a_lane_change_shifts_the_plan_one_lane_over_a_smoothstep():
+    plan = straight_plan(10.0, y=0.2)
+    u = (TIMES / LANE_CHANGE_TIME).clamp(max=1.0)
+    shift = LANE_WIDTH * (3 * u**2 - 2 * u**3)
+    left = refine_plan(plan, torch.tensor([0.0]), ("acceleration",), lane=torch.tensor(1))
+    right = refine_plan(plan, torch.tensor([0.0]), ("acceleration",), lane=torch.tensor(2))
+    keep = refine_plan(plan, torch.tensor([0.0]), ("acceleration",), lane=torch.tensor(0))
+    assert left[:, 1].tolist() == pytest.approx((0.2 + shift).tolist())  # y is left: + one lane by 1.5 s
+    assert right[:, 1].tolist() == pytest.approx((0.2 - shift).tolist())
+    assert left[-1, 1] == pytest.approx(4.2) and torch.equal(keep, plan)
+    assert torch.equal(left[:, 0], plan[:, 0])  # sideways only
+
+
+def lane_head_inputs(available: list[list[bool]], modes: int = 2):
+    out = head_inputs(batch=len(available), modes=modes)
+    out[LANE_KEY] = torch.tensor(available)
+    return out
+
+
+def test_lane_changing_head_starts_at_keep_and_never_picks_a_missing_lane():
+    torch.manual_seed(0)
+    head = PlanRefinement(8, 2, ("acceleration",), hidden_dim=16, lane_change=True, lane_change_logit=-3.0)
+    out = lane_head_inputs([[True, True, True], [True, False, True], [True, False, False]])
+    dist = head.distribution(out)
+    assert dist.logits.shape == (3, 6)  # (mode, lane) pairs, mode-major
+    probs = dist.log_mode_probs.exp().reshape(3, 2, 3)
+    # the lane split is the same for every mode; a change starts at e^-3 of keep's probability
+    lane_probs = probs.sum(1)
+    change = math.exp(-3) / (1 + 2 * math.exp(-3))
+    assert lane_probs[0].tolist() == pytest.approx([1 - 2 * change, change, change])
+    assert lane_probs[1, 1] == 0 and lane_probs[2, 1:].tolist() == [0.0, 0.0]
+    torch.testing.assert_close(probs.sum(2), out["plan_logits"].softmax(-1))  # the mode split is the backbone's
+    # the deterministic choice keeps the lane and executes the pretrained plan exactly
+    choice = dist.deterministic
+    mode, lane, _ = head.split_choice(choice)
+    assert lane.tolist() == [0, 0, 0] and torch.equal(mode, out["plan_logits"].argmax(-1))
+    torch.testing.assert_close(head.waypoints(out["plan_traj"], choice),
+                               out["plan_traj"][torch.arange(3), mode].flatten(-2))
+    # samples, entropy and KL stay finite and never land on a missing lane
+    samples = torch.stack([dist.sample(torch.Generator().manual_seed(s)) for s in range(200)])
+    lanes = samples[..., 0].round().long() % 3
+    assert not (lanes[:, 1] == 1).any() and (lanes[:, 2] == 0).all() and (lanes[:, 0] != 0).any()
+    assert torch.isfinite(dist.entropy()).all() and torch.isfinite(dist.log_prob(samples[0])).all()
+    with torch.no_grad():
+        assert float(executed_kl(dist, head.distribution(out)).abs().max()) < 1e-6
+    assert head.spec() == {"dims": ["acceleration"], "plan_modes": 2, "hidden_dim": 16, "lane_change": True,
+                           "lane_change_logit": -3.0}
+    with pytest.raises(ValueError, match="needs 'lane_available'"):
+        head.distribution(head_inputs(batch=3, modes=2))
+
+
+def test_gumbel_sampling_draws_the_categorical():
+    dist = random_distribution(3, batch=1, modes=4)
+    g = torch.Generator().manual_seed(0)
+    draws = 20000
+    uniform = torch.rand(draws, 4, generator=g).clamp(1e-10, 1 - 1e-7)
+    gumbel = -torch.log(-torch.log(uniform))
+    modes = (dist.logits + gumbel).argmax(-1)
+    frequency = torch.bincount(modes, minlength=4).float() / draws
+    torch.testing.assert_close(frequency, dist.log_mode_probs.exp()[0], atol=0.015, rtol=0)
+    choice = dist.sample(noise=torch.zeros(1, 2), gumbel=gumbel[:1])
+    assert int(choice[0, 0]) == int(modes[0]) and torch.equal(choice[0, 1:], dist.mean[0].clamp(-1, 1))

@@ -43,6 +43,7 @@ from focalad_rl.envs.idm_planner import IDMPlanner
 from focalad_rl.envs.lookahead import LookaheadExpert
 from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.envs.wrappers import flatten_scene, normalised_to_waypoints
+from focalad_rl.model.refinement import with_lane_options
 from focalad_rl.runtime import resolve_device
 
 DISCRETE_ACTION = {"type": "DiscreteMetaAction"}
@@ -151,7 +152,7 @@ class FocalADPolicy:
                     else int(logits.argmax())
                 waypoints = out["plan_traj"][0, best].reshape(-1).cpu().numpy()
             else:
-                dist = self._refinement.distribution(out)
+                dist = self._refinement.distribution(with_lane_options(out, scene))
                 choice = dist.sample(self._rng()) if self.stochastic else dist.deterministic
                 waypoints = self._refinement.waypoints(out["plan_traj"], choice)[0].cpu().numpy()
         box = trajectory_space()

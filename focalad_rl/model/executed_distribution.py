@@ -54,11 +54,17 @@ class ExecutedPlanDistribution:
         return torch.cat([mode.unsqueeze(-1).to(refinement.dtype), clamped], dim=-1)
 
     @torch.no_grad()
-    def sample(self, generator: torch.Generator | None = None, noise: torch.Tensor | None = None) -> torch.Tensor:
+    def sample(self, generator: torch.Generator | None = None, noise: torch.Tensor | None = None,
+               gumbel: torch.Tensor | None = None) -> torch.Tensor:
         """[..., 1 + R]: k ~ Categorical(logits), r = mean + σ·noise clamped into the box, noise ~ N(0, 1)
-        unless given (a caller holding its exploration noise over several decisions passes it)."""
-        probs = self.log_mode_probs.exp().reshape(-1, self.logits.shape[-1])
-        mode = torch.multinomial(probs, 1, generator=generator).reshape(self.logits.shape[:-1])
+        unless given (a caller holding its exploration noise over several decisions passes it). ``gumbel``
+        [..., K] (standard Gumbel noise, see :func:`gumbel_noise`) draws k = argmax(logits + gumbel) instead: the
+        same categorical, with noise a caller can hold too."""
+        if gumbel is not None:
+            mode = (self.logits + gumbel).argmax(-1)
+        else:
+            probs = self.log_mode_probs.exp().reshape(-1, self.logits.shape[-1])
+            mode = torch.multinomial(probs, 1, generator=generator).reshape(self.logits.shape[:-1])
         if noise is None:
             noise = torch.randn(self.mean.shape, generator=generator, dtype=self.mean.dtype,
                                 device=self.mean.device)
@@ -82,6 +88,12 @@ class ExecutedPlanDistribution:
         """[...] H(k) + Σ_j ½ log(2πe σ_j²), nats."""
         log_p = self.log_mode_probs
         return -(log_p.exp() * log_p).sum(-1) + (self.log_std + _HALF_LOG_2PI_E).sum(-1)
+
+
+def gumbel_noise(like: torch.Tensor) -> torch.Tensor:
+    """Standard Gumbel noise shaped like ``like``: argmax(logits + it) is a draw from Categorical(logits)."""
+    uniform = torch.rand_like(like).clamp(1e-10, 1.0 - 1e-7)
+    return -torch.log(-torch.log(uniform))
 
 
 def executed_kl(p: ExecutedPlanDistribution, q: ExecutedPlanDistribution) -> torch.Tensor:

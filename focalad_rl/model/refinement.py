@@ -8,10 +8,21 @@ the simulator). A refinement is, per decision,
     acceleration   a  (m/s², in :data:`REFINEMENT_BOUNDS`): added to the plan as ½ a t² along x,
     lateral_offset d  (m): added as d · t / 3 along y, a drift of d over the 3 s horizon (±4 m: a lane change),
 
-both of which move waypoints 0 and 1 (so every dimension changes the simulator). The head reads the backbone's
-ELAI features and the plan itself and writes a mean refinement (zero at initialisation: the refined plan is then
-exactly the pretrained plan), a state-independent log σ, and corrections to the plan-mode logits (zero at
-initialisation too; a one-mode checkpoint has nothing to correct).
+both of which move waypoints 0 and 1 (so every dimension changes the simulator). Both act over the first
+:data:`EXECUTED_HORIZON` (1 s: waypoints 0 and 1, all the tracker reads before the next decision) and are then
+held: past 1 s the plan keeps its own velocity profile, so the waypoints nobody executes stay the backbone's
+(a refinement of a m/s² kept for 3 s would move the last waypoint by 4.5 a, and open-loop L2 with it).
+
+Optionally (``lane_change=True``) the head also picks a lane: keep, left or right (:data:`LANE_OPTIONS`). A
+lane change moves the plan sideways by one lane width, blended in by a smoothstep over
+:data:`LANE_CHANGE_TIME`; a lane that does not exist beside the ego (:func:`lane_availability`, from the scene's
+map) gets no probability. The next decision plans from the new position, so a change that is kept for a few
+decisions carries the ego across the lane boundary, where the backbone's lane-following prior takes over.
+
+The head reads the backbone's ELAI features and the plan itself and writes a mean refinement (zero at
+initialisation: the refined plan is then exactly the pretrained plan), a state-independent log σ, and
+corrections to the plan-mode logits (zero at initialisation too; a one-mode checkpoint has nothing to correct)
+and to the lane logits (which start at ``lane_change_logit`` for a change, so the argmax starts at keep).
 
     head = PlanRefinement(feature_dim=64, plan_modes=1, dims=("acceleration",))
     mean, logits, log_std = head(out["plan_traj"], out["plan_logits"], *(out[k] for k in FEATURE_KEYS))
@@ -39,6 +50,15 @@ LOG_STD_BOUNDS = (-5.0, 2.0)  # log of the refinement's units: entropy bonuses c
 PLAN_SCALE = 30.0  # m: plan coordinates enter the head divided by this (a 3 s plan at 10 m/s is ~1)
 _TIMES = tuple(S.POLICY_DT * (i + 1) for i in range(S.PLAN_STEPS))  # s: 0.5 … 3.0
 _HORIZON = _TIMES[-1]
+#: s: the tracker's first 0.5 s reads waypoints 0 and 1 (envs/tracker.py): a refinement acts this long, then holds
+EXECUTED_HORIZON = 2 * S.POLICY_DT
+#: the lane choices of a head with ``lane_change=True``, and their lateral direction (ego frame, y left)
+LANE_OPTIONS = ("keep", "left", "right")
+_LANE_DIRECTION = (0.0, 1.0, -1.0)
+LANE_WIDTH = 4.0  # m: highway-env's lane width (every scenario of envs/ uses straight 4 m lanes)
+LANE_CHANGE_TIME = 2.0  # s over which a lane change's lateral shift is blended in (smoothstep)
+LANE_KEY = "lane_available"  # [..., 3] bool: which of LANE_OPTIONS exists beside the ego (keep always does)
+_MASKED_LOGIT = -1.0e4  # finite, so entropy and KL stay finite: exp() of it is exactly 0 in float32
 
 
 def check_dims(dims: Sequence[str]) -> tuple[str, ...]:
@@ -59,29 +79,67 @@ def refinement_bounds(dims: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
     return low, high
 
 
-def refine_plan(plan: torch.Tensor, refinement: torch.Tensor, dims: Sequence[str]) -> torch.Tensor:
-    """The plan [..., 6, 2] (ego frame, m) moved by ``refinement`` [..., R] (one value per entry of ``dims``).
+def refine_plan(plan: torch.Tensor, refinement: torch.Tensor, dims: Sequence[str],
+                lane: torch.Tensor | None = None) -> torch.Tensor:
+    """The plan [..., 6, 2] (ego frame, m) moved by ``refinement`` [..., R] (one value per entry of ``dims``),
+    and by a lane change when ``lane`` [...] (an index into :data:`LANE_OPTIONS`) is given.
 
+    An acceleration a adds ½ a t² and a lateral offset d adds d t / 3 up to :data:`EXECUTED_HORIZON`, held after.
     Forward positions never decrease and never go behind the ego: braking past a standstill stands still.
     """
     times = plan.new_tensor(_TIMES)  # [6]
+    acting = times.clamp(max=EXECUTED_HORIZON)
     x, y = plan[..., 0], plan[..., 1]
     for i, dim in enumerate(dims):
         value = refinement[..., i:i + 1]
         if dim == "acceleration":
-            x = x + 0.5 * value * times.square()
+            x = x + 0.5 * value * acting.square()
         else:
-            y = y + value * times / _HORIZON
+            y = y + value * acting / _HORIZON
+    if lane is not None:
+        u = (times / LANE_CHANGE_TIME).clamp(max=1.0)
+        direction = plan.new_tensor(_LANE_DIRECTION)[lane.long()].unsqueeze(-1)  # [..., 1]
+        y = y + direction * LANE_WIDTH * (3 * u**2 - 2 * u**3)
     x = torch.cummax(x.clamp_min(0.0), dim=-1).values  # a car that brakes to a stop does not reverse
     return torch.stack([x, y], dim=-1)
 
 
+def lane_availability(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
+    """[..., 3] bool: keep (always), left, right — whether a lane centre lies one :data:`LANE_WIDTH` beside the
+    ego's own lane centre, within half a lane, where the map's lanes cross x = 0.
+
+    Args:
+        lane_map: [..., M, P, 4] the scene's lane polylines (ego frame: x, y, cos, sin). map_valid: [..., M, P].
+        ego_status: [..., 6] (lane offset at index 3, m, left +).
+    """
+    valid = map_valid.bool()
+    x, y = lane_map[..., 0], lane_map[..., 1]
+    slope = lane_map[..., 3] / lane_map[..., 2].clamp_min(1e-3)  # dy/dx of the centre line
+    y_at_ego = y - x * slope  # [..., M, P] the centre line extrapolated from each point to x = 0
+    nearest = torch.where(valid, x.abs(), torch.full_like(x, float("inf"))).argmin(-1, keepdim=True)
+    lane_y = y_at_ego.gather(-1, nearest).squeeze(-1)  # [..., M]
+    lane_seen = valid.any(-1) & (x.abs().gather(-1, nearest).squeeze(-1) < 2 * LANE_WIDTH)
+    own = -ego_status[..., 3:4]  # [..., 1] the ego lane's centre
+    options = []
+    for direction in _LANE_DIRECTION[1:]:
+        near = (lane_y - (own + direction * LANE_WIDTH)).abs() < 0.5 * LANE_WIDTH
+        options.append((near & lane_seen).any(-1))
+    return torch.stack([torch.ones_like(options[0]), *options], dim=-1)
+
+
+def with_lane_options(outputs, scene):
+    """``outputs`` (a backbone output mapping, changed in place and returned) with :data:`LANE_KEY` from ``scene``."""
+    outputs[LANE_KEY] = lane_availability(scene["map"], scene["map_valid"], scene["ego_status"])
+    return outputs
+
+
 def executed_waypoints(plan_traj: torch.Tensor, mode: torch.Tensor, refinement: torch.Tensor,
-                       dims: Sequence[str]) -> torch.Tensor:
-    """[..., 12] the env action: mode ``mode`` [...] of plan_traj [..., Kp, 6, 2], refined, clamped into the box."""
+                       dims: Sequence[str], lane: torch.Tensor | None = None) -> torch.Tensor:
+    """[..., 12] the env action: mode ``mode`` [...] of plan_traj [..., Kp, 6, 2], refined (and moved to lane
+    ``lane`` [...] if given), clamped into the box."""
     index = mode.long()[..., None, None, None].expand(*mode.shape, 1, *plan_traj.shape[-2:])
     chosen = plan_traj.gather(-3, index).squeeze(-3)  # [..., 6, 2]
-    refined = refine_plan(chosen, refinement, dims)
+    refined = refine_plan(chosen, refinement, dims, lane)
     low = refined.new_tensor([X_RANGE[0], Y_RANGE[0]])
     high = refined.new_tensor([X_RANGE[1], Y_RANGE[1]])
     return torch.maximum(torch.minimum(refined, high), low).flatten(-2)
@@ -96,20 +154,29 @@ class PlanRefinement(nn.Module):
         dims: which refinement dimensions to act on (a subset of :data:`REFINEMENT_DIMS`, in this order).
         hidden_dim: width of the two tanh hidden layers.
         init_std: initial σ per dimension, in that dimension's units.
+        lane_change: also choose keep / left / right (:data:`LANE_OPTIONS`); the policy's categorical is then
+            over Kp × 3 (mode, lane) pairs, index ``mode * 3 + lane``, and its inputs need :data:`LANE_KEY`.
+        lane_change_logit: the initial logit of a change against keep's 0 (−3: each change ≈ 4.5% when both exist).
 
-    ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order)``
-    returns (mean [..., R], logits [..., Kp], log_std [R]).
+    ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
+    lane_available [..., 3] or None)`` returns (mean [..., R], logits [..., Kp·L], log_std [R]), L = 3 with
+    lane changes, else 1.
     """
 
     def __init__(self, feature_dim: int, plan_modes: int, dims: Sequence[str] = ("acceleration",),
-                 hidden_dim: int = 128, init_std: Sequence[float] | None = None):
+                 hidden_dim: int = 128, init_std: Sequence[float] | None = None, lane_change: bool = False,
+                 lane_change_logit: float = -3.0):
         super().__init__()
         self.dims = check_dims(dims)
         self.plan_modes = int(plan_modes)
         self.hidden_dim = int(hidden_dim)
+        self.lane_change = bool(lane_change)
+        self.lane_change_logit = float(lane_change_logit)
+        self.lanes = len(LANE_OPTIONS) if self.lane_change else 1
         inputs = feature_dim * len(FEATURE_KEYS) + self.plan_modes * S.PLAN_STEPS * 2
+        outputs = len(self.dims) + self.plan_modes + (self.lanes if self.lane_change else 0)
         self.net = nn.Sequential(nn.Linear(inputs, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
-                                 nn.Tanh(), nn.Linear(hidden_dim, len(self.dims) + self.plan_modes))
+                                 nn.Tanh(), nn.Linear(hidden_dim, outputs))
         nn.init.zeros_(self.net[-1].weight)  # start exactly at the pretrained plan and mode choice
         nn.init.zeros_(self.net[-1].bias)
         init_std = [1.0] * len(self.dims) if init_std is None else list(init_std)
@@ -117,24 +184,48 @@ class PlanRefinement(nn.Module):
             raise ValueError(f"PlanRefinement: init_std {init_std} must give one positive σ per dimension "
                              f"{list(self.dims)}")
         self.log_std = nn.Parameter(torch.tensor([math.log(s) for s in init_std]))
+        self.register_buffer("lane_logit_init", torch.tensor([0.0] + [self.lane_change_logit] * (self.lanes - 1)),
+                             persistent=False)
 
     def spec(self) -> dict:
         """What rebuilds this head (stored in a checkpoint's meta)."""
-        return {"dims": list(self.dims), "plan_modes": self.plan_modes, "hidden_dim": self.hidden_dim}
+        spec = {"dims": list(self.dims), "plan_modes": self.plan_modes, "hidden_dim": self.hidden_dim}
+        if self.lane_change:
+            spec |= {"lane_change": True, "lane_change_logit": self.lane_change_logit}
+        return spec
 
-    def forward(self, plan_traj: torch.Tensor, plan_logits: torch.Tensor, *features: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def forward(self, plan_traj: torch.Tensor, plan_logits: torch.Tensor, *features: torch.Tensor,
+                lane_available: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         plan = (plan_traj / PLAN_SCALE).flatten(-3)
         raw = self.net(torch.cat([*features, plan], dim=-1))
-        mean, logit_delta = raw[..., :len(self.dims)], raw[..., len(self.dims):]
-        return mean, plan_logits + logit_delta, self.log_std.clamp(*LOG_STD_BOUNDS)
+        r, kp = len(self.dims), self.plan_modes
+        mean, logits = raw[..., :r], plan_logits + raw[..., r:r + kp]
+        if self.lane_change:
+            if lane_available is None:
+                raise ValueError(f"PlanRefinement(lane_change=True) needs {LANE_KEY!r} in its inputs "
+                                 "(refinement.with_lane_options(outputs, scene))")
+            lane_logits = (self.lane_logit_init + raw[..., r + kp:]).masked_fill(~lane_available.bool(),
+                                                                                 _MASKED_LOGIT)
+            logits = (logits.unsqueeze(-1) + lane_logits.unsqueeze(-2)).flatten(-2)  # [..., Kp·3], mode-major
+        return mean, logits, self.log_std.clamp(*LOG_STD_BOUNDS)
 
     def distribution(self, outputs) -> ExecutedPlanDistribution:
-        """The policy at the backbone ``outputs`` (a mapping with plan_traj, plan_logits and FEATURE_KEYS)."""
-        mean, logits, log_std = self(outputs["plan_traj"], outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS))
+        """The policy at the backbone ``outputs`` (a mapping with plan_traj, plan_logits, FEATURE_KEYS and, for a
+        lane-changing head, LANE_KEY)."""
+        lanes = outputs[LANE_KEY] if self.lane_change and LANE_KEY in outputs else None
+        mean, logits, log_std = self(outputs["plan_traj"], outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS),
+                                     lane_available=lanes)
         low, high = refinement_bounds(self.dims)
         return ExecutedPlanDistribution(logits, mean, log_std, low, high)
 
+    def split_choice(self, choice: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """(plan mode [...], lane [...] or None, refinement [..., R]) of ``choice`` [..., 1 + R]."""
+        index = choice[..., 0].round().long()
+        if not self.lane_change:
+            return index, None, choice[..., 1:]
+        return index // self.lanes, index % self.lanes, choice[..., 1:]
+
     def waypoints(self, plan_traj: torch.Tensor, choice: torch.Tensor) -> torch.Tensor:
         """[..., 12] the env action for ``choice`` [..., 1 + R] (mode, refinement) of plan_traj [..., Kp, 6, 2]."""
-        return executed_waypoints(plan_traj, choice[..., 0].round(), choice[..., 1:], self.dims)
+        mode, lane, refinement = self.split_choice(choice)
+        return executed_waypoints(plan_traj, mode, refinement, self.dims, lane)
