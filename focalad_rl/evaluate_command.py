@@ -14,12 +14,16 @@ per scenario with 95 % intervals). The checkpoint and every ``--baselines`` entr
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from typing import Any
 
 from focalad_rl.checkpoint import load_checkpoint, load_refinement, read_checkpoint_info
 from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import open_split
+from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluation.closed_loop import (
+    OWN_ENV_KEYS,
     ClosedLoopConfig,
     compare_closed_loop,
     held_out_seeds,
@@ -41,6 +45,17 @@ class EvaluateConfig:
     threads: int = param(2, low=1, high=256, doc="torch CPU threads")
     verify_data: bool = param(True, doc="check shard checksums when opening the dataset")
     closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
+    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
+                                doc="further env config of the closed-loop episodes (envs/params.py: reward "
+                                    "weights, detection_noise, …), as finetune's env section; difficulty and "
+                                    "duration are closed_loop's, adversary a mined draw's, ego_driver and "
+                                    "action the policy's")
+
+    def __post_init__(self) -> None:
+        try:  # the env layer's validator, so a typo fails before any policy loads or episode runs
+            check_env_section(self.env, OWN_ENV_KEYS, "evaluate")
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
 
 
 CONFIG = EvaluateConfig
@@ -88,9 +103,11 @@ def print_tables(name: str, results: dict) -> None:
 
 
 def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: list[str],
-                                config: ClosedLoopConfig, device: str = "cpu", trust_pickle: bool = False) -> dict:
+                                config: ClosedLoopConfig, device: str = "cpu", trust_pickle: bool = False,
+                                env: dict[str, Any] | None = None) -> dict:
     """The checkpoint and the baselines on the same held-out closed-loop episodes (``compare_closed_loop``);
-    the networks act on ``device`` (auto, cpu or cuda); ``trust_pickle`` lets an SB3 .zip be unpickled."""
+    the networks act on ``device`` (auto, cpu or cuda); ``trust_pickle`` lets an SB3 .zip be unpickled;
+    ``env`` is the config's env section (further env config of every episode)."""
     files = [s for s in suites if s.endswith(".json")]  # a mined scenario file (focalad-rl mine) is replayed
     try:  # bad words on the command line: one line, not a traceback; errors while driving stay tracebacks
         if config.episodes_per_scenario < 1 or config.workers < 1:
@@ -107,9 +124,9 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
     except ValueError as err:
         raise ConfigError(f"evaluate: {err}") from None
     if mined is not None:
-        return replay(policies, mined, config.workers, source=files[0])
+        return replay(policies, mined, config.workers, source=files[0], env=env)
     return compare_closed_loop(policies, suites, config.episodes_per_scenario, config.seed_base,
-                               config.difficulty, config.duration, config.workers)
+                               config.difficulty, config.duration, config.workers, env=env)
 
 
 def run(args, config: EvaluateConfig, run_dir) -> int:
@@ -127,7 +144,7 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
     if args.closed_loop:
         closed = evaluate_closed_loop_suites(args.checkpoint, args.closed_loop, args.baselines,
                                              config.closed_loop, config.device,
-                                             trust_pickle=getattr(args, "trust_pickle", False))
+                                             trust_pickle=getattr(args, "trust_pickle", False), env=config.env)
         metrics["closed_loop"] = closed
         p = closed["protocol"]
         for name, result in closed["policies"].items():
@@ -138,7 +155,8 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
                     print(format_closed_loop_table(result["table"]))
                 continue
             print(f"\n## {name} closed loop ({p['episodes_per_scenario']} episodes per scenario, seeds "
-                  f"{p['seed_base']}+, difficulty {p['difficulty']}, {p['duration']} s)\n")
+                  f"{p['seed_base']}+, difficulty {p['difficulty']}, {p['duration']} s"
+                  f"{', env ' + json.dumps(p['env']) if p.get('env') else ''})\n")
             print(format_closed_loop_table(result["table"]))
     run_dir.write_metrics(metrics)
     print(f"\nmetrics: {run_dir.metrics_path}")

@@ -9,14 +9,21 @@ plays seeds A … B-1 of every scenario; they must lie in a mining range (held-o
 sets, training 700000:800000 for fine-tuning pools). ``--out`` is the scenario file (JSON, format in
 :mod:`focalad_rl.evaluation.scenario_file`); the run directory (``runs/mine/<name>``) gets a copy as
 ``metrics.json``. Prints the attack success rate per scenario with 95 % Wilson intervals.
+
+Its config (``--config``/``--set``) has one section, ``env:``: further env config every episode (both the policy
+under test and the certificate) plays in, as finetune's and evaluate's; the file records it as ``search.env``
+(only when not empty) and a replay plays it.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from focalad_rl.config import ConfigError
-from focalad_rl.evaluation.closed_loop import suite_scenarios
+from focalad_rl.config import ConfigError, param
+from focalad_rl.envs.params import check_env_section
+from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, suite_scenarios
 from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
 from focalad_rl.evaluation.policies import policy_from_spec
 from focalad_rl.evaluation.scenario_file import scenario_file
@@ -25,6 +32,25 @@ from focalad_rl.scene import SCENARIOS
 
 #: ``--out`` names the scenario file, not the run directory (see focalad_rl/cli.py)
 OUT_IS_FILE = True
+
+
+@dataclass
+class MineConfig:
+    """``focalad-rl mine``: the search itself is set on the command line; the config holds the env section."""
+
+    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
+                                doc="further env config of every mined episode (envs/params.py: reward weights, "
+                                    "detection_noise, …), as evaluate's env section; difficulty, duration, "
+                                    "adversary, ego_driver and action are set by the search and the policies")
+
+    def __post_init__(self) -> None:
+        try:  # the env layer's validator, so a typo fails before any episode runs
+            check_env_section(self.env, OWN_ENV_KEYS, "mine")
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
+
+
+CONFIG = MineConfig
 
 
 def add_arguments(parser) -> None:
@@ -52,7 +78,7 @@ def format_asr_table(asr: dict) -> str:
     return "\n".join(lines)
 
 
-def run(args, config, run_dir) -> int:
+def run(args, config: MineConfig, run_dir) -> int:
     try:  # bad words on the command line: one line, not a traceback
         scenarios = suite_scenarios(args.scenarios)
         if "nominal" in scenarios:
@@ -66,10 +92,11 @@ def run(args, config, run_dir) -> int:
         policy = policy_from_spec(args.policy, args.policy_device)
     except ValueError as err:
         raise ConfigError(f"mine: {err}") from None
-    result = mine(policy, scenarios, seeds, args.budget, args.duration, args.workers, args.certify_all)
+    result = mine(policy, scenarios, seeds, args.budget, args.duration, args.workers, args.certify_all,
+                  env=config.env)
     search = {"method": "random", "budget": args.budget, "seed_range": seed_range_of(seeds),
               "base_seeds": [seeds[0], seeds[-1] + 1], "scenarios": scenarios, "duration": args.duration,
-              "certify_all": bool(args.certify_all)}
+              "certify_all": bool(args.certify_all), **({"env": dict(config.env)} if config.env else {})}
     data = scenario_file(policy, args.policy, result, search)
     out = Path(args.out) if args.out else run_dir.path / "hard.json"
     write_json_atomic(out, data, strict=True)

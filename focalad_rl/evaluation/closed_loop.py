@@ -27,6 +27,10 @@ pooled adversarial group, per-scenario abilities and the adversarial/nominal col
 
 ``workers > 1`` runs episodes in a spawn-context pool; every worker imports highway-env and the suite itself,
 keeps one env per (scenario, config) and receives the policies once (they load their weights lazily).
+
+``env`` (the ``env:`` section of ``focalad-rl evaluate`` and ``mine``) is further env config merged into every
+episode's config after the protocol's keys and the policy's; the keys those set (:data:`OWN_ENV_KEYS`) are
+refused there. An empty section changes nothing, and the protocol records it only when it is not empty.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ import json
 import multiprocessing as mp
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -44,6 +48,7 @@ import numpy as np
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.config import param
+from focalad_rl.envs.params import check_env_section
 from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import EvaluablePolicy
 from focalad_rl.metrics.closed_loop import EpisodeRecord, closed_loop_table
@@ -60,6 +65,9 @@ RESERVED_SEEDS = {"training": (0, 100_000), "dataset validation": (100_000, 300_
                   "mining (held-out)": (600_000, 700_000), "mining for training": (700_000, 800_000),
                   "scenario benchmark": (900_000, 10**12)}
 ROUTE = "speed_limit x duration"
+#: env keys a closed-loop episode sets itself: the protocol's (difficulty, duration), a mined draw's adversary,
+#: and the policy adapters' (ego_driver for the expert, action for the discrete SB3 policy)
+OWN_ENV_KEYS = ("difficulty", "duration", "adversary", "ego_driver", "action")
 
 
 @dataclass
@@ -85,6 +93,8 @@ class EpisodeJob:
     duration: float
     #: adversary parameters fixed by name, ((name, value), ...): a mined draw; () = drawn at ``difficulty``
     adversary: tuple[tuple[str, float], ...] = ()
+    #: further env config (the command's env section), merged after the protocol's and the policy's keys
+    env: dict[str, Any] = field(default_factory=dict)
 
 
 def suite_scenarios(suites: Sequence[str]) -> list[str]:
@@ -110,26 +120,30 @@ def held_out_seeds(episodes_per_scenario: int, seed_base: int = HELD_OUT_SEED_BA
 
 def compare_closed_loop(policies: Sequence[EvaluablePolicy], suites: Sequence[str] = ("nominal", "adversarial"),
                         episodes_per_scenario: int = 20, seed_base: int = HELD_OUT_SEED_BASE,
-                        difficulty: float = 0.5, duration: float = 15.0, workers: int = 1) -> dict[str, Any]:
-    """Run every policy on the same held-out episodes.
+                        difficulty: float = 0.5, duration: float = 15.0, workers: int = 1,
+                        env: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Run every policy on the same held-out episodes; ``env``: further env config of every episode (keys of
+    :data:`OWN_ENV_KEYS` refused).
 
     Returns (JSON-able):
         ``{"protocol": {suites, scenarios, episodes_per_scenario, seed_base, seeds: {scenario: [seed, …]},
-        difficulty, duration, route}, "policies": {name: {"env_config", "table": closed_loop_table,
-        "records": [EpisodeRecord as dict, …], "wall_s"}}}``.
+        difficulty, duration, route[, env]}, "policies": {name: {"env_config", "table": closed_loop_table,
+        "records": [EpisodeRecord as dict, …], "wall_s"}}}`` (``env`` only when given and not empty).
     """
     names = [p.name for p in policies]
     if len(set(names)) != len(names):
         raise ValueError(f"policy names must be unique, got {names}")
+    env = dict(env or {})
+    check_env_section(env, OWN_ENV_KEYS, "closed loop")
     scenarios = suite_scenarios(suites)
     seeds = held_out_seeds(episodes_per_scenario, seed_base)
-    jobs = [EpisodeJob(k, scenario, seed, i, float(difficulty), float(duration))
+    jobs = [EpisodeJob(k, scenario, seed, i, float(difficulty), float(duration), env=env)
             for k in range(len(policies)) for scenario in scenarios for i, seed in enumerate(seeds)]
     records = _run_jobs(list(policies), jobs, workers)
     result = {"protocol": {"suites": list(suites), "scenarios": scenarios,
                            "episodes_per_scenario": int(episodes_per_scenario), "seed_base": int(seed_base),
                            "seeds": {s: list(seeds) for s in scenarios}, "difficulty": float(difficulty),
-                           "duration": float(duration), "route": ROUTE},
+                           "duration": float(duration), "route": ROUTE, **({"env": env} if env else {})},
               "policies": {}}
     for k, policy in enumerate(policies):
         mine = [r for job, r in zip(jobs, records) if job.policy == k]
@@ -144,10 +158,12 @@ def compare_closed_loop(policies: Sequence[EvaluablePolicy], suites: Sequence[st
 
 def evaluate_closed_loop(policy: EvaluablePolicy, suites: Sequence[str] = ("nominal", "adversarial"),
                          episodes_per_scenario: int = 20, seed_base: int = HELD_OUT_SEED_BASE,
-                         difficulty: float = 0.5, duration: float = 15.0, workers: int = 1) -> dict[str, Any]:
+                         difficulty: float = 0.5, duration: float = 15.0, workers: int = 1,
+                         env: dict[str, Any] | None = None) -> dict[str, Any]:
     """One policy through the protocol: ``{"policy", "protocol", "env_config", "table", "records", "wall_s"}``
     (see :func:`compare_closed_loop`; the same arguments give the same episodes)."""
-    both = compare_closed_loop([policy], suites, episodes_per_scenario, seed_base, difficulty, duration, workers)
+    both = compare_closed_loop([policy], suites, episodes_per_scenario, seed_base, difficulty, duration, workers,
+                               env)
     return {"policy": policy.name, "protocol": both["protocol"], **both["policies"][policy.name]}
 
 
@@ -178,7 +194,7 @@ def _env(scenario: str, config: dict[str, Any]):
 def run_episode(job: EpisodeJob) -> EpisodeRecord:
     """Play one episode with ``_POLICIES[job.policy]`` and measure it (the pool's worker function)."""
     policy = _POLICIES[job.policy]
-    config = {**policy.env_config, "difficulty": job.difficulty, "duration": job.duration}
+    config = {**policy.env_config, "difficulty": job.difficulty, "duration": job.duration, **job.env}
     env = _env(job.scenario, config)
     start = time.perf_counter()
     overrides = dict(job.adversary)

@@ -27,12 +27,13 @@ from __future__ import annotations
 import multiprocessing as mp
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from focalad_rl.envs.adversaries import PARAMS
+from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluation import closed_loop
 from focalad_rl.evaluation.closed_loop import EpisodeJob, _init_worker, run_episode
 from focalad_rl.evaluation.policies import EvaluablePolicy, LookaheadExpertPolicy
@@ -46,13 +47,15 @@ CERTIFICATE = "lookahead-expert"
 
 @dataclass(frozen=True)
 class MineJob:
-    """The search of one base episode: scenario, seed, budget B, episode duration (s), certify every draw."""
+    """The search of one base episode: scenario, seed, budget B, episode duration (s), certify every draw,
+    further env config (the env section; both drivers play in it)."""
 
     scenario: str
     seed: int
     budget: int
     duration: float
     certify_all: bool = False
+    env: dict[str, Any] = field(default_factory=dict)
 
 
 def seed_range_of(seeds: Sequence[int]) -> str:
@@ -97,7 +100,8 @@ def candidate_params(scenario: str, seed: int, draw: int, budget: int = 8) -> di
 
 
 def _episode(policy: int, job: MineJob, params: dict[str, float]):
-    return run_episode(EpisodeJob(policy, job.scenario, job.seed, 0, 0.5, job.duration, tuple(params.items())))
+    return run_episode(EpisodeJob(policy, job.scenario, job.seed, 0, 0.5, job.duration, tuple(params.items()),
+                                  job.env))
 
 
 def _outcome(record) -> dict[str, Any]:
@@ -149,8 +153,10 @@ def attack_success_table(bases: Sequence[dict[str, Any]]) -> dict[str, dict[str,
 
 
 def mine(policy: EvaluablePolicy, scenarios: Sequence[str], seeds: Sequence[int], budget: int = 8,
-         duration: float = 15.0, workers: int = 1, certify_all: bool = False) -> dict[str, Any]:
-    """Mine every (scenario, seed) base episode against ``policy``.
+         duration: float = 15.0, workers: int = 1, certify_all: bool = False,
+         env: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Mine every (scenario, seed) base episode against ``policy``; ``env``: further env config of every episode
+    (keys of :data:`~focalad_rl.evaluation.closed_loop.OWN_ENV_KEYS` refused).
 
     Returns ``{"bases": [mine_base result, ...], "asr": attack_success_table, "wall_s"}`` (bases in scenario,
     then seed order).
@@ -158,7 +164,10 @@ def mine(policy: EvaluablePolicy, scenarios: Sequence[str], seeds: Sequence[int]
     if budget < 1:
         raise ValueError(f"mining budget = {budget} must be at least 1")
     seed_range_of(seeds)
-    jobs = [MineJob(s, int(seed), int(budget), float(duration), certify_all) for s in scenarios for seed in seeds]
+    env = dict(env or {})
+    check_env_section(env, closed_loop.OWN_ENV_KEYS, "mine")
+    jobs = [MineJob(s, int(seed), int(budget), float(duration), certify_all, env)
+            for s in scenarios for seed in seeds]
     policies = [policy, LookaheadExpertPolicy()]
     start = time.perf_counter()
     if workers <= 1:

@@ -6,7 +6,7 @@ A scenario file is JSON (never a pickle)::
      "mined_against": {"name", "spec", "weights_sha256" (null for rule-based policies)},
      "certificate": "lookahead-expert",
      "search": {"method": "random", "budget", "seed_range", "base_seeds": [low, high), "scenarios", "duration",
-                "certify_all"},
+                "certify_all"[, "env"]},
      "scenarios": [{"scenario", "seed", "adversary": {name: value}, "draw",
                     "policy": outcome, "certificate": outcome}, ...],   # the kept draws: what a replay plays
      "asr": attack-success table, "bases": [per base episode: every draw tried], "wall_s"}
@@ -16,7 +16,8 @@ every entry of ``scenarios`` with each policy through :func:`~focalad_rl.evaluat
 and returns the closed-loop result shape (``{"protocol", "policies": {name: {"env_config", "table", "records",
 "wall_s", "transfer"}}}``). ``transfer`` is false for the policy the set was mined against (same weights hash,
 or the same rule-based name) and true otherwise: its failure rate on the set is the transfer attack success
-rate.
+rate. ``search.env`` (written only when ``mine`` ran with an ``env:`` section) is the further env config the
+draws were mined in; a replay plays it, overlaid by the replaying command's own ``env:`` section.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from typing import Any
 from focalad_rl.config import InputError
 from focalad_rl.data.shards import sha256_file
 from focalad_rl.envs.adversaries import PARAMS
-from focalad_rl.evaluation.closed_loop import EpisodeJob, _record_dict, _run_jobs
+from focalad_rl.envs.params import check_env_section
+from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, EpisodeJob, _record_dict, _run_jobs
 from focalad_rl.evaluation.mining import CERTIFICATE
 from focalad_rl.evaluation.policies import FocalADPolicy, SB3Policy
 from focalad_rl.metrics.closed_loop import closed_loop_table
@@ -92,6 +94,11 @@ def load_scenario_file(path: str | Path) -> dict[str, Any]:
     duration = data.get("search", {}).get("duration") if isinstance(data.get("search"), dict) else None
     if not _number(duration) or not DURATION_RANGE[0] <= duration <= DURATION_RANGE[1]:
         raise bad("search.duration", duration, f"seconds in [{DURATION_RANGE[0]}, {DURATION_RANGE[1]}]")
+    if "env" in data["search"]:
+        try:
+            check_env_section(data["search"]["env"], OWN_ENV_KEYS, "mine")
+        except ValueError as err:
+            raise ScenarioFileError(f"{path}: 'search.env': {err}") from None
     entries = data.get("scenarios")
     if not isinstance(entries, list):
         raise bad("scenarios", entries, "must be a list of mined scenarios")
@@ -120,18 +127,23 @@ def _number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def replay(policies: Sequence, data: dict[str, Any], workers: int = 1, source: str = "") -> dict[str, Any]:
-    """Play every mined scenario of ``data`` (a loaded file) with every policy; the closed-loop result shape."""
+def replay(policies: Sequence, data: dict[str, Any], workers: int = 1, source: str = "",
+           env: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Play every mined scenario of ``data`` (a loaded file) with every policy; the closed-loop result shape.
+    ``env``: further env config, over the file's ``search.env`` (the protocol records the merge when not empty)."""
     duration = float(data["search"]["duration"])
     entries = data["scenarios"]
-    jobs = [EpisodeJob(k, e["scenario"], int(e["seed"]), i, 0.5, duration, tuple(e["adversary"].items()))
+    env = {**data["search"].get("env", {}), **(env or {})}
+    check_env_section(env, OWN_ENV_KEYS, "closed loop")
+    jobs = [EpisodeJob(k, e["scenario"], int(e["seed"]), i, 0.5, duration, tuple(e["adversary"].items()), env)
             for k in range(len(policies)) for i, e in enumerate(entries)]
     records = _run_jobs(list(policies), jobs, workers)
     against = data.get("mined_against", {})
     scenarios = sorted({e["scenario"] for e in entries})
     result = {"protocol": {"scenario_file": str(source), "mined_against": against,
                            "certificate": data.get("certificate"), "search": data["search"],
-                           "scenarios": scenarios, "episodes": len(entries), "duration": duration},
+                           "scenarios": scenarios, "episodes": len(entries), "duration": duration,
+                           **({"env": env} if env else {})},
               "policies": {}}
     for k, policy in enumerate(policies):
         mine = [r for job, r in zip(jobs, records) if job.policy == k]
