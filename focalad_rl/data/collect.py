@@ -40,7 +40,7 @@ def plan_jobs(config: CollectConfig) -> list[EpisodeJob]:
             jobs.append(EpisodeJob(split=name, episode=i, seed=split.seed_offset + i,
                                    scenario=split.scenarios[i % len(split.scenarios)],
                                    difficulty=split.difficulty, duration=config.episode_duration, steps=steps,
-                                   expert_lapse_rate=split.expert_lapse_rate))
+                                   expert_lapse_rate=split.expert_lapse_rate, env=dict(config.env)))
     return jobs
 
 

@@ -20,18 +20,25 @@ adversarial-val     100       200000..     the 5 adversarial types    episodes t
 
 Each split is a :class:`SplitConfig` instance with its own defaults; a YAML file or ``--set`` that gives one
 field keeps that split's other defaults (the config loader overlays a section onto the field's default).
+
+``env`` is further env config of every episode, as finetune's env section (checked by the env layer); the keys
+collection sets itself (:data:`OWN_ENV_KEYS`) are refused there. The manifest's ``env_config`` records it.
 """
 
 from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 from focalad_rl import scene as S
 from focalad_rl.config import ConfigError, param
+from focalad_rl.envs.params import check_env_section
 
 ADVERSARIAL_SCENARIOS = [s for s in S.SCENARIOS if s != "nominal"]
 FUTURE_HORIZON = S.MOTION_STEPS * S.POLICY_DT  # s of agent future every sample needs (6 s)
+#: env keys collection sets itself: the expert drives, episode_duration, each split's difficulty and lapse rate
+OWN_ENV_KEYS = ("ego_driver", "duration", "difficulty", "expert_lapses")
 
 
 @dataclass
@@ -63,6 +70,16 @@ class CollectConfig:
     workers: int = param(2, low=1, high=64, doc="rollout processes (1 = in this process)")
     shard_size: int = param(4096, low=1, doc="samples per shard (a shard closes at the episode that fills it)")
     progress: bool = param(True, doc="show a tqdm progress bar on stderr")
+    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
+                                doc="further env config of every episode (envs/params.py: reward weights, "
+                                    "detection_noise, …), as finetune's env section; ego_driver, duration, "
+                                    "difficulty and expert_lapses are set by collection")
+
+    def __post_init__(self) -> None:
+        try:  # the env layer's validator, so a typo fails before any episode runs
+            check_env_section(self.env, OWN_ENV_KEYS, "collect")
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
 
 
 def split_configs(config: CollectConfig) -> dict[str, SplitConfig]:

@@ -8,7 +8,8 @@ reseeds it per episode.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers highway-env's own envs in a fresh worker)
@@ -34,6 +35,7 @@ class EpisodeJob:
     duration: float
     steps: int  # leading decision steps that become samples
     expert_lapse_rate: float = 0.0  # lapses per s (env key expert_lapses.rate)
+    env: dict[str, Any] = field(default_factory=dict)  # further env config (collect's env section), merged last
 
 
 @dataclass
@@ -53,11 +55,12 @@ def env_id(scenario: str) -> str:
 
 
 def env_config(job: EpisodeJob) -> dict:
-    """The env config of an expert episode (``fast_simulation`` left at the suite's default)."""
+    """The env config of an expert episode (``fast_simulation`` left at the suite's default unless the env
+    section sets it): collection's own keys, then the env section's."""
     config = {"ego_driver": "expert", "duration": float(job.duration), "difficulty": float(job.difficulty)}
     if job.expert_lapse_rate > 0:
         config["expert_lapses"] = {"rate": float(job.expert_lapse_rate)}
-    return config
+    return {**config, **job.env}
 
 
 def _env(job: EpisodeJob):
@@ -105,5 +108,7 @@ def collect_episode(job: EpisodeJob) -> EpisodeResult:
     observations, slot_ids, log, summary = run_expert_episode(job)
     samples = episode_samples(observations, slot_ids, log, steps=job.steps,
                               scenario=S.SCENARIOS.index(job.scenario), seed=job.seed, episode=job.episode)
-    summary = {**asdict(job), **summary, "num_samples": int(samples["critical"].shape[0])}
+    # the env section is the same for every episode: the manifest's env_config records it once
+    job_fields = {k: v for k, v in asdict(job).items() if k != "env"}
+    summary = {**job_fields, **summary, "num_samples": int(samples["critical"].shape[0])}
     return EpisodeResult(job=job, samples=samples, summary=summary)
