@@ -14,6 +14,9 @@ weights. The imitation data stays nominal traffic: the adversarial types remain 
 Resumable: a finished round (its split in the manifest and its checkpoint) is skipped on a rerun with the same
 ``--out``; progress is printed per round. Output: ``rounds/r<N>/`` (each a pretraining run), ``data/`` (the
 relabelled splits), ``checkpoints/last`` (a copy of the last round's weights) and ``metrics.json``.
+
+``env`` is further env config of the rollouts (reward weights, detection_noise, …), as finetune's env section;
+the keys DAgger sets itself (:data:`OWN_ENV_KEYS`) are refused there. The manifest's ``env_config`` records it.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import highway_env  # noqa: F401  (a spawned worker imports this module, and needs highway-env's registry)
@@ -38,10 +42,13 @@ from focalad_rl.data.config import sample_steps
 from focalad_rl.data.samples import episode_samples
 from focalad_rl.data.shards import MANIFEST, ShardWriter, write_manifest
 from focalad_rl.envs.lookahead import expert_future_poses
+from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.runs import RunDir, make_run_dir
 
 SEED_RANGE = (50_000, 100_000)  # inside the training range (0 … 99_999), above collection's nominal-train seeds
+#: env keys DAgger sets itself: episode_duration, and the planner drives with the trajectory action
+OWN_ENV_KEYS = ("duration", "ego_driver", "action")
 
 
 @dataclass
@@ -55,7 +62,17 @@ class DaggerConfig:
     seed_offset: int = param(SEED_RANGE[0], low=SEED_RANGE[0], high=SEED_RANGE[1] - 1,
                              doc="round r, episode i uses seed seed_offset + r * episodes_per_round + i")
     workers: int = param(2, low=1, high=64, doc="rollout processes (spawn pool)")
+    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
+                                doc="further env config of the rollouts (envs/params.py: reward weights, "
+                                    "detection_noise, …), as finetune's env section; duration is "
+                                    "episode_duration, ego_driver and action are the planner's")
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)
+
+    def __post_init__(self) -> None:
+        try:  # the env layer's validator, so a typo fails before any round starts
+            check_env_section(self.env, OWN_ENV_KEYS, "dagger")
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
 
 
 CONFIG = DaggerConfig
@@ -68,6 +85,7 @@ class RelabelJob:
     episode: int
     duration: float
     steps: int
+    env: dict[str, Any] = field(default_factory=dict)  # further env config (the env section), merged last
 
 
 _POLICY: dict[str, object] = {}  # per-process planner cache: the pool ships paths, not weights
@@ -81,7 +99,7 @@ def relabel_episode(job: RelabelJob) -> tuple[dict[str, np.ndarray], dict]:
     expert itself failed in the copy — and a summary dict).
     """
     policy = _POLICY.setdefault(job.checkpoint, FocalADPolicy(job.checkpoint))
-    env = gym.make(S.env_id("nominal"), config={"duration": job.duration})
+    env = gym.make(S.env_id("nominal"), config={"duration": job.duration, **job.env})
     obs, info = env.reset(seed=job.seed)
     observations, slot_ids, labels = [obs], [np.array(info["agent_ids"], dtype=np.int64)], []
     terminated = truncated = False
@@ -123,7 +141,7 @@ def collect_round(config: DaggerConfig, checkpoint: str, round_index: int, data_
     if first + config.episodes_per_round > SEED_RANGE[1]:
         raise ConfigError(f"dagger: round {round_index} would use seeds up to {first + config.episodes_per_round - 1}"
                           f", past the training range (< {SEED_RANGE[1]}); lower rounds or episodes_per_round")
-    jobs = [RelabelJob(str(checkpoint), first + i, i, config.episode_duration, steps)
+    jobs = [RelabelJob(str(checkpoint), first + i, i, config.episode_duration, steps, dict(config.env))
             for i in range(config.episodes_per_round)]
     name = f"dagger-r{round_index}"
     writer = ShardWriter(data_root, name, 4096)
@@ -177,7 +195,7 @@ def dagger(config: DaggerConfig, run_dir: RunDir) -> dict:
               file=sys.stderr)
         entry = collect_round(config, checkpoint, r, data_root)
         splits[r] = entry
-        write_manifest(data_root, config=to_dict(config), env_config={"scenario": "nominal"},
+        write_manifest(data_root, config=to_dict(config), env_config={"scenario": "nominal", **config.env},
                        criticality={}, splits={f"dagger-r{i}": splits[i] for i in sorted(splits)})
         rolled = time.perf_counter() - start
         survived = sum(e["survived"] for e in entry["episodes"]) / max(len(entry["episodes"]), 1)
