@@ -5,7 +5,7 @@
 Reads each run's ``metrics.json`` (``focalad-rl finetune``). The row gives frames, wall time and speed, the
 critic's explained variance (mean of the last 5 batches, measured before each update), the prior KL, what the
 policy executed over the last 5 batches (mean acceleration refinement, share of decisions braking harder than
-2 m/s², σ), and the training-mixture failure rate (stochastic policy, ended episodes). The curve tables give the
+2 m/s², σ, and for a lane-changing head the share of decisions changing lane), and the training-mixture failure rate (stochastic policy, ended episodes). The curve tables give the
 held-out failure rate of the deterministic and of the stochastic policy at every in-training evaluation.
 """
 
@@ -23,6 +23,14 @@ def last_mean(history: list[dict], key: str, n: int = 5) -> float:
     return statistics.fmean(values) if values else float("nan")
 
 
+def lane_shares(history: list[dict]) -> str:
+    """'left / right' share of decisions changing lane, first batch → mean of the last 5, or '–' without lanes."""
+    if not history or "lane_left_share" not in history[0]:
+        return "–"
+    first = f"{history[0]['lane_left_share']:.3f} / {history[0]['lane_right_share']:.3f}"
+    return f"{first} → {last_mean(history, 'lane_left_share'):.3f} / {last_mean(history, 'lane_right_share'):.3f}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", metavar="LABEL=RUN_DIR")
@@ -32,8 +40,9 @@ def main() -> None:
 
     lines = [f"# {args.title}", "",
              ("| run | frames | wall (s) | frames/s | EV (last 5) | KL prior (last 5) | executed accel. (m/s², last 5)"
-             " | braking share (last 5) | σ accel. | train failure (last 5) | held-out failure det. / stoch. (last) |"),
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             " | braking share (last 5) | σ accel. | lane changes left / right (first → last 5) | train failure (last 5)"
+             " | held-out failure det. / stoch. (last) |"),
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     curves = []
     for spec in args.runs:
         label, _, run_dir = spec.partition("=")
@@ -45,7 +54,7 @@ def main() -> None:
             f"| {label} | {run['frames']} | {run['wall_s']:.0f} | {run['frames_per_s']:.1f} | "
             f"{last_mean(history, 'explained_variance'):.2f} | {last_mean(history, 'kl_prior'):.3f} | "
             f"{last_mean(history, 'executed_acceleration'):+.2f} | {last_mean(history, 'braking_share'):.3f} | "
-            f"{sigma:.2f} | {last_mean(history, 'failure_rate'):.2f} | "
+            f"{sigma:.2f} | {lane_shares(history)} | {last_mean(history, 'failure_rate'):.2f} | "
             f"{final.get('deterministic_failure_rate', float('nan')):.2f} / "
             f"{final.get('stochastic_failure_rate', float('nan')):.2f} |")
         if evaluations:
