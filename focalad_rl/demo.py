@@ -24,16 +24,24 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
+from focalad_rl.algos.finetune import OWN_ENV_KEYS as FINETUNE_ENV_KEYS
 from focalad_rl.algos.finetune import FinetuneConfig, finetune
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.checkpoint import WEIGHTS, CheckpointError, read_checkpoint_info
-from focalad_rl.config import param
+from focalad_rl.config import ConfigError, param
 from focalad_rl.data.collect import collect
+from focalad_rl.data.config import OWN_ENV_KEYS as COLLECT_ENV_KEYS
 from focalad_rl.data.config import CollectConfig
+from focalad_rl.envs.params import check_env_section
+from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS as CLOSED_LOOP_ENV_KEYS
 from focalad_rl.report.build import ReportConfig, build_report
 from focalad_rl.runs import make_run_dir
 from focalad_rl.runtime import headless_display
+
+#: the env keys one of the demo's stages sets itself (collect, finetune, the report's closed loop), refused in env:
+OWN_ENV_KEYS = tuple(dict.fromkeys((*COLLECT_ENV_KEYS, *FINETUNE_ENV_KEYS, *CLOSED_LOOP_ENV_KEYS)))
 
 MISSING_CHECKPOINT = """\
 focalad-rl demo: the shipped checkpoint {path} is missing ({why}).
@@ -96,6 +104,16 @@ class DemoConfig:
                                         "into the same --out reuses 'before')")
     progress: bool = param(True, doc="progress bars for collection and fine-tuning")
     budgets: Budgets = field(default_factory=Budgets)
+    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
+                                doc="further env config of every env the demo builds (collection, fine-tuning, "
+                                    "the report's closed loop and replays), given to each stage's own env "
+                                    "section; the keys any stage sets itself are refused")
+
+    def __post_init__(self) -> None:
+        try:  # the env layer's validator, so a typo fails before anything runs
+            check_env_section(self.env, OWN_ENV_KEYS, "demo")
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
 
 
 CONFIG = DemoConfig
@@ -172,7 +190,7 @@ def missing_checkpoint(path: str | Path) -> str | None:
 def collect_data(config: DemoConfig, budget: Budget, root: Path) -> Path:
     """The small expert dataset: the usual split seeds, so validation stays disjoint from training."""
     collect_config = CollectConfig(episode_duration=budget.episode_duration, workers=config.workers,
-                                   progress=config.progress)
+                                   progress=config.progress, env=dict(config.env))
     collect_config.nominal_train.episodes = budget.train_episodes
     collect_config.nominal_val.episodes = budget.val_episodes
     collect_config.adversarial_val.episodes = budget.adversarial_val_episodes
@@ -190,7 +208,7 @@ def finetune_briefly(config: DemoConfig, budget: Budget, data: Path, out: Path) 
                     eval_every=0, eval_episodes=1, seed=config.seed)
     finetune_config = FinetuneConfig(duration=budget.finetune_duration, ppo=ppo,
                                      checkpoint_every=10**6, threads=config.threads, device=config.device,
-                                     progress=config.progress)
+                                     progress=config.progress, env=dict(config.env))
     run_dir = make_run_dir("finetune", out=out)
     run_dir.save_config(finetune_config)
     finetune(finetune_config, run_dir, init=config.pretrained)
@@ -201,7 +219,8 @@ def write_report(config: DemoConfig, budget: Budget, data: Path, finetuned: Path
                  out: Path) -> dict:
     """``focalad-rl report`` on before = the shipped checkpoint, after = the brief run."""
     report = ReportConfig(title="focalad-rl demo: before vs after a brief PPO fine-tune",
-                          threads=config.threads, device=config.device, cache_dir=config.cache_dir)
+                          threads=config.threads, device=config.device, cache_dir=config.cache_dir,
+                          env=dict(config.env))
     report.closed_loop.episodes_per_scenario = budget.closed_loop_episodes
     report.closed_loop.duration = budget.closed_loop_duration
     report.closed_loop.workers = config.workers

@@ -19,15 +19,16 @@ from focalad_rl.demo import DemoConfig
 from focalad_rl.envs.params import EnvParams
 from focalad_rl.evaluate_command import EvaluateConfig
 from focalad_rl.mine import MineConfig
+from focalad_rl.report.build import ReportConfig
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "config.md"
 SCHEMAS = {"collect": CollectConfig, "pretrain": PretrainConfig, "finetune": FinetuneConfig,
            "evaluate": EvaluateConfig, "mine": MineConfig, "dagger": DaggerConfig, "baseline-sb3": SB3BaselineConfig,
-           "demo": DemoConfig}
+           "report": ReportConfig, "demo": DemoConfig}
 #: the paragraph on the env section every env-building command shares
 ENV_SECTION = (
     "Every command that builds envs (`collect`, `finetune`, `evaluate` closed loop, `mine`, `dagger`, "
-    "`baseline-sb3`) has the same `env:` section: a mapping of the env config keys listed at the end of this page "
+    "`baseline-sb3`, `report` closed loop and replays, `demo` all three stages) has the same `env:` section: a mapping of the env config keys listed at the end of this page "
     "(reward weights, `scenario_weights`, `detection_noise`, …), merged into each env the command builds, worker "
     "processes included, after the keys the command sets itself. The env layer checks it when the config loads "
     "(`envs/params.py` `check_env_section`): an unknown key or a bad value fails in one line, and so does a key the "

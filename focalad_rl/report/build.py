@@ -22,6 +22,7 @@ metrics.json::
      "data": {"root", "manifest_sha256", "splits"} | null,
      "open_loop": {name: {split: flat metrics (planning.stp3.*, planning.uniad.*, motion.*, topk_recall)}},
      "closed_loop": {"protocol", "policies": {name: {"env_config", "table", "records", "wall_s"}}},
+                                                                      # protocol.env: the env section, if any
      "findings": [finding, ...],                                      # see focalad_rl.report.findings
      "headline": one sentence: what changed significantly (findings.headline_sentence),
      "increase_rate": {"closed_loop" | "open_loop": {name: {"nominal", "adversarial", "factor"}}},
@@ -31,6 +32,11 @@ metrics.json::
      "timing_s": {...}}
 
 Strict JSON (no NaN): undefined values are ``null``.
+
+The config's ``env:`` section is evaluate's: further env config merged into every closed-loop episode and every
+qualitative replay after the protocol's and the policy's keys (:data:`~focalad_rl.evaluation.closed_loop.OWN_ENV_KEYS`
+refused, checked by the env layer when the config loads). A non-empty section is part of the cache key and recorded
+as ``closed_loop.protocol.env``; ``env: {}`` changes nothing (the same cache keys, the same metrics.json).
 """
 
 from __future__ import annotations
@@ -49,8 +55,9 @@ from typing import Any
 from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import load_manifest
 from focalad_rl.data.shards import DatasetError
+from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluate_command import EvaluateConfig
-from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
+from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig
 from focalad_rl.metrics.closed_loop import collision_increase_factor
 from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
 from focalad_rl.report.curves import read_training_curves
@@ -89,6 +96,17 @@ class ReportConfig:
     cache: bool = param(True, doc="reuse cached evaluations (false = evaluate everything afresh)")
     cache_dir: str = param("reports/.cache", doc="where cached evaluations live")
     qualitative: QualitativeConfig = field(default_factory=QualitativeConfig)
+    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
+                                doc="further env config of the closed-loop episodes and the qualitative replays "
+                                    "(envs/params.py: reward weights, detection_noise, …), as evaluate's env "
+                                    "section; difficulty and duration are closed_loop's, adversary a mined draw's, "
+                                    "ego_driver and action the policy's")
+
+    def __post_init__(self) -> None:
+        try:  # the env layer's validator, so a typo fails before any policy loads or episode runs
+            check_env_section(self.env, OWN_ENV_KEYS, "report")
+        except ValueError as err:
+            raise ConfigError(str(err)) from None
 
 
 CONFIG = ReportConfig
@@ -209,7 +227,7 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
                           "scenario")
     t = time.perf_counter()
     closed = closed_loop_results([s for s in specs if s.role != "after-seed"], list(config.suites),
-                                 config.closed_loop, cache)
+                                 config.closed_loop, cache, env=config.env)
     timing["closed_loop"] = time.perf_counter() - t
     metrics["closed_loop"] = closed
     tables = {name: p["table"] for name, p in closed["policies"].items()}
@@ -296,7 +314,9 @@ def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: Report
     _stage("qualitative", f"replaying {len(cases)} episode(s)")
     sources = {s.name: s.source for s in specs[:2]}
     protocol = closed["protocol"]
-    written = [write_evidence(case, sources, protocol["difficulty"], protocol["duration"], target, q, out)
+    # the episodes' own env section (a mined file's search.env merged with the report's), as they were played
+    written = [write_evidence(case, sources, protocol["difficulty"], protocol["duration"], target, q, out,
+                              env=protocol.get("env"))
                for case in cases]
     kinds = {c["kind"] for c in cases}
     if kinds == {"example"}:

@@ -15,6 +15,7 @@ A section is ``{"title": str, "blocks": [block, ...]}``; a block is one of
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -85,7 +86,8 @@ def _summary(m: dict[str, Any]) -> dict[str, Any]:
         blocks.append({"type": "paragraph", "text": (
             f"Closed loop: {p['episodes_per_scenario']} held-out episodes per scenario (seeds {seeds[0]} to "
             f"{seeds[-1]}), the same episodes for every policy, in {', '.join(p['scenarios'])}; difficulty "
-            f"{p['difficulty']}, {p['duration']} s per episode; route = {p['route']}.")})
+            f"{p['difficulty']}, {p['duration']} s per episode; route = {p['route']}"
+            + (f"; env {json.dumps(p['env'], sort_keys=True)}" if p.get("env") else "") + ".")})
     if m.get("data"):
         d = m["data"]
         blocks.append({"type": "paragraph", "text": (

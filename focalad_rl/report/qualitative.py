@@ -98,8 +98,10 @@ def ego_view_config(config: QualitativeConfig):
 
 
 def replay_with_evidence(checkpoint: str | Path, scenario: str, seed: int, difficulty: float, duration: float,
-                         label: str, view) -> dict[str, Any]:
-    """Play one episode with ``checkpoint`` and draw each decision's evidence on an ego view ``view``.
+                         label: str, view, env_section: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Play one episode with ``checkpoint`` and draw each decision's evidence on an ego view ``view``;
+    ``env_section``: further env config, merged after the protocol's and the policy's keys as the closed loop
+    does.
 
     Returns:
         ``{"frames": [[H, W, 3] uint8, ...] (one per decision, plus the final state), "times": [s, ...],
@@ -108,7 +110,8 @@ def replay_with_evidence(checkpoint: str | Path, scenario: str, seed: int, diffi
     """
     policy = FocalADPolicy(checkpoint, name=label)  # the evaluation's exact action rule
     env = gym.make(env_id(scenario),
-                   config={**policy.env_config, "difficulty": difficulty, "duration": duration})
+                   config={**policy.env_config, "difficulty": difficulty, "duration": duration,
+                                               **(env_section or {})})
     obs, info = env.reset(seed=seed)
     base = env.unwrapped
     out: dict[str, Any] = {"frames": [], "times": [], "speeds": [], "links": []}
@@ -177,8 +180,10 @@ def compose_frame(case: dict[str, Any], replays: dict[str, dict[str, Any]], inde
 
 
 def write_evidence(case: dict[str, Any], checkpoints: dict[str, str], difficulty: float, duration: float,
-                   out_dir: str | Path, config: QualitativeConfig, relative_to: str | Path) -> dict[str, Any]:
-    """Replay ``case`` with each of ``checkpoints`` ({"before": dir, "after": dir}) and write its files.
+                   out_dir: str | Path, config: QualitativeConfig, relative_to: str | Path,
+                   env: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Replay ``case`` with each of ``checkpoints`` ({"before": dir, "after": dir}) under the evaluation's env
+    section ``env`` and write its files.
 
     Returns:
         ``case`` plus ``{"replay_failed": {label: bool}, "replay_endings": {label: str}, "replay_matches": bool,
@@ -189,7 +194,8 @@ def write_evidence(case: dict[str, Any], checkpoints: dict[str, str], difficulty
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = f"{case['kind']}-{case['scenario']}-seed{case['seed']}"
     view = ego_view_config(config)
-    replays = {label: replay_with_evidence(path, case["scenario"], case["seed"], difficulty, duration, label, view)
+    replays = {label: replay_with_evidence(path, case["scenario"], case["seed"], difficulty, duration, label, view,
+                                           env)
                for label, path in checkpoints.items()}
     length = max(len(r["frames"]) for r in replays.values())
     moments = [compose_frame(case, replays, i) for i in range(length)]

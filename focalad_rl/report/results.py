@@ -118,20 +118,23 @@ def _result(protocol: dict[str, Any], specs: list[PolicySpec], cached: dict[str,
             "policies": {spec.name: {k: v for k, v in cached[spec.name].items() if k != "protocol"} for spec in specs}}
 
 
-def mined_results(specs: list[PolicySpec], path: str, config: ClosedLoopConfig, cache: EvaluationCache
-                  ) -> dict[str, Any]:
-    """Every policy on the scenarios of a mined file (``focalad-rl mine``), cached per policy and file content.
+def mined_results(specs: list[PolicySpec], path: str, config: ClosedLoopConfig, cache: EvaluationCache,
+                  env: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Every policy on the scenarios of a mined file (``focalad-rl mine``), cached per policy, file content and
+    (when not empty) the report's ``env`` section, which the replay merges over the file's ``search.env``.
 
     The protocol is the replay's (scenario_file, mined_against, scenarios, episodes, duration) plus the fields the
     report prints for a suite (episodes per scenario, seeds, difficulty 0.5 as the replay uses, ``mined``).
     """
     data = load_scenario_file(path)
     digest = file_sha256(Path(path))
-    parts = {spec.name: {"policy": spec.fingerprint(), "scenario_file": digest} for spec in specs}
+    env = dict(env or {})
+    parts = {spec.name: {"policy": spec.fingerprint(), "scenario_file": digest, **({"env": env} if env else {})}
+             for spec in specs}
     cached = {spec.name: cache.load("closed_loop", parts[spec.name]) for spec in specs}
     todo = [spec for spec in specs if cached[spec.name] is None]
     if todo:
-        fresh = replay([spec.evaluable() for spec in todo], data, config.workers, source=str(path))
+        fresh = replay([spec.evaluable() for spec in todo], data, config.workers, source=str(path), env=env)
         for spec in todo:
             cached[spec.name] = {"protocol": fresh["protocol"], **fresh["policies"][spec.name]}
             cache.store("closed_loop", parts[spec.name], cached[spec.name])
@@ -146,25 +149,29 @@ def mined_results(specs: list[PolicySpec], path: str, config: ClosedLoopConfig, 
 
 
 def closed_loop_results(specs: list[PolicySpec], suites: list[str], config: ClosedLoopConfig,
-                        cache: EvaluationCache) -> dict[str, Any]:
-    """Every policy on the same held-out episodes, reusing cached policies.
+                        cache: EvaluationCache, env: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Every policy on the same held-out episodes, reusing cached policies. ``env``: the report's env section,
+    merged into every episode (part of the cache key when not empty, so ``{}`` keeps the keys it always had).
 
     Returns:
         ``{"protocol": compare_closed_loop's protocol, "policies": {name: {"env_config", "table", "records",
         "wall_s"}}}`` in the order of ``specs``.
     """
     if len(suites) == 1 and str(suites[0]).endswith(".json"):
-        return mined_results(specs, suites[0], config, cache)
+        return mined_results(specs, suites[0], config, cache, env)
+    env = dict(env or {})
     protocol_key = {"suites": list(suites), "scenarios": suite_scenarios(suites),
                     "seeds": held_out_seeds(config.episodes_per_scenario, config.seed_base),
-                    "difficulty": float(config.difficulty), "duration": float(config.duration)}
+                    "difficulty": float(config.difficulty), "duration": float(config.duration),
+                    **({"env": env} if env else {})}
     parts = {spec.name: {"policy": spec.fingerprint(), "protocol": protocol_key} for spec in specs}
     cached = {spec.name: cache.load("closed_loop", parts[spec.name]) for spec in specs}
     todo = [spec for spec in specs if cached[spec.name] is None]
     protocol = next((v["protocol"] for v in cached.values() if v is not None), None)
     if todo:
         fresh = compare_closed_loop([spec.evaluable() for spec in todo], suites, config.episodes_per_scenario,
-                                    config.seed_base, config.difficulty, config.duration, config.workers)
+                                    config.seed_base, config.difficulty, config.duration, config.workers,
+                                    env=env)
         protocol = fresh["protocol"]
         for spec in todo:
             value = {"protocol": protocol, **fresh["policies"][spec.name]}
