@@ -35,7 +35,7 @@ from torch.nn.parallel import DistributedDataParallel
 from tqdm import tqdm
 
 from focalad_rl import distributed
-from focalad_rl.algos.training_run import FaultCounter, resume_checkpoint
+from focalad_rl.algos.training_run import FaultCounter, finite_gradients, resume_checkpoint
 from focalad_rl.checkpoint import CONFIG as CHECKPOINT_CONFIG
 from focalad_rl.checkpoint import (
     CheckpointError,
@@ -177,7 +177,7 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
     faults = FaultCounter("pretrain", config.optim.max_bad_steps, last, position.get("skipped"),
                           position.get("bad_in_a_row", 0))
     skipped = faults.skipped
-    clip = config.optim.max_grad_norm or math.inf  # inf: measure the norm, never clip
+    clip = config.optim.max_grad_norm  # 0: measure the norm, never clip (finite_gradients)
 
     def save(epoch_done: int, batch_in_epoch: int) -> None:
         """An atomic checkpoint of all a bit-identical resume needs (batch position, RNG state, counters)."""
@@ -219,7 +219,7 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
                 else:
                     optimizer.zero_grad(set_to_none=True)
                     losses["total"].backward()
-                    if not torch.isfinite(torch.nn.utils.clip_grad_norm_(model.parameters(), clip)):
+                    if not finite_gradients(model.parameters(), clip)[0]:
                         fault = "grad"  # a finite loss can still back-propagate inf * 0 = NaN
                         optimizer.zero_grad(set_to_none=True)
                 if fault is not None:
