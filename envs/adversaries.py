@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
-from focalad_rl.envs.fast import clip_value
+from focalad_rl.envs.numeric import clip_value
 from focalad_rl.envs.road import TrafficVehicle
 
 

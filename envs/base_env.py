@@ -20,8 +20,8 @@ from focalad_rl import scene as S
 from focalad_rl.envs import adversaries, rewards
 from focalad_rl.envs.actions import TrajectoryAction, check_trajectory
 from focalad_rl.envs.ego import EgoVehicle
-from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle
-from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, take_snapshot
+from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle, velocity_xy
+from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, stock_velocity_xy, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
 from focalad_rl.envs.params import SECTIONS, check_config_type, check_env_config, default_env_config
 from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane
@@ -199,7 +199,8 @@ class FocalADEnv(AbstractEnv):
                     on_create=self._register)
 
     def _record(self, time: float) -> None:
-        snap = take_snapshot(self.road.vehicles, time, self.config["lanes_count"])
+        snap = take_snapshot(self.road.vehicles, time, self.config["lanes_count"],
+                             velocity_xy if self.config["fast_simulation"] else stock_velocity_xy)
         log = self.ground_truth
         if log.snapshots and snap.crashed.any():  # else no new collision to look for
             before = dict(zip(log.snapshots[-1].ids.tolist(), log.snapshots[-1].crashed.tolist()))

@@ -13,7 +13,7 @@ import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from focalad_rl.envs import expert
-from focalad_rl.envs.fast import clip_value
+from focalad_rl.envs.numeric import clip_value
 from focalad_rl.envs.road import TrafficVehicle
 from focalad_rl.envs.tracker import PlanReference, track
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from focalad_rl.envs.fast import velocity_xy
 from focalad_rl.envs.road import MAIN_EDGE
 from focalad_rl.episode_log import (
     ACCELERATION,
@@ -46,8 +45,15 @@ __all__ = [
 ]
 
 
-def take_snapshot(vehicles, time: float, lanes_count: int) -> Snapshot:
-    """Record every vehicle's state (the ego must be ``vehicles[0]``)."""
+def stock_velocity_xy(vehicle) -> tuple[float, float]:
+    """``vehicle.velocity`` (m/s, world frame) as two floats."""
+    velocity = vehicle.velocity
+    return float(velocity[0]), float(velocity[1])
+
+
+def take_snapshot(vehicles, time: float, lanes_count: int, velocity_xy=stock_velocity_xy) -> Snapshot:
+    """Record every vehicle's state (the ego must be ``vehicles[0]``); ``velocity_xy(vehicle)`` reads the velocity
+    (the env passes the fast layer's reader when it is on: the same values, without building an array)."""
     count = len(vehicles)
     rows = []
     for v in vehicles:

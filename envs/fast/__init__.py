@@ -1,8 +1,8 @@
 """Exact fast simulation for highway-env: same seeds and actions, bit-identical episodes, several times faster.
 
 This subpackage is the fast layer; the env switches it on with ``fast_simulation`` (default true) and nothing
-outside imports its modules, only the names below. ``clip_value`` and ``velocity_xy`` are exact on either layer
-(the env code reads vehicles and clips scalars with them whether the switch is on or off).
+outside imports its modules, only the names below; only the env (``envs/base_env.py``, which holds the switch)
+imports it at all.
 
 Opt in on an already-built road (e.g. right after an env's ``_create_vehicles``)::
 
@@ -33,7 +33,7 @@ from focalad_rl.envs.fast.network import (
     accelerate_network,
 )
 from focalad_rl.envs.fast.road import FastRoad, fast_road_class
-from focalad_rl.envs.fast.vehicles import clip_scalar, clip_value, fast_class, fast_vehicle, velocity_xy
+from focalad_rl.envs.fast.vehicles import clip_scalar, fast_class, fast_vehicle, velocity_xy
 
 __all__ = [
     "AxisAlignedSineLane",
@@ -43,7 +43,6 @@ __all__ = [
     "accelerate_lane",
     "accelerate_network",
     "clip_scalar",
-    "clip_value",
     "enable_fast_simulation",
     "fast_class",
     "fast_road_class",

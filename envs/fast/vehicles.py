@@ -38,6 +38,7 @@ from focalad_rl.envs.fast import road as fast_road
 from focalad_rl.envs.fast.network import AxisAlignedStraightLane
 from focalad_rl.envs.fast.road import FastRoad
 from focalad_rl.envs.fast.subclass import derive_fast_subclass, inherited_after
+from focalad_rl.envs.numeric import clip_value
 
 _FLOAT_TYPES = (float, np.float64)
 _BOUND_TYPES = (int, float, np.float64)
@@ -77,14 +78,6 @@ def clip_scalar(value, lower, upper):
         # max(value, lower) then min(., upper), spelled out: the builtins cost a microsecond each
         clipped = lower if lower > value else value
         return _F64(upper if upper < clipped else clipped)
-    return _clip(value, lower, upper)
-
-
-def clip_value(value, lower, upper):
-    """The value (not necessarily the type) of ``np.clip(value, lower, upper)`` for a real scalar ``value``."""
-    if lower == lower and upper == upper:
-        clipped = lower if lower > value else value  # max(value, lower)
-        return upper if upper < clipped else clipped  # min(clipped, upper)
     return _clip(value, lower, upper)
 
 
