@@ -75,6 +75,10 @@ class FinetuneConfig:
 
     env_id: str = param("focalad/adversarial-v0", choices=SUITE_IDS, doc="the scenario mixture PPO trains in")
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty of the training episodes")
+    difficulties: list[float] = param(default_factory=list,  # noqa: RUF009
+                                      doc="a difficulty per training env, cycled over ppo.num_envs (e.g. [0.5, "
+                                          "1.0]: half the envs each); empty: every env at `difficulty`, which "
+                                          "also sets the in-training evaluation's")
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
                                 doc="further env config of the training envs (envs/params.py: reward weights, "
@@ -92,6 +96,9 @@ class FinetuneConfig:
             check_env_section(self.env, OWN_ENV_KEYS, "finetune")
         except ValueError as err:
             raise ConfigError(str(err)) from None
+        for value in self.difficulties:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+                raise ConfigError(f"finetune: difficulties: {value!r} is not a difficulty in [0.0, 1.0]")
 
     def env_config(self) -> dict[str, Any]:
         """The training envs' config (before the curriculum and the pool are added)."""
@@ -192,7 +199,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                      meta={"refinement": actor_critic.refinement.spec()})
     factories = env_factories(config.env_id, {**config.env_config(), **(pool.env_config() if pool else {})},
                               ppo.num_envs, curriculum=asdict(ppo.curriculum), frames_done=frames_done,
-                              total_frames=ppo.total_frames)
+                              total_frames=ppo.total_frames, difficulties=config.difficulties)
     collector = make_collector(ppo, factories, collection_policy(actor_critic, ppo.hold_decisions,
                                                                  ppo.hold_mode_decisions),
                                total_frames=remaining,

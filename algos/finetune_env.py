@@ -58,16 +58,20 @@ class BatchedEnvFactory:
 
 
 def env_factories(env_id: str, env_config: dict, num_envs: int, curriculum: dict | None,
-                  frames_done: int, total_frames: int) -> list[FinetuneEnvFactory]:
+                  frames_done: int, total_frames: int, difficulties: list[float] | None = None
+                  ) -> list[FinetuneEnvFactory]:
     """One factory per fine-tuning env, each carrying its own slice of the curriculum.
 
     Args:
         curriculum: {"start", "end", "ramp_fraction"} of the whole run, or None for a fixed mixture.
         frames_done: frames already collected (a resumed run continues the schedule).
+        difficulties: env i trains at ``difficulties[i % len]`` (None or empty: ``env_config``'s difficulty).
     """
     factories = []
-    for _ in range(num_envs):
+    for index in range(num_envs):
         config = dict(env_config)
+        if difficulties:
+            config["difficulty"] = float(difficulties[index % len(difficulties)])
         if curriculum is not None:
             config["curriculum"] = {
                 "start": float(curriculum["start"]), "end": float(curriculum["end"]),

@@ -1,20 +1,16 @@
 # focalad-rl finetune --config configs/finetune.yaml --init pretrained/focalad-highway --out runs/finetune/focalad
 # The recipe of pretrained/focalad-highway-ppo (docs/results/finetune.md): the backbone frozen, PPO acts on the
-# executed plan's acceleration and on a keep / left / right lane choice (algos/actor.py), 25 batches of 4096
-# decisions on the adversarial mixture.
+# executed plan's acceleration (algos/actor.py), 25 batches of 4096 decisions on the adversarial mixture.
 env_id: focalad/adversarial-v0
 difficulty: 1.0                 # where the pretrained planner fails (59% at 1.0 vs 3% at 0.5)
 duration: 15.0
 env:
-  scenario_weights: {cut-in: 2.0, merge: 2.0, sudden-brake: 1.0, blind-spot: 1.0, tailgate: 2.0}
+  scenario_weights: {cut-in: 2.0, merge: 2.0, sudden-brake: 1.0, blind-spot: 0.5, tailgate: 0.5}
 checkpoint_every: 5
 threads: 1
 ppo:
   refinement: [acceleration]
   acceleration_std: 1.0
-  lane_change: true             # tailgate is escaped only by a lane change (docs/results/finetune.md)
-  lane_change_logit: -3.0
-  hold_mode_decisions: 2        # a sampled change lasts 1 s: one lane over
   lr: 3.0e-4
   log_std_lr: 3.0e-4
   critic_lr: 1.0e-3

@@ -23,7 +23,7 @@ from focalad_rl.algos.actor import (
     make_actor_critic,
 )
 from focalad_rl.algos.finetune import FinetuneConfig
-from focalad_rl.algos.finetune_env import FinetuneEnvFactory
+from focalad_rl.algos.finetune_env import FinetuneEnvFactory, env_factories
 from focalad_rl.algos.ppo_config import CurriculumConfig, PPOConfig
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.model import FocalAD, ModelConfig
@@ -216,6 +216,20 @@ def test_finetune_env_section_is_validated_by_the_env_layer():
             FinetuneConfig(env={own: 0.5})
     shipped = load_config(FinetuneConfig, "configs/finetune.yaml")
     assert shipped.ppo.frames_per_batch >= 4096 and shipped.env["scenario_weights"]["cut-in"] == 2.0
+
+
+def test_difficulties_give_each_training_env_its_own_difficulty():
+    config = load_config(FinetuneConfig, overrides=["difficulties=[0.5, 1.0]", "difficulty=1.0"])
+    factories = env_factories(config.env_id, config.env_config(), 4, None, 0, 4096, config.difficulties)
+    envs = [factory() for factory in factories]
+    assert [env.base_env._env.unwrapped.config["difficulty"] for env in envs] == [0.5, 1.0, 0.5, 1.0]
+    plain = env_factories(config.env_id, config.env_config(), 2, None, 0, 4096)
+    assert [f().base_env._env.unwrapped.config["difficulty"] for f in plain] == [1.0, 1.0]
+    lane = load_config(FinetuneConfig, "configs/finetune_lane.yaml")
+    assert lane.ppo.lane_change and lane.ppo.hold_mode_decisions == 2 and lane.difficulties == []
+    for bad in (1.5, -0.1, "hard", True):
+        with pytest.raises(ConfigError, match=f"difficulties: {bad!r} is not a difficulty"):
+            FinetuneConfig(difficulties=[0.5, bad])
 
 
 def test_held_noise_lasts_hold_decisions_and_is_redrawn_at_multiples_of_the_step_count():
