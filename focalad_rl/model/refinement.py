@@ -6,7 +6,7 @@ coordinates (issue #15: 0.94 of the 1.03 nats that moved per iteration were in w
 the simulator). A refinement is, per decision,
 
     acceleration   a  (m/s², in :data:`REFINEMENT_BOUNDS`): added to the plan as ½ a t² along x,
-    lateral_offset d  (m): added as d · t / 3 along y, a drift of d over the 3 s horizon (±4 m: a lane change),
+    lateral_offset d  (m, ±4): added as d · t / 3 along y,
 
 both of which move waypoints 0 and 1 (so every dimension changes the simulator). Both act over the first
 :data:`EXECUTED_HORIZON` (1 s: waypoints 0 and 1, all the tracker reads before the next decision) and are then
