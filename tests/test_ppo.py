@@ -26,6 +26,7 @@ from focalad_rl.algos.finetune import FinetuneConfig
 from focalad_rl.algos.finetune_env import FinetuneEnvFactory, env_factories
 from focalad_rl.algos.ppo_config import CurriculumConfig, PPOConfig
 from focalad_rl.config import ConfigError, load_config
+from focalad_rl.envs.tracker import STAND_DISPLACEMENT
 from focalad_rl.model import FocalAD, ModelConfig
 from focalad_rl.model.refinement import FEATURE_KEYS, LANE_KEY, LANE_WIDTH
 
@@ -112,28 +113,37 @@ def test_the_executed_acceleration_changes_the_simulator():
     assert push[1][0] > brake[1][0]
 
 
-def test_waypoints_past_the_first_second_never_reach_the_simulator():
+def test_waypoints_past_the_first_second_reach_the_simulator_only_through_the_stop_rule():
     # the refinement is held after 1 s (refinement.EXECUTED_HORIZON); a refinement kept for the whole 3 s, as
-    # the first fine-tuned checkpoints planned it, differs only in waypoints 2-5 and must drive identically
+    # the first fine-tuned checkpoints planned it, differs only in waypoints 2-5. The tracker follows waypoints
+    # 0 and 1 and reads the plan's end only to decide "stop here" (tracker.STAND_DISPLACEMENT): a brake that
+    # does not stop the 3 s plan drives identically
     ac = tiny_actor_critic()
+    times = torch.arange(1, 7) * S.POLICY_DT
+
+    def held_for_3s(plan, acceleration):
+        x = torch.cummax((plan[:, 0] + 0.5 * acceleration * times**2).clamp_min(0.0), 0).values
+        return torch.stack([x, plan[:, 1]], -1).flatten()
+
     states = []
     for held in (True, False):
         env = gym.make("focalad/cut-in-v0", config={"duration": 5.0, "difficulty": 1.0})
         obs, _ = env.reset(seed=500_321)
         for _ in range(6):
             plan = ac.backbone(S.scene_from_observation(obs).unsqueeze(0))["plan_traj"][0, 0]  # [6, 2]
-            if held:
-                waypoints = ac.refinement.waypoints(plan[None, None], torch.tensor([[0.0, -4.0]]))[0]
-            else:
-                times = torch.arange(1, 7) * S.POLICY_DT
-                x = torch.cummax((plan[:, 0] - 2.0 * times**2).clamp_min(0.0), 0).values
-                waypoints = torch.stack([x, plan[:, 1]], -1).flatten()
-                assert not torch.equal(waypoints[4:], ac.refinement.waypoints(plan[None, None],
-                                                                              torch.tensor([[0.0, -4.0]]))[0][4:])
-            obs, *_ = env.step(waypoints.numpy())
+            waypoints = ac.refinement.waypoints(plan[None, None], torch.tensor([[0.0, -4.0]]))[0]
+            old = held_for_3s(plan, -4.0)
+            assert torch.equal(waypoints[:4], old[:4]) and not torch.equal(waypoints[4:], old[4:])
+            assert old[10] > STAND_DISPLACEMENT  # the 3 s plan does not stop: the stop rule stays out
+            obs, *_ = env.step((waypoints if held else old).numpy())
         ego = env.unwrapped.vehicle
         states.append((float(ego.speed), tuple(ego.position), float(ego.heading)))
     assert states[0] == states[1]
+    # the exception, at crawling speed: braking 1.5 m/s² from a 1 m/s plan ends the 3 s plan 0.31 m ahead (the
+    # tracker's stop rule: brake to a standstill) but the held one 2.25 m ahead (follow waypoints 0 and 1, creep)
+    plan = torch.stack([1.0 * times, torch.zeros(6)], -1)
+    held = ac.refinement.waypoints(plan[None, None], torch.tensor([[0.0, -1.5]]))[0]
+    assert held_for_3s(plan, -1.5)[10] < STAND_DISPLACEMENT < held[10]
 
 
 def test_a_lane_change_held_for_one_second_takes_the_ego_one_lane_over():

@@ -1,0 +1,47 @@
+"""Do two closed-loop results hold the same episodes? Per policy pair: records that differ, outcomes that differ.
+
+    git show fb77603:docs/results/finetune/closed_loop_d1.0.json > /tmp/before.json
+    .venv/bin/python scripts/compare_records.py /tmp/before.json docs/results/finetune/closed_loop_d1.0.json \
+        ppo-s0:accel-s0 ppo-s1:accel-s1 ppo-s2:accel-s2 focalad-highway:focalad-highway
+
+Reads two ``focalad-rl evaluate`` metrics files (or ``compare_closed_loop`` results) and, for each ``OLD:NEW``
+label pair, compares the episode records in order: how many differ in any measured field (wall-clock time
+excluded) and how many differ in their outcome (collided, off-road, completed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+OUTCOME = ("collided", "off_road", "completed")
+
+
+def records(path: Path) -> dict[str, list[dict]]:
+    result = json.loads(path.read_text())
+    policies = result.get("closed_loop", result)["policies"]
+    return {name: entry["records"] for name, entry in policies.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("old", type=Path)
+    parser.add_argument("new", type=Path)
+    parser.add_argument("pairs", nargs="+", metavar="OLD:NEW")
+    args = parser.parse_args()
+    old, new = records(args.old), records(args.new)
+    for pair in args.pairs:
+        a, _, b = pair.partition(":")
+        first, second = old[a], new[b]
+        if [(r["scenario"], r["seed"]) for r in first] != [(r["scenario"], r["seed"]) for r in second]:
+            raise SystemExit(f"{pair}: the two files do not hold the same episodes")
+        differ = sum(any(x[k] != y[k] for k in x if k != "extra") or
+                     {k: v for k, v in x["extra"].items() if k != "wall_s"} !=
+                     {k: v for k, v in y["extra"].items() if k != "wall_s"} for x, y in zip(first, second))
+        outcome = sum(any(x[k] != y[k] for k in OUTCOME) for x, y in zip(first, second))
+        print(f"{pair}: {len(first)} episodes, {differ} records differ, {outcome} outcomes differ")
+
+
+if __name__ == "__main__":
+    main()
