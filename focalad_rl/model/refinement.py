@@ -9,9 +9,10 @@ the simulator). A refinement is, per decision,
     lateral_offset d  (m, ±4): added as d · t / 3 along y,
 
 both of which move waypoints 0 and 1 (so every dimension changes the simulator). Both act over the first
-:data:`EXECUTED_HORIZON` (1 s: waypoints 0 and 1, all the tracker reads before the next decision) and are then
-held: past 1 s the plan keeps its own velocity profile, so the waypoints nobody executes stay the backbone's
-(a refinement of a m/s² kept for 3 s would move the last waypoint by 4.5 a, and open-loop L2 with it).
+:data:`EXECUTED_HORIZON` (1 s: waypoints 0 and 1, which the tracker follows until the next decision) and are
+then held: past 1 s the plan keeps its own velocity profile, so the waypoints nobody follows stay the backbone's
+(a refinement of a m/s² kept for 3 s would move the last waypoint by 4.5 a, and open-loop L2 with it). The
+tracker reads the plan's end only for its stop rule (``envs/tracker.py``: an end within 0.5 m means stop).
 
 Optionally (``lane_change=True``) the head also picks a lane: keep, left or right (:data:`LANE_OPTIONS`). A
 lane change moves the plan sideways by one lane width, blended in by a smoothstep over
@@ -50,7 +51,7 @@ LOG_STD_BOUNDS = (-5.0, 2.0)  # log of the refinement's units: entropy bonuses c
 PLAN_SCALE = 30.0  # m: plan coordinates enter the head divided by this (a 3 s plan at 10 m/s is ~1)
 _TIMES = tuple(S.POLICY_DT * (i + 1) for i in range(S.PLAN_STEPS))  # s: 0.5 … 3.0
 _HORIZON = _TIMES[-1]
-#: s: the tracker's first 0.5 s reads waypoints 0 and 1 (envs/tracker.py): a refinement acts this long, then holds
+#: s: until the next decision the tracker follows waypoints 0 and 1 (envs/tracker.py): a refinement acts this long
 EXECUTED_HORIZON = 2 * S.POLICY_DT
 #: the lane choices of a head with ``lane_change=True``, and their lateral direction (ego frame, y left)
 LANE_OPTIONS = ("keep", "left", "right")
