@@ -57,7 +57,7 @@ from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.model.refinement import LANE_OPTIONS
-from focalad_rl.runtime import resolve_device, seed_everything
+from focalad_rl.process_setup import resolve_device, seed_everything
 from focalad_rl.signals import GracefulStop, resume_command, stop_message
 
 #: seeds of the held-out episodes scored during fine-tuning: outside training, validation, mining and the

@@ -50,7 +50,7 @@ from focalad_rl.evaluation.open_loop import evaluate_open_loop
 from focalad_rl.losses.config import LossConfig
 from focalad_rl.losses.imitation import imitation_loss
 from focalad_rl.model import FocalAD, ModelConfig
-from focalad_rl.runtime import resolve_device, seed_everything
+from focalad_rl.process_setup import resolve_device, seed_everything
 from focalad_rl.signals import GracefulStop, resume_command, stop_message
 
 

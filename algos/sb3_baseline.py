@@ -47,7 +47,7 @@ from focalad_rl.envs.wrappers import (
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig, compare_closed_loop
 from focalad_rl.evaluation.policies import SB3Policy
 from focalad_rl.metrics.table import format_closed_loop_table
-from focalad_rl.runtime import resolve_device
+from focalad_rl.process_setup import resolve_device
 
 VARIANTS = ("trajectory", "discrete")
 #: env keys the baseline's own fields set (the variant sets the action)

@@ -101,7 +101,7 @@ def _device(args, config):
     config.yaml says what ran), and ``cuda`` without a GPU fails here, before any data or model is touched."""
     if config is None or not hasattr(config, "device"):
         return None
-    from focalad_rl.runtime import resolve_device  # torch (~2 s): not for --help
+    from focalad_rl.process_setup import resolve_device  # torch (~2 s): not for --help
 
     if getattr(args, "device", None):
         config.device = args.device

@@ -36,9 +36,9 @@ from focalad_rl.data.config import OWN_ENV_KEYS as COLLECT_ENV_KEYS
 from focalad_rl.data.config import CollectConfig
 from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS as CLOSED_LOOP_ENV_KEYS
+from focalad_rl.process_setup import headless_display
 from focalad_rl.report.build import ReportConfig, build_report
 from focalad_rl.runs import make_run_dir
-from focalad_rl.runtime import headless_display
 
 #: the env keys one of the demo's stages sets itself (collect, finetune, the report's closed loop), refused in env:
 OWN_ENV_KEYS = tuple(dict.fromkeys((*COLLECT_ENV_KEYS, *FINETUNE_ENV_KEYS, *CLOSED_LOOP_ENV_KEYS)))

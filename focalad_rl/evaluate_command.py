@@ -34,7 +34,7 @@ from focalad_rl.evaluation.policies import FocalADPolicy, policy_from_spec
 from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 from focalad_rl.metrics import format_motion_table, format_planning_table
 from focalad_rl.metrics.table import format_closed_loop_table
-from focalad_rl.runtime import resolve_device, seed_everything
+from focalad_rl.process_setup import resolve_device, seed_everything
 
 
 @dataclass

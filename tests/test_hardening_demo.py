@@ -55,7 +55,7 @@ def test_a_relative_path_under_the_working_directory_wins(tmp_path, monkeypatch)
 RENDER = """
 import gymnasium as gym
 import focalad_rl.envs
-from focalad_rl.runtime import headless_display
+from focalad_rl.process_setup import headless_display
 env = gym.make("focalad/nominal-v0", render_mode="rgb_array", config={"duration": 1.0})
 env.reset(seed=0)
 with headless_display():

@@ -22,7 +22,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("contract", (
         "focalad_rl.scene", "focalad_rl.action", "focalad_rl.episode_log", "focalad_rl.lane_relation",
         # plumbing with no domain knowledge: typed configs, run directories, devices, signals, DDP
-        "focalad_rl.config", "focalad_rl.runs", "focalad_rl.runtime", "focalad_rl.signals",
+        "focalad_rl.config", "focalad_rl.runs", "focalad_rl.process_setup", "focalad_rl.signals",
         "focalad_rl.distributed",
     )),
     ("envs", ("focalad_rl.envs",)),
@@ -54,7 +54,7 @@ DEFERRED: dict[tuple[str, str], str] = {
     ("focalad_rl.runs", "torchrl.record.loggers"):
         "runs.py is imported by every command and by dataset loading; torchrl (~1 s) only for training logs",
     # cli.py imports only the chosen command's module (importlib), so `focalad-rl --help` reads no torch (~2 s)
-    ("focalad_rl.cli", "focalad_rl.runtime"): "torch, once a command runs; --help stays at ~0.1 s",
+    ("focalad_rl.cli", "focalad_rl.process_setup"): "torch, once a command runs; --help stays at ~0.1 s",
     ("focalad_rl.cli", "focalad_rl.distributed"): "torch, once a command runs; --help stays at ~0.1 s",
 }
 
@@ -173,7 +173,7 @@ def _where(module: str, lines: list[int]) -> str:
 def test_the_walk_sees_mapped_packages_and_function_level_imports():
     assert MODULES["focalad_rl.envs"] == ROOT / "envs" / "__init__.py"
     assert MODULES["focalad_rl.algos.finetune"] == ROOT / "algos" / "finetune.py"
-    assert ("focalad_rl.cli", "focalad_rl.runtime", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
+    assert ("focalad_rl.cli", "focalad_rl.process_setup", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
     assert ("focalad_rl.envs.base_env", "focalad_rl.envs.setups") in EDGES  # `from pkg.module import name`
     assert ("focalad_rl.algos.sb3_baseline", "focalad_rl.envs.wrappers") in EDGES  # `from pkg import name`
 

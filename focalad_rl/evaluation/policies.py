@@ -44,7 +44,7 @@ from focalad_rl.envs.lookahead import LookaheadExpert
 from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.envs.wrappers import flatten_scene, normalised_to_waypoints
 from focalad_rl.model.refinement import with_lane_options
-from focalad_rl.runtime import resolve_device
+from focalad_rl.process_setup import resolve_device
 
 DISCRETE_ACTION = {"type": "DiscreteMetaAction"}
 SB3_VARIANTS = ("trajectory", "discrete")
