@@ -41,8 +41,8 @@ from focalad_rl.config import ConfigError, param, to_dict
 from focalad_rl.data.config import sample_steps
 from focalad_rl.data.samples import episode_samples
 from focalad_rl.data.shards import MANIFEST, ShardWriter, write_manifest
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.envs.lookahead import expert_future_poses
-from focalad_rl.envs.params import check_env_section
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.runs import RunDir, make_run_dir
 
@@ -63,7 +63,7 @@ class DaggerConfig:
                              doc="round r, episode i uses seed seed_offset + r * episodes_per_round + i")
     workers: int = param(2, low=1, high=64, doc="rollout processes (spawn pool)")
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
-                                doc="further env config of the rollouts (envs/params.py: reward weights, "
+                                doc="further env config of the rollouts (envs/config.py: reward weights, "
                                     "detection_noise, …), as finetune's env section; duration is "
                                     "episode_duration, ego_driver and action are the planner's")
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)

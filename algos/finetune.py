@@ -53,7 +53,7 @@ from focalad_rl.algos.training_run import FaultCounter, resume_checkpoint
 from focalad_rl.checkpoint import load_checkpoint, load_refinement, load_training_state, save_checkpoint
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs import SUITE_IDS
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.model.refinement import LANE_OPTIONS
@@ -81,7 +81,7 @@ class FinetuneConfig:
                                           "also sets the in-training evaluation's")
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
-                                doc="further env config of the training envs (envs/params.py: reward weights, "
+                                doc="further env config of the training envs (envs/config.py: reward weights, "
                                     "scenario_weights, …); difficulty and duration are set above")
     ppo: PPOConfig = field(default_factory=PPOConfig)
     pool: PoolConfig = field(default_factory=PoolConfig)

@@ -31,7 +31,7 @@ class FinetuneEnvFactory:
     Picklable and spawn-safe: a spawned worker that unpickles it imports this module, which imports
     ``highway_env`` and ``focalad_rl.envs`` (registering the ids). ``env_id`` is one of
     ``focalad_rl.envs.SUITE_IDS`` (anything else: ``ValueError``); ``config`` holds env config overrides
-    (envs/params.py).
+    (envs/config.py).
     """
 
     env_id: str

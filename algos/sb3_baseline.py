@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 import focalad_rl.envs as suite
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs import SUITE_IDS
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.envs.wrappers import (
     FlattenScene,
     NormalisedTrajectory,
@@ -64,7 +64,7 @@ class SB3BaselineConfig:
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty while training")
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per training episode")
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
-                                doc="further env config of the training envs (envs/params.py: reward weights, "
+                                doc="further env config of the training envs (envs/config.py: reward weights, "
                                     "scenario_weights, …), as finetune's env section")
     total_steps: int = param(100_000, low=1, doc="env steps (decisions, 0.5 s each) summed over envs")
     n_envs: int = param(4, low=1, high=64, doc="vectorised envs")

@@ -19,11 +19,11 @@ from highway_env.envs.common.observation import observation_factory
 from focalad_rl import scene as S
 from focalad_rl.envs import adversaries, rewards
 from focalad_rl.envs.actions import TrajectoryAction, check_trajectory
+from focalad_rl.envs.config import SECTIONS, check_config_type, check_env_config, default_env_config
 from focalad_rl.envs.ego import EgoVehicle
 from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle, velocity_xy
 from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, stock_velocity_xy, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
-from focalad_rl.envs.params import SECTIONS, check_config_type, check_env_config, default_env_config
 from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane
 from focalad_rl.envs.setups import EGO_START_X, SETUPS, ramp_for
 
@@ -175,7 +175,7 @@ class FocalADEnv(AbstractEnv):
         return super().step(action)
 
     def _update_lapse(self) -> None:
-        """End a finished expert lapse and maybe start one (at a decision time; see ``params.ExpertLapseParams``)."""
+        """End a finished expert lapse and maybe start one (at a decision time; see ``envs.config.ExpertLapseParams``)."""
         spec, ego = self.config["expert_lapses"], self.vehicle
         if spec["rate"] <= 0 or self.config["ego_driver"] != "expert" or not isinstance(ego, EgoVehicle):
             return

@@ -1,6 +1,6 @@
 """Collision-penalised rewards, each term reported in ``info["rewards"]``.
 
-Defaults (``envs/params.py`` RewardParams) and why: the per-step reward is **non-negative while driving well**
+Defaults (``envs/config.py`` RewardParams) and why: the per-step reward is **non-negative while driving well**
 (progress = forward speed / reward_speed clipped to [0, 1], plus a small lane-centre term), and a collision or
 leaving the road **ends the episode** with a one-off penalty. highway-env's documentation and CaRL both argue
 for this shape: with negative per-step rewards an agent learns to end episodes early (crash on purpose), while

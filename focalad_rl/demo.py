@@ -34,7 +34,7 @@ from focalad_rl.config import ConfigError, param
 from focalad_rl.data.collect import collect
 from focalad_rl.data.config import OWN_ENV_KEYS as COLLECT_ENV_KEYS
 from focalad_rl.data.config import CollectConfig
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS as CLOSED_LOOP_ENV_KEYS
 from focalad_rl.process_setup import headless_display
 from focalad_rl.report.build import ReportConfig, build_report

@@ -21,7 +21,7 @@ from typing import Any
 from focalad_rl.checkpoint import load_checkpoint, load_refinement, read_checkpoint_info
 from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import open_split
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.closed_loop import (
     OWN_ENV_KEYS,
     ClosedLoopConfig,
@@ -46,7 +46,7 @@ class EvaluateConfig:
     verify_data: bool = param(True, doc="check shard checksums when opening the dataset")
     closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
-                                doc="further env config of the closed-loop episodes (envs/params.py: reward "
+                                doc="further env config of the closed-loop episodes (envs/config.py: reward "
                                     "weights, detection_noise, …), as finetune's env section; difficulty and "
                                     "duration are closed_loop's, adversary a mined draw's, ego_driver and "
                                     "action the policy's")

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from focalad_rl.config import ConfigError, param
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, suite_scenarios
 from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
 from focalad_rl.evaluation.policies import policy_from_spec
@@ -39,7 +39,7 @@ class MineConfig:
     """``focalad-rl mine``: the search itself is set on the command line; the config holds the env section."""
 
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
-                                doc="further env config of every mined episode (envs/params.py: reward weights, "
+                                doc="further env config of every mined episode (envs/config.py: reward weights, "
                                     "detection_noise, …), as evaluate's env section; difficulty, duration, "
                                     "adversary, ego_driver and action are set by the search and the policies")
 

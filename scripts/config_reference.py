@@ -16,7 +16,7 @@ from focalad_rl.algos.sb3_baseline import SB3BaselineConfig
 from focalad_rl.config import describe
 from focalad_rl.data.config import CollectConfig
 from focalad_rl.demo import DemoConfig
-from focalad_rl.envs.params import EnvParams
+from focalad_rl.envs.config import EnvParams
 from focalad_rl.evaluate_command import EvaluateConfig
 from focalad_rl.mine import MineConfig
 from focalad_rl.report.build import ReportConfig
@@ -31,7 +31,7 @@ ENV_SECTION = (
     "`baseline-sb3`, `report` closed loop and replays, `demo` all three stages) has the same `env:` section: a mapping of the env config keys listed at the end of this page "
     "(reward weights, `scenario_weights`, `detection_noise`, …), merged into each env the command builds, worker "
     "processes included, after the keys the command sets itself. The env layer checks it when the config loads "
-    "(`envs/params.py` `check_env_section`): an unknown key or a bad value fails in one line, and so does a key the "
+    "(`envs/config.py` `check_env_section`): an unknown key or a bad value fails in one line, and so does a key the "
     "command sets itself (its own fields such as `difficulty` and `duration`, or e.g. `ego_driver` in `collect`), "
     "named in that command's `env` row below. The default `env: {}` changes nothing. Example: "
     "`--set 'env={reward: {collision: 50.0}, detection_noise: {enabled: true}}'`.")
@@ -49,7 +49,7 @@ def render() -> str:
             kind = kind.replace("|", "\\|")  # `str | None` would otherwise split the table cell
             lines.append(f"| `{key}` | {kind} | `{default}` | {doc} |")
         lines.append("")
-    lines += ["## Environment config (`gym.make(id, config={...})`, `envs/params.py` EnvParams)", "",
+    lines += ["## Environment config (`gym.make(id, config={...})`, `envs/config.py` EnvParams)", "",
               "| key | type | default | meaning |", "|---|---|---|---|"]
     lines += [f"| `{key}` | {kind} | `{default}` | {doc} |" for key, kind, default, doc in describe(EnvParams)]
     return "\n".join(lines) + "\n"

@@ -1,4 +1,4 @@
-"""The env config's schema is ``envs.params.EnvParams``, written with ``config.param()`` like every command's
+"""The env config's schema is ``envs.config.EnvParams``, written with ``config.param()`` like every command's
 config: the defaults, bounds and choices the env checks and docs/config.md prints are its fields' metadata."""
 
 import dataclasses
@@ -6,7 +6,7 @@ import dataclasses
 import pytest
 
 from focalad_rl.config import describe, load_config_dict, to_dict
-from focalad_rl.envs.params import KEYS, SECTIONS, EnvParams, check_env_config, default_env_config
+from focalad_rl.envs.config import KEYS, SECTIONS, EnvParams, check_env_config, default_env_config
 
 
 def _leaves():

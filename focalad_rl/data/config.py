@@ -33,7 +33,7 @@ from typing import Any
 
 from focalad_rl import scene as S
 from focalad_rl.config import ConfigError, param
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 
 ADVERSARIAL_SCENARIOS = [s for s in S.SCENARIOS if s != "nominal"]
 FUTURE_HORIZON = S.MOTION_STEPS * S.POLICY_DT  # s of agent future every sample needs (6 s)
@@ -71,7 +71,7 @@ class CollectConfig:
     shard_size: int = param(4096, low=1, doc="samples per shard (a shard closes at the episode that fills it)")
     progress: bool = param(True, doc="show a tqdm progress bar on stderr")
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
-                                doc="further env config of every episode (envs/params.py: reward weights, "
+                                doc="further env config of every episode (envs/config.py: reward weights, "
                                     "detection_noise, …), as finetune's env section; ego_driver, duration, "
                                     "difficulty and expert_lapses are set by collection")
 

@@ -48,7 +48,7 @@ import numpy as np
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.config import param
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import EvaluablePolicy
 from focalad_rl.metrics.closed_loop import EpisodeRecord, closed_loop_table

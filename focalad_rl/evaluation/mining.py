@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from focalad_rl.envs.adversaries import PARAMS
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation import closed_loop
 from focalad_rl.evaluation.closed_loop import EpisodeJob, _init_worker, run_episode
 from focalad_rl.evaluation.policies import EvaluablePolicy, LookaheadExpertPolicy

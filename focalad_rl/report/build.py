@@ -55,7 +55,7 @@ from typing import Any
 from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import load_manifest
 from focalad_rl.data.shards import DatasetError
-from focalad_rl.envs.params import check_env_section
+from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluate_command import EvaluateConfig
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig
 from focalad_rl.metrics.closed_loop import collision_increase_factor
@@ -98,7 +98,7 @@ class ReportConfig:
     qualitative: QualitativeConfig = field(default_factory=QualitativeConfig)
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
                                 doc="further env config of the closed-loop episodes and the qualitative replays "
-                                    "(envs/params.py: reward weights, detection_noise, …), as evaluate's env "
+                                    "(envs/config.py: reward weights, detection_noise, …), as evaluate's env "
                                     "section; difficulty and duration are closed_loop's, adversary a mined draw's, "
                                     "ego_driver and action the policy's")
 
