@@ -69,10 +69,8 @@ class DaggerConfig:
     pretrain: PretrainConfig = field(default_factory=PretrainConfig)
 
     def __post_init__(self) -> None:
-        try:  # the env layer's validator, so a typo fails before any round starts
-            check_env_section(self.env, OWN_ENV_KEYS, "dagger")
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
+        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
+        check_env_section(self.env, OWN_ENV_KEYS, "dagger")
 
 
 CONFIG = DaggerConfig

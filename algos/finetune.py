@@ -92,10 +92,8 @@ class FinetuneConfig:
     progress: bool = param(True, doc="show a progress bar")
 
     def __post_init__(self) -> None:
-        try:  # the env layer's own validator, run now so a typo fails before any model loads
-            check_env_section(self.env, OWN_ENV_KEYS, "finetune")
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
+        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
+        check_env_section(self.env, OWN_ENV_KEYS, "finetune")
         for value in self.difficulties:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
                 raise ConfigError(f"finetune: difficulties: {value!r} is not a difficulty in [0.0, 1.0]")

@@ -86,10 +86,8 @@ class SB3BaselineConfig:
     eval: ClosedLoopConfig = field(default_factory=lambda: ClosedLoopConfig(episodes_per_scenario=10))
 
     def __post_init__(self) -> None:
-        try:  # the env layer's validator, so a typo fails before training starts
-            check_env_section(self.env, SB3_ENV_KEYS, "baseline-sb3")
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
+        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
+        check_env_section(self.env, SB3_ENV_KEYS, "baseline-sb3")
 
 
 CONFIG = SB3BaselineConfig

@@ -20,7 +20,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from focalad_rl.config import param, to_dict
+from focalad_rl.config import ConfigError, param, to_dict
 from focalad_rl.scene import POLICY_FREQUENCY, SIMULATION_FREQUENCY
 
 
@@ -194,14 +194,18 @@ def check_env_config(config: dict[str, Any], extra_keys: set[str] = frozenset())
 
 def check_env_section(env: Any, own_keys: tuple[str, ...], command: str) -> None:
     """A command's ``env:`` section: a mapping of env config keys (validated here, before any env is built) that
-    does not restate the keys the command sets itself (``own_keys``); ``ValueError`` naming the culprit."""
-    check_config_type(env)
+    does not restate the keys the command sets itself (``own_keys``); :class:`~focalad_rl.config.ConfigError`
+    (a ``ValueError``) naming the culprit, so a command's config calls it from ``__post_init__`` as it is."""
+    try:
+        check_config_type(env)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
     clash = sorted(set(env) & set(own_keys))
     if clash:
-        raise ValueError(f"{command}: env.{clash[0]} is set by the {command} section itself ({', '.join(own_keys)}),"
-                         " not under env")
+        raise ConfigError(f"{command}: env.{clash[0]} is set by the {command} section itself "
+                          f"({', '.join(own_keys)}), not under env")
     try:
         check_env_config({**default_env_config(), **env})
     except ValueError as err:
-        raise ValueError(f"{command}: env: {err}") from None
+        raise ConfigError(f"{command}: env: {err}") from None
 

@@ -30,7 +30,7 @@ from focalad_rl.algos.finetune import OWN_ENV_KEYS as FINETUNE_ENV_KEYS
 from focalad_rl.algos.finetune import FinetuneConfig, finetune
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.checkpoint import WEIGHTS, CheckpointError, read_checkpoint_info
-from focalad_rl.config import ConfigError, param
+from focalad_rl.config import param
 from focalad_rl.data.collect import collect
 from focalad_rl.data.config import OWN_ENV_KEYS as COLLECT_ENV_KEYS
 from focalad_rl.data.config import CollectConfig
@@ -110,10 +110,8 @@ class DemoConfig:
                                     "section; the keys any stage sets itself are refused")
 
     def __post_init__(self) -> None:
-        try:  # the env layer's validator, so a typo fails before anything runs
-            check_env_section(self.env, OWN_ENV_KEYS, "demo")
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
+        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
+        check_env_section(self.env, OWN_ENV_KEYS, "demo")
 
 
 CONFIG = DemoConfig

@@ -44,10 +44,8 @@ class MineConfig:
                                     "adversary, ego_driver and action are set by the search and the policies")
 
     def __post_init__(self) -> None:
-        try:  # the env layer's validator, so a typo fails before any episode runs
-            check_env_section(self.env, OWN_ENV_KEYS, "mine")
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
+        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
+        check_env_section(self.env, OWN_ENV_KEYS, "mine")
 
 
 CONFIG = MineConfig

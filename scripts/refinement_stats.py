@@ -20,7 +20,6 @@ import torch
 
 from focalad_rl.checkpoint import load_checkpoint, load_refinement
 from focalad_rl.data.dataset import open_split
-from focalad_rl.model.refinement import with_lane_options
 
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 
@@ -36,7 +35,7 @@ def refinement_stats(checkpoint: str, data: str, split: str, batch_size: int = 2
     accelerations, lanes = [], []
     for start in range(0, len(scenes), batch_size):
         batch = scenes[torch.arange(start, min(start + batch_size, len(scenes)))]
-        choice = head.distribution(with_lane_options(model(batch), batch)).deterministic
+        choice = head.distribution(model(batch), batch).deterministic
         _, lane, refinement = head.split_choice(choice)
         if "acceleration" in head.dims:
             accelerations.append(refinement[:, head.dims.index("acceleration")])

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from focalad_rl import demo
 from focalad_rl.algos.dagger import OWN_ENV_KEYS as DAGGER_KEYS
 from focalad_rl.algos.dagger import DaggerConfig, RelabelJob, relabel_episode
 from focalad_rl.cli import main
@@ -28,11 +29,13 @@ from focalad_rl.evaluation.mining import SEED_RANGES, mine
 from focalad_rl.evaluation.policies import ConstantVelocity
 from focalad_rl.evaluation.scenario_file import ScenarioFileError, load_scenario_file
 from focalad_rl.mine import MineConfig
+from focalad_rl.report.build import ReportConfig
 
 CHECKPOINT = str(Path(__file__).resolve().parents[1] / "pretrained" / "focalad-highway")
 SEED = SEED_RANGES["held-out"][0]
 SCHEMAS = {"evaluate": (EvaluateConfig, CLOSED_LOOP_KEYS), "mine": (MineConfig, CLOSED_LOOP_KEYS),
-           "collect": (CollectConfig, COLLECT_KEYS), "dagger": (DaggerConfig, DAGGER_KEYS)}
+           "collect": (CollectConfig, COLLECT_KEYS), "dagger": (DaggerConfig, DAGGER_KEYS),
+           "report": (ReportConfig, CLOSED_LOOP_KEYS), "demo": (demo.DemoConfig, demo.OWN_ENV_KEYS)}
 
 
 @pytest.mark.parametrize("command", SCHEMAS)

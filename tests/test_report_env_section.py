@@ -16,7 +16,6 @@ import pytest
 from focalad_rl import demo
 from focalad_rl.algos.finetune import OWN_ENV_KEYS as FINETUNE_KEYS
 from focalad_rl.cli import main
-from focalad_rl.config import ConfigError, load_config
 from focalad_rl.data.config import OWN_ENV_KEYS as COLLECT_KEYS
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS as CLOSED_LOOP_KEYS
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig
@@ -28,27 +27,10 @@ from focalad_rl.report.qualitative import QualitativeConfig
 from focalad_rl.report.results import PolicySpec, closed_loop_results
 
 CHECKPOINT = str(Path(__file__).resolve().parents[1] / "pretrained" / "focalad-highway")
-SCHEMAS = {"report": (ReportConfig, CLOSED_LOOP_KEYS), "demo": (demo.DemoConfig, demo.OWN_ENV_KEYS)}
 
 
 def test_the_demo_refuses_every_key_one_of_its_stages_sets():
     assert set(demo.OWN_ENV_KEYS) == set(COLLECT_KEYS) | set(FINETUNE_KEYS) | set(CLOSED_LOOP_KEYS)
-
-
-@pytest.mark.parametrize("command", SCHEMAS)
-def test_env_section_is_checked_by_the_env_layer_and_refuses_the_commands_own_keys(command):
-    schema, own = SCHEMAS[command]
-    config = load_config(schema, overrides=["env={reward: {collision: 50.0}, speed_limit: 25.0}"])
-    assert config.env == {"reward": {"collision": 50.0}, "speed_limit": 25.0}
-    assert schema().env == {}
-    with pytest.raises(ConfigError, match=rf"^{command}: env: env config 'reward\.colision' is unknown") as err:
-        schema(env={"reward": {"colision": 50.0}})
-    assert "\n" not in str(err.value)
-    with pytest.raises(ConfigError, match="'reward.collision' = -1.0 is out of range"):
-        schema(env={"reward": {"collision": -1.0}})
-    for key in own:
-        with pytest.raises(ConfigError, match=rf"^{command}: env\.{key} is set by the {command} section itself"):
-            schema(env={key: 0.5})
 
 
 @pytest.mark.parametrize("argv", [["report", "--before", CHECKPOINT, "--after", CHECKPOINT], ["demo", "--quick"]])

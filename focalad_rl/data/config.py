@@ -76,10 +76,8 @@ class CollectConfig:
                                     "difficulty and expert_lapses are set by collection")
 
     def __post_init__(self) -> None:
-        try:  # the env layer's validator, so a typo fails before any episode runs
-            check_env_section(self.env, OWN_ENV_KEYS, "collect")
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
+        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
+        check_env_section(self.env, OWN_ENV_KEYS, "collect")
 
 
 def split_configs(config: CollectConfig) -> dict[str, SplitConfig]:

@@ -14,7 +14,7 @@ from focalad_rl.lane_relation import in_lane_leader
 from focalad_rl.losses.score import topk_hits
 from focalad_rl.metrics import planning_errors, planning_sums, scene_motion_sums
 from focalad_rl.model import FocalAD
-from focalad_rl.model.refinement import PlanRefinement, with_lane_options
+from focalad_rl.model.refinement import PlanRefinement
 
 CRITICAL_THRESHOLD = 0.5  # critical label at or above which an agent counts as critical for top-k recall
 
@@ -49,7 +49,7 @@ def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str 
         if refinement is None:
             scored = out["plan_traj"][torch.arange(len(index)), out["plan_logits"].argmax(-1)]
         else:
-            dist = refinement.distribution(with_lane_options(out, batch))
+            dist = refinement.distribution(out, batch)
             refined = refinement.waypoints(out["plan_traj"], dist.deterministic)
             scored = refined.reshape(len(index), -1, 2)
         errors = planning_errors(scored,

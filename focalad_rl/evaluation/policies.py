@@ -43,7 +43,6 @@ from focalad_rl.envs.idm_planner import IDMPlanner
 from focalad_rl.envs.lookahead import LookaheadExpert
 from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.envs.wrappers import flatten_scene, normalised_to_waypoints
-from focalad_rl.model.refinement import with_lane_options
 from focalad_rl.process_setup import resolve_device
 
 DISCRETE_ACTION = {"type": "DiscreteMetaAction"}
@@ -152,7 +151,7 @@ class FocalADPolicy:
                     else int(logits.argmax())
                 waypoints = out["plan_traj"][0, best].reshape(-1).cpu().numpy()
             else:
-                dist = self._refinement.distribution(with_lane_options(out, scene))
+                dist = self._refinement.distribution(out, scene)
                 choice = dist.sample(self._rng()) if self.stochastic else dist.deterministic
                 waypoints = self._refinement.waypoints(out["plan_traj"], choice)[0].cpu().numpy()
         box = trajectory_space()

@@ -204,16 +204,20 @@ class PlanRefinement(nn.Module):
         if self.lane_change:
             if lane_available is None:
                 raise ValueError(f"PlanRefinement(lane_change=True) needs {LANE_KEY!r} in its inputs "
-                                 "(refinement.with_lane_options(outputs, scene))")
+                                 "(distribution(outputs, scene) reads it from the scene's map)")
             lane_logits = (self.lane_logit_init + raw[..., r + kp:]).masked_fill(~lane_available.bool(),
                                                                                  _MASKED_LOGIT)
             logits = (logits.unsqueeze(-1) + lane_logits.unsqueeze(-2)).flatten(-2)  # [..., Kp·3], mode-major
         return mean, logits, self.log_std.clamp(*LOG_STD_BOUNDS)
 
-    def distribution(self, outputs) -> ExecutedPlanDistribution:
+    def distribution(self, outputs, scene=None) -> ExecutedPlanDistribution:
         """The policy at the backbone ``outputs`` (a mapping with plan_traj, plan_logits, FEATURE_KEYS and, for a
-        lane-changing head, LANE_KEY)."""
-        lanes = outputs[LANE_KEY] if self.lane_change and LANE_KEY in outputs else None
+        lane-changing head, LANE_KEY, or else the ``scene`` the lanes are read from; only a lane-changing head
+        reads the map)."""
+        lanes = None
+        if self.lane_change:
+            lanes = outputs[LANE_KEY] if LANE_KEY in outputs else (
+                None if scene is None else lane_availability(scene["map"], scene["map_valid"], scene["ego_status"]))
         mean, logits, log_std = self(outputs["plan_traj"], outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS),
                                      lane_available=lanes)
         low, high = refinement_bounds(self.dims)

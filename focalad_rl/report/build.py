@@ -103,10 +103,8 @@ class ReportConfig:
                                     "ego_driver and action the policy's")
 
     def __post_init__(self) -> None:
-        try:  # the env layer's validator, so a typo fails before any policy loads or episode runs
-            check_env_section(self.env, OWN_ENV_KEYS, "report")
-        except ValueError as err:
-            raise ConfigError(str(err)) from None
+        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
+        check_env_section(self.env, OWN_ENV_KEYS, "report")
 
 
 CONFIG = ReportConfig
