@@ -1,13 +1,15 @@
 """The ``focalad-rl`` command: ``collect | pretrain | dagger | finetune | evaluate | mine | report | demo | bench``.
 
 Each subcommand lives in its own module exposing ``CONFIG`` (a config dataclass, optional),
-``add_arguments(parser)`` (optional) and ``run(args, config, run_dir) -> int``. Only the chosen subcommand's
-module is imported, so ``--help`` stays fast. Every subcommand takes ``--config FILE``, ``--set key=value``
-(repeatable), ``--out DIR`` and ``--name NAME``; its outputs go under one run directory with the resolved config.
-A subcommand whose config has a ``device`` field also takes ``--device auto|cpu|cuda``, checked before any
-work.
-Under ``torchrun`` (``WORLD_SIZE`` > 1) only modules with ``DATA_PARALLEL = True`` run; rank 0 makes the run
-directory and the other ranks write into the same one (focalad_rl/distributed.py).
+``add_arguments(parser)`` (optional) and ``run(args, config, run_dir) -> int``. Every subcommand takes
+``--config FILE``, ``--set key=value`` (repeatable), ``--out DIR`` and ``--name NAME``; its outputs go under one run
+directory with the resolved config. A subcommand whose config has a ``device`` field also takes
+``--device auto|cpu|cuda``, checked before any work.
+
+This module only parses: it reads no torch, so ``focalad-rl --help`` answers at once. Two modules are loaded by
+name, and only once a subcommand runs: the chosen subcommand's (:data:`COMMANDS`) and :data:`LAUNCHER`
+(focalad_rl/launch.py: config, device, torchrun process group, run directory). tests/test_layers.py reads both
+tables as imports of this module, so the layer rule sees them.
 """
 
 from __future__ import annotations
@@ -17,10 +19,9 @@ import importlib
 import sys
 from dataclasses import dataclass, fields, is_dataclass
 
-from focalad_rl.config import ConfigError, InputError, load_config
-from focalad_rl.runs import make_run_dir, refuse_overwrite
-
 DEVICE_CHOICES = ("auto", "cpu", "cuda")
+#: runs a parsed subcommand; imports torch, so it is loaded by name when a subcommand runs, not with this module
+LAUNCHER = "focalad_rl.launch"
 
 
 @dataclass(frozen=True)
@@ -96,27 +97,6 @@ def _has_device(schema) -> bool:
     return schema is not None and is_dataclass(schema) and any(f.name == "device" for f in fields(schema))
 
 
-def _device(args, config):
-    """The run's torch device when its config has one: ``--device`` overrides the config (so the saved
-    config.yaml says what ran), and ``cuda`` without a GPU fails here, before any data or model is touched."""
-    if config is None or not hasattr(config, "device"):
-        return None
-    from focalad_rl.process_setup import resolve_device  # torch (~2 s): not for --help
-
-    if getattr(args, "device", None):
-        config.device = args.device
-    return resolve_device(config.device)
-
-
-def _refuse_overwrite(name: str, args, clear: bool) -> None:
-    """A resumable command's ``--out`` / ``--name`` that already holds a run: refuse, or clear it with
-    ``--overwrite`` (``clear``: rank 0 only)."""
-    if not hasattr(args, "overwrite") or not (args.out or args.name):
-        return  # a timestamped run directory is new
-    root = args.out if args.out else f"runs/{name}/{args.name}"
-    refuse_overwrite(name, root, resume=getattr(args, "resume", False), overwrite=args.overwrite, clear=clear)
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
@@ -133,36 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         print(str(err), file=sys.stderr)
         return 2
     args = _sub_parser(name, module).parse_args(argv[1:])
-    try:
-        schema = getattr(module, "CONFIG", None)
-        config = load_config(schema, args.config, args.overrides) if schema is not None else None
-        if schema is None and (args.config or args.overrides):
-            raise ConfigError(f"focalad-rl {name} takes no config, got --config/--set")
-        device = _device(args, config)
-        # torch (~2 s): imported when a command runs, not with cli.py, so --help stays fast (see DEFERRED)
-        from focalad_rl import distributed
-
-        if distributed.launched() and not getattr(module, "DATA_PARALLEL", False):
-            raise ConfigError(f"focalad-rl {name}: runs as one process; of the subcommands only pretrain "
-                              f"runs under torchrun (WORLD_SIZE={distributed.env_world_size()})")
-        with distributed.process_group(device):
-            _refuse_overwrite(name, args, clear=False)  # every rank checks before rank 0 clears anything
-
-            def make():
-                _refuse_overwrite(name, args, clear=True)
-                # a module whose --out names its output file keeps its run directory under runs/<command>/
-                return make_run_dir(name, args.name, None if getattr(module, "OUT_IS_FILE", False) else args.out)
-
-            run_dir = distributed.from_main(make)  # rank 0's dir
-            if config is not None and distributed.is_main():
-                run_dir.save_config(config)
-            return int(module.run(args, config, run_dir) or 0)
-    except InputError as err:  # ConfigError, CheckpointError, DatasetError, SceneError, ScenarioFileError
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"focalad-rl {name}: interrupted", file=sys.stderr)
-        return 130
+    return importlib.import_module(LAUNCHER).run(name, module, args)
 
 
 if __name__ == "__main__":

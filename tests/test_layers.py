@@ -4,12 +4,16 @@ Every ``import`` and ``from ... import`` is read with :mod:`ast`, at module leve
 pyproject's package-dir mapping (``focalad_rl.envs`` → ``envs/``, ``focalad_rl.algos`` → ``algos/``). A module
 may import its own layer or a lower one, never a higher one, and the module graph has no cycle. An import inside
 a function hides a dependency from the reader, so it is allowed only for an optional dependency
-(:data:`OPTIONAL`) or where :data:`LAZY_ALLOWED` says why.
+(:data:`OPTIONAL`; :data:`DEFERRED` names the one installed package still deferred, with why). A module loaded
+by name (``importlib.import_module``) is an import too: only the CLI does that (:data:`DISPATCHERS`), from tables
+this walk reads, so those modules join the graph like any other import.
 """
 
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -33,7 +37,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("evaluation", ("focalad_rl.evaluation",)),
     ("algos", ("focalad_rl.algos",)),
     ("application", (
-        "focalad_rl.report", "focalad_rl.demo", "focalad_rl.cli", "focalad_rl.evaluate_command", "focalad_rl.mine",
+        "focalad_rl.report", "focalad_rl.demo", "focalad_rl.cli", "focalad_rl.launch", "focalad_rl.evaluate_command",
+        "focalad_rl.mine",
         "focalad_rl.bench",
         "focalad_rl.__main__",
     )),
@@ -49,13 +54,20 @@ OPTIONAL = (
     "tensorboard",  # extra [tensorboard]
 )
 
-#: Single deferred imports of an installed package, (module, imported) → why.
+#: Deferred imports of an installed package, (module, imported) → why. Only shrinks (a stale entry fails).
 DEFERRED: dict[tuple[str, str], str] = {
-    ("focalad_rl.runs", "torchrl.record.loggers"):
-        "runs.py is imported by every command and by dataset loading; torchrl (~1 s) only for training logs",
-    # cli.py imports only the chosen command's module (importlib), so `focalad-rl --help` reads no torch (~2 s)
-    ("focalad_rl.cli", "focalad_rl.process_setup"): "torch, once a command runs; --help stays at ~0.1 s",
-    ("focalad_rl.cli", "focalad_rl.distributed"): "torch, once a command runs; --help stays at ~0.1 s",
+    # torchrl costs ~0.6-1.1 s at every command's start (measured); only pretrain and finetune write training logs.
+    # Goes when RunDir.logger moves to a module those two import at module level (their call sites are
+    # algos/pretrain.py and algos/finetune.py).
+    ("focalad_rl.runs", "torchrl.record.loggers"): "torchrl only for the training logs of pretrain and finetune",
+}
+
+#: Modules that load other modules by name (``importlib.import_module``), module → why. The names they load are
+#: read from the module's own tables (:func:`_dispatched`) and join the import graph, so the layer and cycle checks
+#: see them; a by-name import anywhere else fails.
+DISPATCHERS: dict[str, str] = {
+    "focalad_rl.cli": "loads the chosen subcommand's module (COMMANDS) and the launcher (LAUNCHER) only once a "
+                      "subcommand runs, so `focalad-rl --help` reads no torch (0.05 s instead of 2-3 s)",
 }
 
 #: Modules whose function-level imports stay, module → why. An entry that no longer has one fails the test, so
@@ -93,6 +105,7 @@ class _Imports(ast.NodeVisitor):
         self.package = module if is_package else module.rpartition(".")[0]
         self.depth = 0
         self.found: list[tuple[str, int, bool]] = []
+        self.by_name: list[int] = []  # lines of importlib.import_module / __import__ calls
 
     def visit_FunctionDef(self, node):
         self.depth += 1
@@ -101,6 +114,13 @@ class _Imports(ast.NodeVisitor):
 
     visit_AsyncFunctionDef = visit_FunctionDef
     visit_Lambda = visit_FunctionDef
+
+    def visit_Call(self, node):
+        func = node.func
+        name = func.attr if isinstance(func, ast.Attribute) else func.id if isinstance(func, ast.Name) else ""
+        if name in ("import_module", "__import__"):
+            self.by_name.append(node.lineno)
+        self.generic_visit(node)
 
     def visit_Import(self, node):
         for alias in node.names:
@@ -128,17 +148,34 @@ def _owner(name: str) -> str | None:
     return None
 
 
-def _imports() -> list[tuple[str, str, int, bool]]:
-    """(importer, imported name, line, inside a function) over the whole project."""
+def _dispatched(path: Path) -> list[tuple[str, int]]:
+    """(module name, line) of what the CLI loads by name: ``LAUNCHER = "..."`` and every ``Command("...", ...)``
+    of its ``COMMANDS`` table."""
     out = []
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "LAUNCHER" for t in node.targets):
+            out.append((node.value.value, node.lineno))
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "Command":
+            out.append((node.args[0].value, node.lineno))
+    return out
+
+
+def _imports() -> tuple[list[tuple[str, str, int, bool]], dict[str, list[int]]]:
+    """(importer, imported name, line, inside a function) over the whole project, the by-name loads of
+    :data:`DISPATCHERS` included (as module-level imports: their tables are); and every module's by-name calls."""
+    out, by_name = [], {}
     for module, path in sorted(MODULES.items()):
         visitor = _Imports(module, path.name == "__init__.py")
         visitor.visit(ast.parse(path.read_text(), filename=str(path)))
         out.extend((module, name, line, in_function) for name, line, in_function in visitor.found)
-    return out
+        if visitor.by_name:
+            by_name[module] = visitor.by_name
+        if module in DISPATCHERS:
+            out.extend((module, name, line, False) for name, line in _dispatched(path))
+    return out, by_name
 
 
-IMPORTS = _imports()
+IMPORTS, BY_NAME = _imports()
 
 
 def layer_of(module: str) -> int:
@@ -173,7 +210,8 @@ def _where(module: str, lines: list[int]) -> str:
 def test_the_walk_sees_mapped_packages_and_function_level_imports():
     assert MODULES["focalad_rl.envs"] == ROOT / "envs" / "__init__.py"
     assert MODULES["focalad_rl.algos.finetune"] == ROOT / "algos" / "finetune.py"
-    assert ("focalad_rl.cli", "focalad_rl.process_setup", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
+    assert ("focalad_rl.runs", "torchrl.record.loggers", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
+    assert ("focalad_rl.cli", "focalad_rl.launch") in EDGES and ("focalad_rl.cli", "focalad_rl.mine") in EDGES
     assert ("focalad_rl.envs.base_env", "focalad_rl.envs.setups") in EDGES  # `from pkg.module import name`
     assert ("focalad_rl.algos.sb3_baseline", "focalad_rl.envs.wrappers") in EDGES  # `from pkg import name`
 
@@ -269,11 +307,30 @@ def test_function_level_imports_are_for_optional_dependencies():
                      "OPTIONAL):\n" + "\n".join(bad))
 
 
+def test_only_the_cli_loads_modules_by_name_and_they_exist():
+    bad = [f"{_where(module, lines)} loads a module by name" for module, lines in sorted(BY_NAME.items())
+           if module not in DISPATCHERS]
+    assert not bad, "importlib.import_module outside DISPATCHERS (import it at the top instead):\n" + "\n".join(bad)
+    loaded = [name for module, name, _, _ in IMPORTS if module in DISPATCHERS and name.startswith("focalad_rl")]
+    assert len(loaded) > 5 and all(name in MODULES for name in loaded), \
+        f"the CLI names modules that do not exist: {sorted(set(loaded) - set(MODULES))}"
+
+
+def test_the_cli_help_reads_no_torch():
+    """What the by-name loads are for: `focalad-rl --help` answers without importing torch."""
+    code = ("import sys, contextlib, io\nfrom focalad_rl.cli import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n    main(['--help'])\n"
+            "print(sorted(m for m in ('torch', 'torchrl', 'numpy', 'gymnasium') if m in sys.modules))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert res.stdout.split() == ["[]"], res.stdout + res.stderr
+
+
 def test_allow_lists_hold_only_live_entries():
     lazy = {module for module, name, _, in_function in IMPORTS if _lazy(module, name, in_function)}
     assert not set(LAZY_ALLOWED) - lazy, f"stale LAZY_ALLOWED entries: {sorted(set(LAZY_ALLOWED) - lazy)}"
     deferred = {(module, name) for module, name, _, in_function in IMPORTS if in_function}
     assert not set(DEFERRED) - deferred, f"stale DEFERRED entries: {sorted(set(DEFERRED) - deferred)}"
+    assert not set(DISPATCHERS) - set(BY_NAME), f"stale DISPATCHERS entries: {sorted(set(DISPATCHERS) - set(BY_NAME))}"
     stale = [edge for edge in EDGE_ALLOWED if edge not in EDGES]
     assert not stale, f"stale EDGE_ALLOWED entries: {stale}"
 
