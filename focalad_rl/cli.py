@@ -1,7 +1,8 @@
 """The ``focalad-rl`` command: ``collect | pretrain | dagger | finetune | evaluate | mine | report | demo | bench``.
 
 Each subcommand lives in its own module exposing ``CONFIG`` (a config dataclass, optional),
-``add_arguments(parser)`` (optional) and ``run(args, config, run_dir) -> int``. Every subcommand takes
+``add_arguments(parser)`` (optional), ``REMOVED_FLAGS`` ({flag: what to write instead}, optional: the flag is
+refused in one line) and ``run(args, config, run_dir) -> int``. Every subcommand takes
 ``--config FILE``, ``--set key=value`` (repeatable), ``--out DIR`` and ``--name NAME``; its outputs go under one run
 directory with the resolved config. A subcommand whose config has a ``device`` field also takes
 ``--device auto|cpu|cuda``, checked before any work.
@@ -84,6 +85,8 @@ def _sub_parser(name: str, module) -> argparse.ArgumentParser:
     parser.add_argument("--name", help="run name under runs/<command>/ (default: a timestamp)")
     if module is not None and hasattr(module, "add_arguments"):
         module.add_arguments(parser)
+    for flag, instead in getattr(module, "REMOVED_FLAGS", {}).items():
+        parser.add_argument(flag, nargs="*", action=_Removed, help=argparse.SUPPRESS, instead=instead)
     if any(action.dest == "resume" for action in parser._actions):  # resumable: never clobber a run silently
         parser.add_argument("--overwrite", action="store_true",
                             help="replace the run already in --out (its checkpoints, logs and metrics.json) "
@@ -91,6 +94,17 @@ def _sub_parser(name: str, module) -> argparse.ArgumentParser:
     if _has_device(getattr(module, "CONFIG", None)):
         parser.add_argument("--device", choices=DEVICE_CHOICES, help="override config device")
     return parser
+
+
+class _Removed(argparse.Action):
+    """A flag that was removed: one line saying what to write instead, exit status 2 (before any work)."""
+
+    def __init__(self, *args, instead: str, **kwargs):
+        self.instead = instead
+        super().__init__(*args, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.exit(2, f"error: {parser.prog}: {option_string} was removed; write {self.instead}\n")
 
 
 def _has_device(schema) -> bool:

@@ -10,12 +10,18 @@ Writes ``metrics.json`` ({"checkpoint", "open_loop": {split: flat metrics}, "clo
 "table", "records", "wall_s"}}}}; each part only when asked for) and prints tables shaped like the paper's
 (planning L2 / collision at 1/2/3 s in both conventions, motion minADE/minFDE/MR/EPA, top-k recall; closed loop
 per scenario with 95 % intervals). The checkpoint and every ``--baselines`` entry play the same held-out episodes.
+
+``--baselines POLICY|LABEL=POLICY ...`` is spelled and read the same way by ``focalad-rl report``
+(:func:`parse_baselines`): POLICY is a reference name, a checkpoint directory or an SB3 run directory; LABEL names
+the row, else the policy's own name does (a checkpoint's directory name, ``sb3-<variant>``, the reference's name).
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from focalad_rl.checkpoint import load_checkpoint, load_refinement, read_checkpoint_info
@@ -30,7 +36,7 @@ from focalad_rl.evaluation.closed_loop import (
     suite_scenarios,
 )
 from focalad_rl.evaluation.open_loop import evaluate_open_loop
-from focalad_rl.evaluation.policies import FocalADPolicy, policy_from_spec
+from focalad_rl.evaluation.policies import BASELINE_NAMES, FocalADPolicy, policy_from_spec
 from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 from focalad_rl.metrics import format_motion_table, format_planning_table
 from focalad_rl.metrics.table import format_closed_loop_table
@@ -58,6 +64,41 @@ class EvaluateConfig:
 
 CONFIG = EvaluateConfig
 
+#: ``--baselines`` of evaluate and report: one spelling, one meaning (:func:`parse_baselines`)
+BASELINES_HELP = (f"also run these policies: {', '.join(BASELINE_NAMES)}, a checkpoint directory or an SB3 run "
+                  "directory (baseline-sb3's safe export); LABEL=POLICY names its row LABEL, else the row is the "
+                  "policy's own name (a checkpoint's directory name, sb3-<variant>, the reference's name)")
+
+
+def add_baselines_argument(parser) -> None:
+    parser.add_argument("--baselines", nargs="+", action="extend", default=[], metavar="POLICY",
+                        help=BASELINES_HELP)
+
+
+def parse_baselines(items: Sequence[str], device: str = "cpu", trust_pickle: bool = False,
+                    taken: Mapping[str, str] | None = None) -> list[tuple[str, Any]]:
+    """``--baselines`` of evaluate and report: (POLICY, the policy named by its row) per item, in order.
+
+    An item is ``POLICY`` or ``LABEL=POLICY`` (an existing path is a POLICY even when it holds "="); the row is
+    LABEL, else the policy's own name (:func:`~focalad_rl.evaluation.policies.policy_from_spec` reads both).
+    ValueError, one line: an empty LABEL or POLICY, a policy that does not load, a row name another row has
+    (``taken``: row name → which row, e.g. ``{"last": "--checkpoint"}``; or an earlier item).
+    """
+    out, rows = [], dict(taken or {})
+    for item in items:
+        label, sep, word = item.partition("=")
+        if not sep or Path(item).exists():
+            word = item
+        elif not label or not word:
+            raise ValueError(f"--baselines {item!r}: write POLICY or LABEL=POLICY")
+        policy = policy_from_spec(item, device, trust_pickle)
+        if policy.name in rows:
+            raise ValueError(f"--baselines {item!r}: row name {policy.name!r} is taken by {rows[policy.name]}; "
+                             "name the row with LABEL=POLICY")
+        rows[policy.name] = item
+        out.append((word, policy))
+    return out
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("--checkpoint", required=True, help="checkpoint directory (model.safetensors + config.json)")
@@ -67,10 +108,7 @@ def add_arguments(parser) -> None:
                         help="closed-loop suites (nominal, adversarial), or one mined scenario file (hard.json of "
                              "focalad-rl mine) to replay")
     parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
-    parser.add_argument("--baselines", nargs="*", default=[], metavar="POLICY",
-                        help="also run: expert, lookahead-expert, idm-planner, idm-mobil-planner, constant-velocity, "
-                             "a checkpoint directory or an SB3 run "
-                             "directory (baseline-sb3's safe export); LABEL=POLICY names its row")
+    add_baselines_argument(parser)
     parser.add_argument("--trust-pickle", action="store_true",
                         help="also load an SB3 .zip without a safe export via PPO.load, which unpickles it: "
                              "a crafted file runs code on this machine; only for files you made yourself")
@@ -117,8 +155,8 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
             suite_scenarios(suites)
             held_out_seeds(config.episodes_per_scenario, config.seed_base)
         read_checkpoint_info(checkpoint)  # the policy loads lazily; a wrong path should fail before any episode
-        policies = [FocalADPolicy(checkpoint, device=device)] + [policy_from_spec(spec, device, trust_pickle)
-                                                                  for spec in baselines]
+        policy = FocalADPolicy(checkpoint, device=device)
+        policies = [policy] + [p for _, p in parse_baselines(baselines, device, trust_pickle, taken={policy.name: "--checkpoint"})]
     except ValueError as err:
         raise ConfigError(f"evaluate: {err}") from None
     if mined is not None:

@@ -10,9 +10,11 @@ sets, training 700000:800000 for fine-tuning pools). ``--out`` is the scenario f
 :mod:`focalad_rl.evaluation.scenario_file`); the run directory (``runs/mine/<name>``) gets a copy as
 ``metrics.json``. Prints the attack success rate per scenario with 95 % Wilson intervals.
 
-Its config (``--config``/``--set``) has one section, ``env:``: further env config every episode (both the policy
-under test and the certificate) plays in, as finetune's and evaluate's; the file records it as ``search.env``
-(only when not empty) and a replay plays it.
+Its config (``--config``/``--set``): ``duration`` (s per episode, ``--set duration=15``, as finetune's),
+``device`` (of a network policy; ``--device`` as every command's) and the ``env:`` section: further env config every
+episode (both the policy under test and the certificate) plays in, as finetune's and evaluate's; the file records it
+as ``search.env`` (only when not empty) and a replay plays it. The search itself (seeds, budget, workers) is set on
+the command line.
 """
 
 from __future__ import annotations
@@ -36,8 +38,10 @@ OUT_IS_FILE = True
 
 @dataclass
 class MineConfig:
-    """``focalad-rl mine``: the search itself is set on the command line; the config holds the env section."""
+    """``focalad-rl mine``: the search itself is set on the command line; the config holds the episodes' settings."""
 
+    duration: float = param(15.0, low=1.0, high=300.0, doc="s per episode (written to the file as search.duration)")
+    device: str = param("cpu", choices=("auto", "cpu", "cuda"), doc="device of a network policy")
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
                                 doc="further env config of every mined episode (envs/config.py: reward weights, "
                                     "detection_noise, …), as evaluate's env section; difficulty, duration, "
@@ -49,6 +53,8 @@ class MineConfig:
 
 
 CONFIG = MineConfig
+#: flags that were removed: the CLI refuses them in one line saying what to write (focalad_rl/cli.py)
+REMOVED_FLAGS = {"--duration": "--set duration=SECONDS (a config key, as finetune's)"}
 
 
 def add_arguments(parser) -> None:
@@ -57,12 +63,9 @@ def add_arguments(parser) -> None:
                         help="adversarial scenarios to mine ('adversarial' = all five)")
     parser.add_argument("--base-seeds", required=True, metavar="A:B", help="base seeds A … B-1 per scenario")
     parser.add_argument("--budget", type=int, default=8, help="candidate draws per base episode (B)")
-    parser.add_argument("--duration", type=float, default=15.0, help="s per episode")
     parser.add_argument("--workers", type=int, default=1, help="processes (one base episode per task)")
     parser.add_argument("--certify-all", action="store_true",
                         help="play every draw with the certificate too and search the whole budget (calibration)")
-    parser.add_argument("--device", dest="policy_device", default="cpu", choices=("auto", "cpu", "cuda"),
-                        help="device of a network policy")
 
 
 def format_asr_table(asr: dict) -> str:
@@ -85,18 +88,16 @@ def run(args, config: MineConfig, run_dir) -> int:
         seeds = parse_seed_range(args.base_seeds)
         if args.budget < 1 or args.workers < 1:
             raise ValueError(f"--budget ({args.budget}) and --workers ({args.workers}) must be at least 1")
-        if not 1.0 <= args.duration <= 300.0:
-            raise ValueError(f"--duration {args.duration} is out of range [1, 300] s")
-        policy = policy_from_spec(args.policy, args.policy_device)
+        policy = policy_from_spec(args.policy, config.device)
     except ValueError as err:
         raise ConfigError(f"mine: {err}") from None
-    result = mine(policy, scenarios, seeds, args.budget, args.duration, args.workers, args.certify_all,
+    result = mine(policy, scenarios, seeds, args.budget, config.duration, args.workers, args.certify_all,
                   env=config.env)
     search = {"method": "random", "budget": args.budget, "seed_range": seed_range_of(seeds),
-              "base_seeds": [seeds[0], seeds[-1] + 1], "scenarios": scenarios, "duration": args.duration,
+              "base_seeds": [seeds[0], seeds[-1] + 1], "scenarios": scenarios, "duration": config.duration,
               "certify_all": bool(args.certify_all), **({"env": dict(config.env)} if config.env else {})}
     data = scenario_file(policy, args.policy, result, search)
-    out = Path(args.out) if args.out else run_dir.path / "hard.json"
+    out = Path(args.out) if args.out else run_dir.root / "hard.json"
     write_json_atomic(out, data, strict=True)
     run_dir.write_metrics(data)
     print(f"## attack success rate of {policy.name} at budget {args.budget} ({len(seeds)} base seeds per "

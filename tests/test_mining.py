@@ -172,10 +172,11 @@ def test_mine_command_writes_the_file_and_refuses_bad_seeds(tmp_path, capsys, mo
     assert "mining range" in capsys.readouterr().err
     out = tmp_path / "hard.json"
     code = main(["mine", "--policy", "constant-velocity", "--scenarios", "sudden-brake", "--base-seeds",
-                 f"{SEED}:{SEED + 1}", "--budget", "1", "--duration", str(DURATION), "--out", str(out),
+                 f"{SEED}:{SEED + 1}", "--budget", "1", "--set", f"duration={DURATION}", "--out", str(out),
                  "--name", "t"])
     assert code == 0
     data = load_scenario_file(out)
+    assert data["search"]["duration"] == DURATION
     assert data["mined_against"] == {"name": "constant-velocity", "spec": "constant-velocity",
                                      "weights_sha256": None}
     assert data["search"]["base_seeds"] == [SEED, SEED + 1] and data["search"]["seed_range"] == "held-out"

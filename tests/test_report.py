@@ -149,13 +149,17 @@ def test_after_seeds_make_open_loop_findings_use_the_seed_spread(workspace):
 
 def test_bad_baseline_is_one_line_error(workspace, capsys):
     root = workspace["root"]
-    assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--baselines",
-                 "no-equals-sign", "--out", str(root / "bad")]) == 2
-    assert "NAME=CKPT" in capsys.readouterr().err
-    assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--baseline",
-                 "no-equals-sign", "--out", str(root / "bad")]) == 2  # the old spelling: a deprecation line too
-    err = capsys.readouterr().err
-    assert "--baseline is deprecated" in err and "NAME=CKPT" in err
+    for word, expect in (("no-such-policy", "'no-such-policy'"), ("=expert", "write POLICY or LABEL=POLICY"),
+                         ("after=idm-planner", "row name 'after' is taken")):
+        assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--baselines",
+                     word, "--out", str(root / "bad")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and expect in err, err
+    with pytest.raises(SystemExit, match="2"):  # the old spelling: removed, says what to write (argparse's exit)
+        main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--baseline",
+              "x=idm-planner", "--out", str(root / "bad")])
+    assert capsys.readouterr().err.strip() == ("error: focalad-rl report: --baseline was removed; write "
+                                               "--baselines POLICY|LABEL=POLICY ... (as evaluate)")
     assert main(["report", "--before", str(root / "before"), "--after", str(root / "nowhere"),
                  "--out", str(root / "bad")]) == 2
     assert main(["report", "--before", str(root / "before"), "--after", str(root / "after"), "--data",

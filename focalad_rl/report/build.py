@@ -4,6 +4,10 @@
         --baselines no-elai=runs/pretrain/no-elai/checkpoints/last --data data/highway \
         --run runs/finetune/x --out reports/x
 
+``--baselines POLICY|LABEL=POLICY ...`` is evaluate's (:func:`focalad_rl.evaluate_command.parse_baselines`): the
+same policies, the row named LABEL or else the policy's own name; the report's own rows (before, after,
+after-seed<i>, the references) are taken.
+
 1. evaluate (or reuse from the cache, :mod:`focalad_rl.report.cache`): open loop on the dataset splits for
    every FocalAD checkpoint; closed loop for every policy plus the references (expert, lookahead-expert,
    idm-planner, constant-velocity, as far as the evaluation package provides them) on the same held-out
@@ -41,12 +45,10 @@ as ``closed_loop.protocol.env``; ``env: {}`` changes nothing (the same cache key
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import shlex
 import shutil
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,7 +58,7 @@ from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import load_manifest
 from focalad_rl.data.shards import DatasetError
 from focalad_rl.envs.config import check_env_section
-from focalad_rl.evaluate_command import EvaluateConfig
+from focalad_rl.evaluate_command import EvaluateConfig, add_baselines_argument, parse_baselines
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig
 from focalad_rl.metrics.closed_loop import collision_increase_factor
 from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
@@ -108,17 +110,15 @@ class ReportConfig:
 
 
 CONFIG = ReportConfig
+#: flags that were removed: the CLI refuses them in one line saying what to write (focalad_rl/cli.py)
+REMOVED_FLAGS = {"--baseline": "--baselines POLICY|LABEL=POLICY ... (as evaluate)"}
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--before", required=True,
                         help="checkpoint before fine-tuning (e.g. the pretrained one)")
     parser.add_argument("--after", required=True, help="checkpoint after fine-tuning")
-    parser.add_argument("--baselines", nargs="+", action="extend", default=[], metavar="NAME=CKPT",
-                        help="also compare NAME: a checkpoint directory or an SB3 run directory / .zip (the "
-                             "spelling of evaluate --baselines; NAME is required here)")
-    # the old spelling, one NAME=CKPT per flag: still accepted, with a deprecation line
-    parser.add_argument("--baseline", dest="baseline_deprecated", action="append", default=[], help=argparse.SUPPRESS)
+    add_baselines_argument(parser)
     parser.add_argument("--after-seed", action="append", default=[], metavar="CKPT",
                         help="the same fine-tune from another training seed: scored open loop (rows after-seed1, "
                              "...), so open-loop findings need the change beyond the seed spread (repeatable)")
@@ -136,16 +136,13 @@ def run(args, config: ReportConfig, run_dir) -> int:
         config.closed_loop.workers = args.workers
     if args.no_cache:
         config.cache = False
-    if args.baseline_deprecated:
-        print("report: --baseline is deprecated, write --baselines NAME=CKPT [NAME=CKPT ...] (as evaluate does)",
-              file=sys.stderr)
-    items = [*args.baselines, *args.baseline_deprecated]
-    baselines = {}
-    for item in items:
-        name, sep, source = item.partition("=")
-        if not sep or not name or not source:
-            raise ConfigError(f"report: --baselines expects NAME=CKPT, got {item!r}")
-        baselines[name] = source
+    items = args.baselines
+    try:  # evaluate's rule; the report's own rows are taken
+        taken = {name: "the report's own row" for name in RESERVED_NAMES}
+        taken.update({f"after-seed{i}": "--after-seed" for i in range(1, len(args.after_seed) + 1)})
+        baselines = {policy.name: word for word, policy in parse_baselines(items, taken=taken)}
+    except ValueError as err:
+        raise ConfigError(f"report: {err}") from None
     for empty in (run_dir.logs, run_dir.checkpoints):  # the CLI makes them for every command; unused here
         if empty.is_dir() and not any(empty.iterdir()):
             empty.rmdir()

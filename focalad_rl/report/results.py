@@ -1,7 +1,7 @@
 """Evaluation of every policy the report compares, through the cache.
 
 A report compares *roles*: "before" (the pretrained checkpoint), "after" (the fine-tuned one), any number of
-named baselines (FocalAD checkpoints or SB3 .zip files) and the references (the privileged expert and constant
+named baselines (any policy ``evaluate --baselines`` takes) and the references (the privileged expert and constant
 velocity, which bound the range: the expert should rarely crash, constant velocity shows the adversaries'
 bite; the lookahead expert and the IDM planner, where the evaluation package provides them, say what is
 solvable through the same interface and what a rule-based planner manages). Open loop scores the FocalAD checkpoints on dataset splits; closed loop drives every policy through the
@@ -23,7 +23,7 @@ from focalad_rl.evaluation.closed_loop import (
     held_out_seeds,
     suite_scenarios,
 )
-from focalad_rl.evaluation.policies import BASELINE_NAMES, policy_from_spec
+from focalad_rl.evaluation.policies import BASELINE_NAMES, SB3Policy, policy_from_spec
 from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 from focalad_rl.report.cache import EvaluationCache, checkpoint_fingerprint, dataset_fingerprint, file_sha256
 
@@ -47,8 +47,10 @@ class PolicySpec:
     Attributes:
         name: row label in every table and key in metrics.json.
         role: one of :data:`ROLES`.
-        kind: "focalad" (checkpoint directory), "sb3" (.zip) or "reference" (one of :data:`REFERENCES`).
-        source: the checkpoint directory, the .zip path, or the reference's name.
+        kind: "focalad" (checkpoint directory), "sb3" (a run directory or spec file of baseline-sb3's safe export,
+            or a .zip) or "reference" (a policy by name: one of :data:`REFERENCES` or the other
+            ``evaluation.policies.BASELINE_NAMES``).
+        source: the checkpoint directory, the SB3 path, or the policy's name.
     """
 
     name: str
@@ -61,22 +63,27 @@ class PolicySpec:
         """Infer the kind from ``source``; raises ValueError naming what is missing."""
         if role not in ROLES:
             raise ValueError(f"role {role!r} is not one of {ROLES}")
-        if source in REFERENCES:
+        if source in BASELINE_NAMES:
             return cls(name, role, "reference", source)
         path = Path(source)
-        if path.suffix == ".zip" and path.is_file():
+        if SB3Policy.handles(path):
             return cls(name, role, "sb3", str(path))
         if (path / "config.json").is_file():
             return cls(name, role, "focalad", str(path))
-        raise ValueError(f"{name}: {source} is neither a checkpoint directory (with config.json), an SB3 "
-                         f".zip nor one of {list(REFERENCES)}")
+        raise ValueError(f"{name}: {source} is neither a checkpoint directory (with config.json), an SB3 run "
+                         f"directory or .zip nor one of {list(BASELINE_NAMES)}")
 
     def fingerprint(self) -> dict[str, str]:
         """What the policy's behaviour is a function of (see :mod:`focalad_rl.report.cache`)."""
         if self.kind == "focalad":
             return {"kind": "focalad", **checkpoint_fingerprint(self.source)}
         if self.kind == "sb3":
-            return {"kind": "sb3", "zip_sha256": file_sha256(self.source)}
+            path = Path(self.source)
+            if path.suffix == ".zip":
+                return {"kind": "sb3", "zip_sha256": file_sha256(path)}
+            export = path if path.is_dir() else path.parent  # the safe export: weights + spec
+            return {"kind": "sb3", "weights_sha256": file_sha256(export / SB3Policy.WEIGHTS_FILE),
+                    "spec_sha256": file_sha256(export / SB3Policy.SPEC_FILE)}
         return {"kind": "reference", "policy": self.source, "version": focalad_rl.__version__}
 
     def evaluable(self):
