@@ -1,8 +1,8 @@
-"""The generated result tables of README.md and docs/results/summary.md, from committed files under docs/results/
-(no number typed by hand).
+"""The generated result tables of docs/results/summary.md, from committed files under docs/results/ (no number
+typed by hand); the README's short summary quotes the same functions' numbers (tests/test_readme_results.py).
 
     .venv/bin/python scripts/readme_results.py            # print the blocks
-    .venv/bin/python scripts/readme_results.py --write    # replace them in README.md and docs/results/summary.md
+    .venv/bin/python scripts/readme_results.py --write    # replace them in docs/results/summary.md
 
 Each block sits between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` in the pages of :data:`PAGES`;
 tests/test_readme_results.py checks that every page holds exactly what this script generates.
@@ -17,7 +17,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
-README = ROOT / "README.md"
 SUMMARY = RESULTS / "summary.md"
 #: row order of the closed-loop table: the shipped planners, then the references (best first)
 ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "sb3-discrete", "sb3-trajectory",
@@ -99,8 +98,8 @@ def leader_block() -> str:
 
 BLOCKS = {"closed-loop": closed_loop_block, "bite": bite_block, "asr": asr_block, "ablation": ablation_block,
           "leader": leader_block}
-#: the page → the blocks it holds: the README a short summary, docs/results/summary.md every table
-PAGES = {README: ("closed-loop", "asr"), SUMMARY: tuple(BLOCKS)}
+#: the page → the blocks it holds (the README has a few sentences instead, checked by tests/test_readme_results.py)
+PAGES = {SUMMARY: tuple(BLOCKS)}
 
 
 def block_pattern(name: str) -> re.Pattern:
@@ -113,7 +112,7 @@ def marked(name: str, block: str) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--write", action="store_true", help="replace the blocks in README.md")
+    parser.add_argument("--write", action="store_true", help="replace the blocks in docs/results/summary.md")
     args = parser.parse_args()
     if not args.write:
         for name, make in BLOCKS.items():

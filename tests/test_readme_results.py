@@ -1,5 +1,6 @@
 """The README's and docs/results/summary.md's results quote the committed result files (a changed result must
-change them too)."""
+change them too). Prose is compared with its line breaks and runs of spaces folded, so rewrapping a paragraph never
+fails a test; the numbers and the words tying each to its policy do."""
 
 import importlib.util
 import json
@@ -8,15 +9,21 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
-SUMMARY = (RESULTS / "summary.md").read_text()  # the results with their commands; the README shows two tables
+SUMMARY = (RESULTS / "summary.md").read_text()  # the results with their commands; the README a few sentences
 FLAT = " ".join(SUMMARY.split())  # prose checks ignore line breaks
+README = " ".join((ROOT / "README.md").read_text().split())
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("readme_results", ROOT / "scripts" / "readme_results.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def test_generated_tables_are_current():
     """Every page's tables are exactly what scripts/readme_results.py makes of the committed files."""
-    spec = importlib.util.spec_from_file_location("readme_results", ROOT / "scripts" / "readme_results.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = _script()
     assert set(module.PAGES[module.SUMMARY]) == set(module.BLOCKS)  # the summary holds every table
     for page, names in module.PAGES.items():
         text = page.read_text()
@@ -54,3 +61,37 @@ def test_ppo_throughput_matches_the_benchmark_output():
     assert f"and {runs['focalad_multisync']:.1f} frames/s with two collector workers" in FLAT
     assert f"{summary['ratio_single_vs_sb3_fast']:.2f}× and {summary['ratio_vs_sb3_fast']:.2f}× SB3 on our fast" in FLAT
     assert f"({runs['sb3_fast']:.1f} frames/s, same envs and cores" in FLAT
+
+
+def test_the_readme_summary_quotes_the_committed_results():
+    """The README's Results paragraph: each rate as scripts/readme_results.py formats it from docs/results."""
+    pct = _script().pct
+    runs = {d: json.loads((RESULTS / f"closed_loop_d{d}.json").read_text())["closed_loop"] for d in ("0.5", "1.0")}
+
+    def adv(name: str, d: str) -> str:
+        failure = runs[d]["policies"][name]["table"]["adversarial"]["failure"]
+        return pct(failure["rate"], failure["ci"])
+
+    def asr(name: str) -> str:
+        pooled = json.loads((RESULTS / "mined" / f"{name}_b8.json").read_text())
+        assert pooled["search"]["budget"] == 8
+        low, high = pooled["asr"]["pooled"]["ci95"]
+        return f"{100 * pooled['asr']['pooled']['rate']:.0f}% [{100 * low:.0f}, {100 * high:.0f}]"
+
+    for run in runs.values():
+        assert run["protocol"]["episodes_per_scenario"] == 40 and run["protocol"]["duration"] == 15.0
+    nominal = runs["0.5"]["policies"]["focalad-highway"]["table"]["scenarios"]["nominal"]["failure"]
+    assert nominal["rate"] == 0.0  # "fails no nominal episode"
+    for phrase in (
+        "40 held-out episodes per scenario",
+        (f"fails no nominal episode and {adv('focalad-highway', '0.5')} of the adversarial ones, against "
+         f"{adv('sparsedrive-highway', '0.5')} for the same recipe without ELAI and FLA (`sparsedrive-highway`) and "
+         f"{adv('idm-planner', '0.5')} for the rule-based `idm-planner`"),
+        (f"at d 1.0 it fails {adv('focalad-highway', '1.0')} (`idm-planner` {adv('idm-planner', '1.0')}, the "
+         f"lookahead expert {adv('lookahead-expert', '1.0')})"),
+        (f"(`pretrained/focalad-highway-ppo`) fails {adv('focalad-highway-ppo', '0.5')} at d 0.5 and "
+         f"{adv('focalad-highway-ppo', '1.0')} at d 1.0"),
+        f"budget 8) is {asr('focalad-highway')} before it and {asr('focalad-highway-ppo')} after",
+        "[docs/results/README.md](docs/results/README.md)",
+    ):
+        assert phrase in README, f"README.md no longer says: {phrase}"
