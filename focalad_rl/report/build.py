@@ -31,7 +31,8 @@ metrics.json::
      "headline": one sentence: what changed significantly (findings.headline_sentence),
      "increase_rate": {"closed_loop" | "open_loop": {name: {"nominal", "adversarial", "factor"}}},
      "training": {"run", "source", "curves": {name: [[frames, value], ...]}} | null,
-     "qualitative": [case with "files", "replay_failed", "replay_endings", "replay_matches"], "qualitative_note",
+     "qualitative": [case with "files", "replay_failed", "replay_endings", "replay_matches"
+                     (and "adversary", the draw, for a mined file's episode)], "qualitative_note",
      "figures": {"headline", "increase_rate", "training_curves": path (each only when drawn)}, "cache": {...},
      "timing_s": {...}}
 
@@ -60,6 +61,7 @@ from focalad_rl.data.shards import DatasetError
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluate_command import EvaluateConfig, add_baselines_argument, parse_baselines
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig
+from focalad_rl.evaluation.scenario_file import load_scenario_file
 from focalad_rl.metrics.closed_loop import collision_increase_factor
 from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
 from focalad_rl.report.curves import read_training_curves
@@ -309,6 +311,10 @@ def _qualitative(closed: dict[str, Any], specs: list[PolicySpec], config: Report
     _stage("qualitative", f"replaying {len(cases)} episode(s)")
     sources = {s.name: s.source for s in specs[:2]}
     protocol = closed["protocol"]
+    if protocol.get("mined"):  # a mined file's episode replays its draw, as the evaluation played it
+        draws = {(e["scenario"], int(e["seed"])): e["adversary"]
+                 for e in load_scenario_file(protocol["suites"][0])["scenarios"]}
+        cases = [{**case, "adversary": dict(draws[(case["scenario"], case["seed"])])} for case in cases]
     # the episodes' own env section (a mined file's search.env merged with the report's), as they were played
     written = [write_evidence(case, sources, protocol["difficulty"], protocol["duration"], target, q, out,
                               env=protocol.get("env"))

@@ -3,7 +3,8 @@
 Both policies played the same (scenario, seed) episodes, so their records pair up. An episode is "fixed" when
 "before" failed (any ending but the time limit) and "after" did not, "regressed" for the reverse. Each chosen
 episode is replayed once per policy (same env config and seed as the evaluation, the same deterministic
-:class:`~focalad_rl.evaluation.policies.FocalADPolicy` actions) and every decision is drawn as an ego-centred
+:class:`~focalad_rl.evaluation.policies.FocalADPolicy` actions; an episode of a mined scenario file with its mined
+adversary draw, as :func:`~focalad_rl.evaluation.scenario_file.replay` plays it) and every decision is drawn as an ego-centred
 bird's-eye view (:func:`focalad_rl.envs.render.ego_view`: road up, 7 px/m by default, so a car is 35 x 14 px)
 with the model's plan, predicted motions and ELAI's numbered top-k links (:mod:`focalad_rl.report.overlay`).
 
@@ -98,10 +99,12 @@ def ego_view_config(config: QualitativeConfig):
 
 
 def replay_with_evidence(checkpoint: str | Path, scenario: str, seed: int, difficulty: float, duration: float,
-                         label: str, view, env_section: dict[str, Any] | None = None) -> dict[str, Any]:
+                         label: str, view, env_section: dict[str, Any] | None = None,
+                         adversary: dict[str, float] | None = None) -> dict[str, Any]:
     """Play one episode with ``checkpoint`` and draw each decision's evidence on an ego view ``view``;
     ``env_section``: further env config, merged after the protocol's and the policy's keys as the closed loop
-    does.
+    does; ``adversary``: the adversary's parameters fixed by name (a mined draw, set at reset as
+    :func:`~focalad_rl.evaluation.closed_loop.run_episode` does), else drawn at ``difficulty``.
 
     Returns:
         ``{"frames": [[H, W, 3] uint8, ...] (one per decision, plus the final state), "times": [s, ...],
@@ -112,7 +115,7 @@ def replay_with_evidence(checkpoint: str | Path, scenario: str, seed: int, diffi
     env = gym.make(env_id(scenario),
                    config={**policy.env_config, "difficulty": difficulty, "duration": duration,
                                                **(env_section or {})})
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options={"config": {"adversary": dict(adversary)}} if adversary else None)
     base = env.unwrapped
     out: dict[str, Any] = {"frames": [], "times": [], "speeds": [], "links": []}
     terminated = truncated = False
@@ -183,7 +186,7 @@ def write_evidence(case: dict[str, Any], checkpoints: dict[str, str], difficulty
                    out_dir: str | Path, config: QualitativeConfig, relative_to: str | Path,
                    env: dict[str, Any] | None = None) -> dict[str, Any]:
     """Replay ``case`` with each of ``checkpoints`` ({"before": dir, "after": dir}) under the evaluation's env
-    section ``env`` and write its files.
+    section ``env`` (and, for an episode of a mined file, with its draw ``case["adversary"]``) and write its files.
 
     Returns:
         ``case`` plus ``{"replay_failed": {label: bool}, "replay_endings": {label: str}, "replay_matches": bool,
@@ -195,7 +198,7 @@ def write_evidence(case: dict[str, Any], checkpoints: dict[str, str], difficulty
     stem = f"{case['kind']}-{case['scenario']}-seed{case['seed']}"
     view = ego_view_config(config)
     replays = {label: replay_with_evidence(path, case["scenario"], case["seed"], difficulty, duration, label, view,
-                                           env)
+                                           env, case.get("adversary"))
                for label, path in checkpoints.items()}
     length = max(len(r["frames"]) for r in replays.values())
     moments = [compose_frame(case, replays, i) for i in range(length)]
