@@ -28,12 +28,13 @@ from focalad_rl import scene as S
 from focalad_rl.algos.value_head import ValueMLP
 from focalad_rl.model import FocalAD
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, gumbel_noise
-from focalad_rl.model.refinement import FEATURE_KEYS, LANE_KEY, PlanRefinement, with_lane_options
+from focalad_rl.model.refinement import FEATURE_KEYS, SCENE_INPUTS, PlanRefinement, with_lane_options
 
 #: env observation keys the backbone reads (masks arrive as int8 0/1 from the env, bool from datasets)
 SCENE_KEYS = S.OBSERVATION_KEYS
-#: backbone outputs (and the lanes beside the ego, from the map) stored in the batch at collection, reused by the update
-CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, LANE_KEY)
+#: backbone outputs (and the lanes beside the ego and their gaps, from the scene) stored in the batch at collection,
+#: reused by the update
+CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, *SCENE_INPUTS)
 CHOICE_KEY = "choice"  # [.., 1 + R]: plan mode, refinement — what PPO's log-prob scores
 LOG_PROB_KEY = "choice_log_prob"
 ACTION_KEY = "action"  # [.., 12]: the waypoints the env executes
@@ -67,7 +68,7 @@ class FocalADActorCritic(nn.Module):
         """{key: tensor} for CACHED_KEYS from scene tensors with batch dims [...] (masks int8 or bool)."""
         fields = S.with_bool_masks({k: scene[k] for k in SCENE_KEYS})
         out = self.model(TensorDict(fields, batch_size=fields["agents"].shape[:-3]))
-        return with_lane_options({k: out.get(k) for k in CACHED_KEYS if k != LANE_KEY}, fields)
+        return with_lane_options({k: out.get(k) for k in CACHED_KEYS if k not in SCENE_INPUTS}, fields)
 
     def distribution(self, cached: Mapping[str, torch.Tensor]) -> ExecutedPlanDistribution:
         """π(· | s) from the backbone outputs ``cached`` (differentiable in the head's parameters)."""
@@ -136,10 +137,10 @@ def collection_policy(actor_critic: FocalADActorCritic, hold_decisions: int = 1,
 
 def make_actor_critic(model: FocalAD, dims: tuple[str, ...] = ("acceleration",), init_std=None,
                       hidden_dim: int = 128, value_hidden_dim: int = 128, lane_change: bool = False,
-                      lane_change_logit: float = -3.0) -> FocalADActorCritic:
+                      lane_change_logit: float = -3.0, gap_features: bool = False) -> FocalADActorCritic:
     """A fresh refinement head (mean 0 and keep-lane argmax: the pretrained plan exactly) and critic around
     ``model``."""
     head = PlanRefinement(model.feature_dim, model.config.plan_modes, dims, hidden_dim, init_std, lane_change,
-                          lane_change_logit)
+                          lane_change_logit, gap_features)
     device = next(model.parameters()).device
     return FocalADActorCritic(model, head, value_hidden_dim).to(device)

@@ -5,7 +5,8 @@ The story, top to bottom:
 1. load the pretrained checkpoint, freeze it, and put a fresh refinement head (the actor: the executed plan's
    acceleration, optionally its lateral offset, and the plan-mode logits; mean 0 = the pretrained plan) and a
    critic on its ELAI features beside it (``algos/actor.py``);
-2. keep a frozen copy of the fresh head as the prior (``algos/prior.py``);
+2. keep a frozen copy of the fresh head as the prior (``algos/prior.py``) and, with ``ppo.anchor_coeff`` > 0, the
+   backbone's outputs on nominal dataset states where the head is held to it (``algos/anchor.py``);
 3. one Adam group per part — head, log σ, critic — each with its own learning rate and schedule;
 4. build the mixture envs (curriculum: the adversarial share ramps 0.1 → 0.9; optional online adversary pool)
    and the ``ppo.collector`` backend that steps them;
@@ -37,6 +38,7 @@ from tqdm import tqdm
 
 from focalad_rl.algos.actor import CHOICE_KEY, FocalADActorCritic, collection_policy, make_actor_critic
 from focalad_rl.algos.adversary_pool import AdversaryPool, PoolConfig
+from focalad_rl.algos.anchor import anchor_states
 from focalad_rl.algos.collectors import make_collector
 from focalad_rl.algos.finetune_env import env_factories
 from focalad_rl.algos.ppo_config import PPOConfig
@@ -83,6 +85,8 @@ class FinetuneConfig:
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
                                 doc="further env config of the training envs (envs/config.py: reward weights, "
                                     "scenario_weights, …); difficulty and duration are set above")
+    anchor_data: str = param("data/highway-lapses", doc="dataset of the anchor's states (ppo.anchor_coeff > 0)")
+    anchor_split: str = param("nominal-train", doc="its split: expert driving in nominal traffic")
     ppo: PPOConfig = field(default_factory=PPOConfig)
     pool: PoolConfig = field(default_factory=PoolConfig)
     checkpoint_every: int = param(5, low=1, doc="batches between checkpoints")
@@ -144,20 +148,22 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     if resume:
         init = info["meta"].get("init", init)
     actor_critic = make_actor_critic(model, tuple(ppo.refinement), ppo.init_std(), ppo.hidden_dim, ppo.hidden_dim,
-                                     ppo.lane_change, ppo.lane_change_logit)
+                                     ppo.lane_change, ppo.lane_change_logit, ppo.gap_features)
     fine_tuned = load_refinement(model, info, extra)
     if fine_tuned is not None:  # continue from a fine-tuned head (a resume, or fine-tuning a fine-tuned model)
-        if (fine_tuned.dims, fine_tuned.lane_change) != (actor_critic.refinement.dims, ppo.lane_change):
-            raise ConfigError(f"finetune: {start_from} refines {list(fine_tuned.dims)} with lane_change "
-                              f"{fine_tuned.lane_change}, ppo.refinement is {ppo.refinement} with ppo.lane_change "
-                              f"{ppo.lane_change}")
+        if fine_tuned.spec() != actor_critic.refinement.spec():
+            raise ConfigError(f"finetune: {start_from}'s refinement head is {fine_tuned.spec()}, the ppo section "
+                              f"builds {actor_critic.refinement.spec()} (ppo.refinement, lane_change, gap_features, "
+                              "hidden_dim)")
         actor_critic.refinement.load_state_dict(fine_tuned.state_dict())
         if "value_head.net.0.weight" in extra:
             actor_critic.value_head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items()
                                                      if k.startswith("value_head.")})
 
-    # 2. the prior: the head before the first update
+    # 2. the prior: the head before the first update; the anchor's nominal states, where the head stays the prior
     prior = RefinementPrior(actor_critic.refinement)
+    anchor = (anchor_states(actor_critic, config.anchor_data, config.anchor_split, ppo.anchor_samples, ppo.seed)
+              if ppo.anchor_coeff > 0 else None)
 
     # 3. optimiser (one group per part, each its own rate), return statistics, KL coefficient, counters
     groups = [("actor", actor_critic.actor_parameters(), ppo.lr),
@@ -232,7 +238,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                 estimate_advantages(batch, actor_critic, ppo.gamma, lmbda, return_scale)
                 ev_before = explained_variance(batch)
                 inputs = UpdateInputs(batch.reshape(-1), actor_critic, prior, optimizer, ppo, kl_coeff.value,
-                                      faults, train_actor=not warming_up, epochs=ppo.epochs)
+                                      faults, train_actor=not warming_up, epochs=ppo.epochs, anchor=anchor)
                 if warming_up:  # the targets bootstrap from the critic itself: re-estimate as it learns
                     for _ in range(WARMUP_REFITS):
                         inputs.epochs = max(1, ppo.critic_warmup_epochs // WARMUP_REFITS)

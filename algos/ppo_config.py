@@ -61,6 +61,13 @@ class PPOConfig:
     hold_mode_decisions: int = param(1, low=1, high=100,
                                      doc="decisions each mode/lane draw (Gumbel noise) is held for while collecting "
                                          "(2: a sampled change lasts 1 s, which takes the pretrained planner one lane over)")
+    gap_features: bool = param(False, doc="the head also reads the gaps ahead and behind in the ego's and the next "
+                                          "lanes (lane_relation.side_lane_gaps): whether a change is safe")
+    anchor_coeff: float = param(0.0, low=0.0, high=1000.0,
+                                doc="weight of KL(π ‖ π_pretrained) on expert-driven nominal dataset states "
+                                    "(algos/anchor.py): keeps the refinement off in ordinary traffic; 0: off")
+    anchor_samples: int = param(4096, low=1, high=10_000_000,
+                                doc="dataset scenes the anchor draws its minibatches from (cached once)")
     hidden_dim: int = param(128, low=8, high=4096, doc="width of the refinement head and of the value MLP")
     lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement head (fresh, small)")
     log_std_lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement's log σ, its own group")

@@ -73,6 +73,8 @@ class UpdateInputs:
         batch: flat [N] batch with CACHED_KEYS, choice, choice_log_prob, advantage, value_target.
         train_actor: False while the critic warms up (only the value loss is stepped).
         epochs: passes over the batch.
+        anchor: [S] cached backbone outputs of nominal dataset states (``algos/anchor.py``), or None; each
+            minibatch adds ``ppo.anchor_coeff`` · KL to the prior on as many of them, drawn at random.
     """
 
     batch: TensorDictBase
@@ -84,6 +86,7 @@ class UpdateInputs:
     faults: FaultCounter
     train_actor: bool = True
     epochs: int = 1
+    anchor: TensorDictBase | None = None
 
 
 def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
@@ -118,14 +121,23 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                 entropy = dist.entropy().mean()
                 kl_prior = inputs.prior.kl(dist, minibatch).mean()
                 loss = loss + loss_policy - ppo.entropy_coeff * entropy + inputs.kl_coeff * kl_prior
+                anchor_kl = torch.zeros(())
+                if inputs.anchor is not None:  # nominal states: stay the pretrained plan (algos/anchor.py)
+                    states = inputs.anchor[torch.randint(inputs.anchor.numel(), (size,))]
+                    anchor_kl = inputs.prior.kl(ac.distribution(states), states).mean()
+                    loss = loss + ppo.anchor_coeff * anchor_kl
                 if not first_step:  # which term drives the actor: gradient norm of each, once per update
                     first_step = _term_gradient_norms(actor_params, policy=loss_policy,
                                                       kl=inputs.kl_coeff * kl_prior,
-                                                      entropy=ppo.entropy_coeff * entropy)
+                                                      entropy=ppo.entropy_coeff * entropy,
+                                                      **({"anchor": ppo.anchor_coeff * anchor_kl}
+                                                         if inputs.anchor is not None else {}))
                 with torch.no_grad():
                     terms.update(loss_policy=loss_policy.detach(), entropy=entropy.detach(),
                                  kl_prior=kl_prior.detach(), approx_kl=((ratio - 1) - log_ratio).mean(),
                                  clip_fraction=((ratio - 1).abs() > ppo.clip_epsilon).float().mean())
+                    if inputs.anchor is not None:
+                        terms["anchor_kl"] = anchor_kl.detach()
 
             if not torch.isfinite(loss):
                 inputs.faults.fault("loss")  # never let a NaN reach the weights

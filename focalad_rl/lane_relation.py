@@ -65,3 +65,40 @@ def in_lane_leader(agents_now: torch.Tensor, present: torch.Tensor, ego_status: 
     distance = torch.where(candidate, agents_now[..., 0], torch.full_like(gap, float("inf")))
     nearest = distance.argmin(dim=-1, keepdim=True)
     return torch.zeros_like(candidate).scatter(-1, nearest, True) & candidate
+
+
+#: the lanes :func:`side_lane_gaps` describes, by their centre's offset from the ego lane's centre (y left)
+GAP_LANES = (("own", 0.0), ("left", 2 * LANE_HALF_WIDTH), ("right", -2 * LANE_HALF_WIDTH))
+GAP_NAMES = tuple(f"{lane}_{side}_{what}" for lane, _ in GAP_LANES for side in ("front", "rear")
+                  for what in ("gap", "closing"))
+NUM_GAP_FEATURES = len(GAP_NAMES)
+MAX_GAP = 3.0  # in GAP_SCALE units (90 m): what an empty stretch of lane reads as
+
+
+def side_lane_gaps(agents_now: torch.Tensor, present: torch.Tensor, ego_status: torch.Tensor,
+                   ego_length: torch.Tensor) -> torch.Tensor:
+    """[..., 12] the nearest car ahead and behind in the ego's lane and in each neighbouring lane (:data:`GAP_NAMES`).
+
+    Per lane and side: bumper gap / :data:`GAP_SCALE` (in [0, :data:`MAX_GAP`]; ``MAX_GAP`` when the side is
+    empty) and closing speed / :data:`SPEED_SCALE` (ego faster than the car ahead, or the car behind faster than
+    the ego, is positive; 0 when empty). Whether a lane change is safe is a question about the car behind in the
+    next lane, which the planner's ELAI features (the agents that matter to the current plan) need not contain.
+
+    Args:
+        agents_now: [..., N, 8]. present: [..., N] bool. ego_status: [..., 6]. ego_length: [...] m.
+    """
+    dy, gap, relative = lane_geometry(agents_now, ego_status, ego_length)
+    ahead = agents_now[..., 0] >= 0
+    empty = torch.full_like(gap, MAX_GAP)
+    closing = torch.where(ahead, -relative, relative) / SPEED_SCALE  # [..., N] > 0: the gap shrinks
+    features = []
+    for _, centre in GAP_LANES:
+        in_lane = present.bool() & ((dy - centre).abs() < LANE_HALF_WIDTH)
+        for side in (ahead, ~ahead):
+            member = in_lane & side
+            distance = torch.where(member, (gap.abs() / GAP_SCALE).clamp(max=MAX_GAP), empty)
+            nearest = distance.argmin(dim=-1, keepdim=True)
+            found = member.gather(-1, nearest).squeeze(-1)
+            features.append(distance.gather(-1, nearest).squeeze(-1))
+            features.append(closing.gather(-1, nearest).squeeze(-1) * found.to(gap.dtype))
+    return torch.stack(features, dim=-1)

@@ -10,6 +10,7 @@ import torch
 from safetensors.torch import load_file
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
+from focalad_rl import scene as S
 from focalad_rl.checkpoint import load_checkpoint, load_training_state, save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.evaluation.policies import FocalADPolicy
@@ -120,3 +121,27 @@ def test_checkpoint_policy_applies_its_refinement_head(pretrained, warmup_only):
     assert not np.array_equal(actions[0][0], actions[1][0])  # another seed: other draws
     deterministic = np.stack([FocalADPolicy(warmup_only).act(obs) for obs in observations])
     assert not np.array_equal(actions[0][0], deterministic)  # σ = 1 m/s² noise reaches the waypoints
+
+
+def test_a_gap_reading_lane_head_round_trips_and_a_mismatched_resume_is_refused(pretrained, tmp_path, capsys):
+    run = tmp_path / "gaps"
+    head_args = ["--set", "ppo.lane_change=true", "--set", "ppo.gap_features=true"]
+    assert main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, *head_args,
+                 "--set", "ppo.total_frames=16"]) == 0
+    checkpoint = run / "checkpoints" / "last"
+    _, info, _ = load_checkpoint(checkpoint)
+    assert info["meta"]["refinement"]["gap_features"] and info["meta"]["refinement"]["lane_change"]
+    plain, tuned = FocalADPolicy(pretrained), FocalADPolicy(checkpoint)
+    for obs in _observations():  # evaluation computes the gaps from the scene; a zero head is the pretrained plan
+        np.testing.assert_array_equal(tuned.act(obs), plain.act(obs))
+    with torch.no_grad():
+        tuned._refinement.net[-1].weight.normal_()  # a trained head reads the gaps: moving a car changes its plan
+    scene = S.scene_from_observation(_observations(1)[0]).unsqueeze(0)
+    out = tuned._model(scene)
+    moved = scene.clone()
+    moved["agents_valid"][:] = False  # no traffic: every gap reads empty
+    assert not torch.equal(tuned._refinement.distribution(out, scene).mean,
+                           tuned._refinement.distribution(out, moved).mean)
+    code = main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, "--set", "ppo.lane_change=true",
+                 "--set", "ppo.total_frames=32", "--resume"])
+    assert code == 2 and "gap_features" in capsys.readouterr().err

@@ -5,7 +5,14 @@ import math
 import pytest
 import torch
 
-from focalad_rl.lane_relation import MAX_INVERSE_TTC, in_lane_leader, lane_relation
+from focalad_rl.lane_relation import (
+    GAP_NAMES,
+    MAX_GAP,
+    MAX_INVERSE_TTC,
+    in_lane_leader,
+    lane_relation,
+    side_lane_gaps,
+)
 from focalad_rl.losses.config import LossConfig
 from focalad_rl.losses.imitation import imitation_loss, score_target
 from focalad_rl.model import FocalAD, ModelConfig
@@ -67,6 +74,25 @@ def test_the_ego_lane_follows_the_lane_offset_and_absent_agents_are_zero():
     assert torch.all(f[1] == 0)
     assert lane_relation(agents((6.0, 0.0, 0.0)), torch.ones(1, 1, dtype=torch.bool), status(),
                          torch.tensor([5.0]))[0, 0, 4] == MAX_INVERSE_TTC  # 1 m gap, 25 m/s closing: clipped
+
+
+def test_side_lane_gaps_are_the_nearest_cars_ahead_and_behind_per_lane():
+    # own lane: a slower car 25 m ahead and a nearer, faster one 15 m ahead (its centre 0.5 m off); left lane: a
+    # faster car 10 m behind and a far one 60 m behind; right lane: empty; an absent agent right beside the ego
+    a = agents((25.0, 0.0, 20.0), (15.0, 0.5, 30.0), (-10.0, 4.0, 30.0), (-60.0, 3.5, 10.0), (1.0, -4.0, 0.0))
+    present = torch.tensor([[True, True, True, True, False]])
+    gaps = dict(zip(GAP_NAMES, side_lane_gaps(a, present, status(), torch.tensor([5.0]))[0].tolist()))
+    assert gaps["own_front_gap"] * 30 == pytest.approx(10.0)  # bumper gap 15 − 5 m to the nearer car
+    assert gaps["own_front_closing"] * 10 == pytest.approx(-5.0)  # it pulls away: the gap opens
+    assert gaps["left_rear_gap"] * 30 == pytest.approx(5.0)
+    assert gaps["left_rear_closing"] * 10 == pytest.approx(5.0)  # faster from behind: closing
+    assert gaps["own_rear_gap"] == gaps["left_front_gap"] == MAX_GAP and gaps["own_rear_closing"] == 0.0
+    assert all(gaps[f"right_{side}_{what}"] == (MAX_GAP if what == "gap" else 0.0)
+               for side in ("front", "rear") for what in ("gap", "closing"))  # the absent agent is not seen
+    # the ego 3 m right of its lane centre (lane offset −3): a car at y = 3 is dead centre in the ego's lane
+    shifted = side_lane_gaps(agents((20.0, 3.0, 25.0)), torch.ones(1, 1, dtype=torch.bool),
+                             status(lane_offset=-3.0), torch.tensor([5.0]))[0]
+    assert shifted[GAP_NAMES.index("own_front_gap")] * 30 == pytest.approx(15.0)
 
 
 def test_in_lane_leader_is_the_nearest_car_ahead_in_the_lane_within_range():

@@ -237,6 +237,8 @@ def test_difficulties_give_each_training_env_its_own_difficulty():
     assert [f().base_env._env.unwrapped.config["difficulty"] for f in plain] == [1.0, 1.0]
     lane = load_config(FinetuneConfig, "configs/finetune_lane.yaml")
     assert lane.ppo.lane_change and lane.ppo.hold_mode_decisions == 2 and lane.difficulties == []
+    anchored = load_config(FinetuneConfig, "configs/finetune_lane_anchor.yaml")
+    assert anchored.ppo.gap_features and anchored.ppo.anchor_coeff > 0 and anchored.anchor_split == "nominal-train"
     for bad in (1.5, -0.1, "hard", True):
         with pytest.raises(ConfigError, match=f"difficulties: {bad!r} is not a difficulty"):
             FinetuneConfig(difficulties=[0.5, bad])

@@ -11,14 +11,17 @@ import pytest
 import torch
 from tensordict import TensorDict
 
+from focalad_rl.algos import anchor as anchor_module
 from focalad_rl.algos.actor import CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, make_actor_critic
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.ppo_update import UpdateInputs, estimate_advantages, explained_variance, ppo_update
 from focalad_rl.algos.prior import AdaptiveKLCoefficient, RefinementPrior
 from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter
+from focalad_rl.config import ConfigError
 from focalad_rl.model import FocalAD, ModelConfig
-from focalad_rl.model.refinement import FEATURE_KEYS, LANE_KEY
+from focalad_rl.model.refinement import FEATURE_KEYS, GAP_KEY, LANE_KEY
+from focalad_rl.scene import empty_scene
 
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 
@@ -253,4 +256,44 @@ def test_actor_parameters_leave_log_std_and_the_frozen_backbone_out():
     assert not any(p.requires_grad for p in ac.model.parameters())
     ac.train()
     assert ac.refinement.training and not ac.model.training  # dropout stays off in the backbone
-    assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS, LANE_KEY}
+    assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS, LANE_KEY, GAP_KEY}
+
+
+def test_the_anchor_pulls_the_head_back_to_the_prior_on_its_states():
+    ac = tiny_actor_critic()
+    prior = RefinementPrior(ac.refinement)
+    with torch.no_grad():  # a head that has drifted: it brakes on every state
+        ac.refinement.net[-1].bias[0] = -1.0
+    anchor = TensorDict(cached_outputs((512,), seed=3), batch_size=[512])
+    batch = synthetic_batch(ac, seed=1)
+    batch["advantage"] = torch.zeros(256)  # no policy signal: only the anchor moves the head
+    ppo = PPOConfig(epochs=20, minibatch_size=64, frames_per_batch=256, anchor_coeff=1.0)
+    optimizer = torch.optim.Adam(ac.parameters(), lr=3e-3)
+    faults = FaultCounter("test", 100, Path("/nonexistent/last"))
+    with torch.no_grad():
+        before = float(prior.kl(ac.distribution(anchor), anchor).mean())
+    stats = ppo_update(UpdateInputs(batch, ac, prior, optimizer, ppo, 0.0, faults, epochs=20, anchor=anchor))
+    with torch.no_grad():
+        after = float(prior.kl(ac.distribution(anchor), anchor).mean())
+    assert before > 0.3 and after < 0.1 * before
+    assert stats["grad_norm_anchor"] > 0 and 0 < stats["anchor_kl"] < before
+    plain = ppo_update(inputs(tiny_actor_critic(), synthetic_batch(tiny_actor_critic()), PPOConfig(
+        minibatch_size=64, frames_per_batch=256)))
+    assert "anchor_kl" not in plain and "grad_norm_anchor" not in plain
+
+
+def test_anchor_states_cache_the_backbone_on_a_dataset_split(monkeypatch):
+    scenes = empty_scene((10,), with_data=True)
+    scenes["ego_status"][:, 0] = torch.arange(10.0)  # ten different speeds: different backbone outputs
+    seen = {}
+    monkeypatch.setattr(anchor_module, "open_split", lambda root, split: seen.update(split=split) or scenes)
+    ac = tiny_actor_critic()
+    states = anchor_module.anchor_states(ac, "somewhere", "nominal-train", samples=6, seed=0)
+    assert seen["split"] == "nominal-train" and states.batch_size == torch.Size([6])
+    assert set(states.keys()) == set(CACHED_KEYS)
+    order = torch.randperm(10, generator=torch.Generator().manual_seed(0))[:6]
+    torch.testing.assert_close(states["plan_traj"], ac.backbone(scenes[order])["plan_traj"])
+    assert anchor_module.anchor_states(ac, "x", "y", samples=100, seed=0).batch_size == torch.Size([10])
+    monkeypatch.undo()
+    with pytest.raises(ConfigError, match=r"anchor_data='/nonexistent/data', anchor_split='nominal-train'.*manifest"):
+        anchor_module.anchor_states(ac, "/nonexistent/data", "nominal-train", 6, 0)

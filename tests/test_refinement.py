@@ -10,10 +10,12 @@ import torch
 from torch.distributions import Categorical, Normal, kl_divergence
 
 from focalad_rl.action import X_RANGE, Y_RANGE
+from focalad_rl.lane_relation import NUM_GAP_FEATURES
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
 from focalad_rl.model.refinement import (
     EXECUTED_HORIZON,
     FEATURE_KEYS,
+    GAP_KEY,
     LANE_CHANGE_TIME,
     LANE_KEY,
     LANE_WIDTH,
@@ -231,6 +233,21 @@ def test_log_std_is_clamped_and_the_head_reads_its_inputs():
     for key in (*FEATURE_KEYS, "plan_traj"):
         moved = dict(out, **{key: out[key] + 1.0})
         assert (head.distribution(moved).mean - base).abs().max() > 1e-4, key
+
+
+def test_a_gap_reading_head_starts_at_the_pretrained_plan_and_reads_the_gaps():
+    torch.manual_seed(0)
+    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16, gap_features=True)
+    out = head_inputs()
+    with pytest.raises(ValueError, match="needs 'lane_gaps'"):
+        head.distribution(out)
+    out[GAP_KEY] = torch.rand(5, NUM_GAP_FEATURES)
+    dist = head.distribution(out)
+    assert torch.equal(dist.mean, torch.zeros(5, 1)) and torch.equal(dist.logits, out["plan_logits"])
+    assert head.spec()["gap_features"] is True and head.scene_keys() == (GAP_KEY,)
+    torch.nn.init.normal_(head.net[-1].weight)
+    moved = dict(out, **{GAP_KEY: out[GAP_KEY] + 1.0})
+    assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
 
 
 # ---------------------------------------------------------------- lane changes
