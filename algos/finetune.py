@@ -60,6 +60,7 @@ from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.model.refinement import LANE_OPTIONS
 from focalad_rl.process_setup import resolve_device, seed_everything
+from focalad_rl.run_logs import training_logger
 from focalad_rl.signals import GracefulStop, resume_command, stop_message
 
 #: seeds of the held-out episodes scored during fine-tuning: outside training, validation, mining and the
@@ -208,7 +209,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                                                                  ppo.hold_mode_decisions),
                                total_frames=remaining,
                                seed=ppo.seed + iteration, device=device)  # single | multisync | ray
-    logger = run_dir.logger("finetune")
+    logger = training_logger(run_dir, "finetune")
 
     # 5. collect → advantages → update
     started, frames_at_start = time.perf_counter(), frames_done

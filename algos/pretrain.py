@@ -51,6 +51,7 @@ from focalad_rl.losses.config import LossConfig
 from focalad_rl.losses.imitation import imitation_loss
 from focalad_rl.model import FocalAD, ModelConfig
 from focalad_rl.process_setup import resolve_device, seed_everything
+from focalad_rl.run_logs import training_logger
 from focalad_rl.signals import GracefulStop, resume_command, stop_message
 
 
@@ -168,7 +169,7 @@ def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:
         net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
         loss_kwargs = {"count_mean": distributed.mean_over_ranks}
 
-    logger = run_dir.logger("pretrain") if main else None
+    logger = training_logger(run_dir, "pretrain") if main else None
     generator = torch.Generator().manual_seed(config.seed)  # the same seed on every rank: one global order
     for _ in range(start_epoch):  # the batch order of a resumed run continues where it stopped
         torch.randperm(len(train), generator=generator)

@@ -3,7 +3,7 @@
 Layout of ``runs/<command>/<name>/`` (or ``--out``)::
 
     config.yaml      the resolved config the run used
-    logs/            torchrl CSV (and TensorBoard, when installed) scalars
+    logs/            torchrl CSV (and TensorBoard, when installed) scalars (run_logs.py)
     checkpoints/     model and optimizer states
     metrics.json     the run's final numbers
 """
@@ -48,18 +48,6 @@ class RunDir:
     def write_metrics(self, metrics: dict[str, Any]) -> Path:
         """metrics.json as strict JSON: NaN/inf become ``null`` (``json.dump`` would write bare ``NaN``)."""
         return write_json_atomic(self.metrics_path, metrics, strict=True)
-
-    def logger(self, exp_name: str = "run"):
-        """A torchrl logger writing CSV under logs/ (TensorBoard instead when ``FOCALAD_LOGGER=tensorboard``)."""
-        from torchrl.record.loggers import get_logger  # deferred: torchrl costs ~1 s; only training logs
-
-        backend = os.environ.get("FOCALAD_LOGGER", "csv")
-        if backend == "tensorboard":
-            try:
-                import tensorboard  # noqa: F401
-            except ImportError:
-                backend = "csv"
-        return get_logger(backend, logger_name=str(self.logs), experiment_name=exp_name)
 
 
 def existing_run(root: str | Path) -> list[str]:

@@ -4,9 +4,8 @@ Every ``import`` and ``from ... import`` is read with :mod:`ast`, at module leve
 pyproject's package-dir mapping (``focalad_rl.envs`` → ``envs/``, ``focalad_rl.algos`` → ``algos/``). A module
 may import its own layer or a lower one, never a higher one, and the module graph has no cycle. An import inside
 a function hides a dependency from the reader, so it is allowed only for an optional dependency
-(:data:`OPTIONAL`; :data:`DEFERRED` names the one installed package still deferred, with why). A module loaded
-by name (``importlib.import_module``) is an import too: only the CLI does that (:data:`DISPATCHERS`), from tables
-this walk reads, so those modules join the graph like any other import.
+(:data:`OPTIONAL`). A module loaded by name (``importlib.import_module``) is an import too: only the CLI does
+that (:data:`DISPATCHERS`), from tables this walk reads, so those modules join the graph like any other import.
 """
 
 from __future__ import annotations
@@ -26,7 +25,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("contract", (
         "focalad_rl.scene", "focalad_rl.action", "focalad_rl.episode_log", "focalad_rl.lane_relation",
         # plumbing with no domain knowledge: typed configs, run directories, devices, signals, DDP
-        "focalad_rl.config", "focalad_rl.runs", "focalad_rl.process_setup", "focalad_rl.signals",
+        "focalad_rl.config", "focalad_rl.runs", "focalad_rl.run_logs", "focalad_rl.process_setup",
+        "focalad_rl.signals",
         "focalad_rl.distributed",
     )),
     ("envs", ("focalad_rl.envs",)),
@@ -53,14 +53,6 @@ OPTIONAL = (
     "torchrl._comm.ray_runtime", "torchrl.collectors.distributed",  # torchrl's Ray backend, needs ray
     "tensorboard",  # extra [tensorboard]
 )
-
-#: Deferred imports of an installed package, (module, imported) → why. Only shrinks (a stale entry fails).
-DEFERRED: dict[tuple[str, str], str] = {
-    # torchrl costs ~0.6-1.1 s at every command's start (measured); only pretrain and finetune write training logs.
-    # Goes when RunDir.logger moves to a module those two import at module level (their call sites are
-    # algos/pretrain.py and algos/finetune.py).
-    ("focalad_rl.runs", "torchrl.record.loggers"): "torchrl only for the training logs of pretrain and finetune",
-}
 
 #: Modules that load other modules by name (``importlib.import_module``), module → why. The names they load are
 #: read from the module's own tables (:func:`_dispatched`) and join the import graph, so the layer and cycle checks
@@ -210,7 +202,7 @@ def _where(module: str, lines: list[int]) -> str:
 def test_the_walk_sees_mapped_packages_and_function_level_imports():
     assert MODULES["focalad_rl.envs"] == ROOT / "envs" / "__init__.py"
     assert MODULES["focalad_rl.algos.finetune"] == ROOT / "algos" / "finetune.py"
-    assert ("focalad_rl.runs", "torchrl.record.loggers", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
+    assert ("focalad_rl.run_logs", "tensorboard", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
     assert ("focalad_rl.cli", "focalad_rl.launch") in EDGES and ("focalad_rl.cli", "focalad_rl.mine") in EDGES
     assert ("focalad_rl.envs.base_env", "focalad_rl.envs.setups") in EDGES  # `from pkg.module import name`
     assert ("focalad_rl.algos.sb3_baseline", "focalad_rl.envs.wrappers") in EDGES  # `from pkg import name`
@@ -295,7 +287,7 @@ def _optional(name: str) -> bool:
 
 def _lazy(module: str, name: str, in_function: bool) -> bool:
     """A function-level import that no rule allows by itself."""
-    return in_function and not _optional(name) and (module, name) not in DEFERRED
+    return in_function and not _optional(name)
 
 
 def test_function_level_imports_are_for_optional_dependencies():
@@ -328,8 +320,6 @@ def test_the_cli_help_reads_no_torch():
 def test_allow_lists_hold_only_live_entries():
     lazy = {module for module, name, _, in_function in IMPORTS if _lazy(module, name, in_function)}
     assert not set(LAZY_ALLOWED) - lazy, f"stale LAZY_ALLOWED entries: {sorted(set(LAZY_ALLOWED) - lazy)}"
-    deferred = {(module, name) for module, name, _, in_function in IMPORTS if in_function}
-    assert not set(DEFERRED) - deferred, f"stale DEFERRED entries: {sorted(set(DEFERRED) - deferred)}"
     assert not set(DISPATCHERS) - set(BY_NAME), f"stale DISPATCHERS entries: {sorted(set(DISPATCHERS) - set(BY_NAME))}"
     stale = [edge for edge in EDGE_ALLOWED if edge not in EDGES]
     assert not stale, f"stale EDGE_ALLOWED entries: {stale}"
