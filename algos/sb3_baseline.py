@@ -83,7 +83,7 @@ class SB3BaselineConfig:
     device: str = param("cpu", choices=("auto", "cpu", "cuda"),
                         doc="PPO networks, training and evaluation (SB3's MLPs are fastest on cpu)")
     evaluate: bool = param(True, doc="score the trained model with the closed-loop protocol at the end")
-    eval: ClosedLoopConfig = field(default_factory=lambda: ClosedLoopConfig(episodes_per_scenario=10))
+    closed_loop: ClosedLoopConfig = field(default_factory=lambda: ClosedLoopConfig(episodes_per_scenario=10))
 
     def __post_init__(self) -> None:
         # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
@@ -161,7 +161,7 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
         "model": str(model_path), "policy_spec": str(spec_path), "config": asdict(config),
     }
     if config.evaluate:
-        e = config.eval
+        e = config.closed_loop
         metrics["closed_loop"] = compare_closed_loop(
             [SB3Policy(out_dir, config.variant, device=config.device)],
             episodes_per_scenario=e.episodes_per_scenario, seed_base=e.seed_base, difficulty=e.difficulty,

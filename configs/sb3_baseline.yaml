@@ -22,7 +22,7 @@ ent_coef: 0.0
 threads: 1
 device: cpu                  # SB3's MLPs are fastest on cpu; auto or cuda moves training and evaluation
 evaluate: true               # score model.zip with the closed-loop protocol at the end
-eval:
+closed_loop:                 # the section evaluate and report call closed_loop too
   episodes_per_scenario: 10  # nominal + 5 adversarial scenarios, held-out seeds 500000..500009
   seed_base: 500000
   difficulty: 0.5

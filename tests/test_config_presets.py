@@ -1,8 +1,8 @@
 """Presets are instances (collect's splits, the demo's budgets): they equal the subclass presets they replaced,
 field by field, and a YAML file or ``--set`` that gives one key of a preset keeps the preset's other values.
 
-baseline-sb3's ``eval`` section was an instance preset already (10 episodes per scenario) that the loader used to
-rebuild from the class: ``--set eval.workers=2`` silently went back to 20 episodes. Now it keeps 10."""
+baseline-sb3's ``closed_loop`` section (``eval`` until #16 made the spelling one) was an instance preset already (10 episodes per scenario) that the loader used to
+rebuild from the class: ``--set closed_loop.workers=2`` silently went back to 20 episodes. Now it keeps 10."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ OLD_PRESETS = {
         "episode_duration": 8.0, "finetune_frames": 128, "frames_per_batch": 64, "minibatch_size": 32,
         "epochs": 1, "critic_warmup_iters": 1, "finetune_duration": 8.0, "closed_loop_episodes": 2,
         "closed_loop_duration": 10.0},
-    (SB3BaselineConfig, "eval"): {
+    (SB3BaselineConfig, "closed_loop"): {
         "episodes_per_scenario": 10, "seed_base": 500_000, "difficulty": 0.5, "duration": 15.0, "workers": 1},
 }
 PRESETS = list(OLD_PRESETS)

@@ -46,7 +46,7 @@ def test_wrapper_space_is_the_unit_box():
 
 def test_trajectory_variant_trains_saves_loads_and_is_scored(tmp_path):
     config = SB3BaselineConfig(variant="trajectory", **TINY,
-                               eval=ClosedLoopConfig(episodes_per_scenario=1, duration=2.0))
+                               closed_loop=ClosedLoopConfig(episodes_per_scenario=1, duration=2.0))
     metrics = train_sb3_baseline(config, tmp_path)
     assert (tmp_path / MODEL_FILE).is_file()
     assert metrics["timesteps"] >= 64 and metrics["variant"] == "trajectory"
