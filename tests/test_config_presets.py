@@ -1,8 +1,9 @@
 """Presets are instances (collect's splits, the demo's budgets): they equal the subclass presets they replaced,
 field by field, and a YAML file or ``--set`` that gives one key of a preset keeps the preset's other values.
 
-baseline-sb3's ``closed_loop`` section (``eval`` until #16 made the spelling one) was an instance preset already (10 episodes per scenario) that the loader used to
-rebuild from the class: ``--set closed_loop.workers=2`` silently went back to 20 episodes. Now it keeps 10."""
+baseline-sb3's ``closed_loop`` section (``eval`` until #16 made the spelling one) was an instance preset already
+(10 episodes per scenario) that the loader used to rebuild from the class: ``--set closed_loop.workers=2``
+silently went back to 20 episodes. Now it keeps 10."""
 
 from __future__ import annotations
 
