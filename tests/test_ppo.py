@@ -239,6 +239,8 @@ def test_difficulties_give_each_training_env_its_own_difficulty():
     assert lane.ppo.lane_change and lane.ppo.hold_mode_decisions == 2 and lane.difficulties == []
     anchored = load_config(FinetuneConfig, "configs/finetune_lane_anchor.yaml")
     assert anchored.ppo.gap_features and anchored.ppo.anchor_coeff > 0 and anchored.anchor_split == "nominal-train"
+    pooled = load_config(FinetuneConfig, "configs/finetune_lane_anchor_pool.yaml")
+    assert pooled.pool.enabled and pooled.ppo == anchored.ppo and pooled.env == anchored.env
     for bad in (1.5, -0.1, "hard", True):
         with pytest.raises(ConfigError, match=f"difficulties: {bad!r} is not a difficulty"):
             FinetuneConfig(difficulties=[0.5, bad])
