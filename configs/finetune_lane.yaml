@@ -1,7 +1,7 @@
 # focalad-rl finetune --config configs/finetune_lane.yaml --init pretrained/focalad-highway --out runs/finetune/lane
 # The lane-change recipe (runs lane-s0..2 of docs/results/finetune.md): as configs/finetune.yaml, but PPO also
 # chooses keep / left / right lane (algos/actor.py), with tailgate and blind-spot weighted up. Better than the
-# shipped acceleration-only recipe at difficulty 1.0 and on the mined set, worse at difficulty 0.5: not shipped.
+# acceleration-only recipe at difficulty 1.0 and on the mined set, worse at difficulty 0.5: not shipped.
 env_id: focalad/adversarial-v0
 difficulty: 1.0                 # where the pretrained planner fails (59% at 1.0 vs 3% at 0.5)
 duration: 15.0

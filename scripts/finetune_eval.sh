@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Before / after evaluation of the fine-tuning runs of issue #15 (docs/results/finetune.md), every number from here.
 #   bash scripts/finetune_eval.sh            (about 20 minutes on 2 cores; FORCE=1 also re-mines existing ASR files)
-# Needs the three runs of the shipped acceleration-only recipe (configs/finetune.yaml, seeds 0 1 2: runs A-sS,
+# Needs the three runs of the acceleration-only recipe (configs/finetune.yaml, seeds 0 1 2: runs A-sS,
 # rows accel-sS), the three of the lane-change recipe (configs/finetune_lane.yaml: runs C-sS, rows lane-sS), the
 # three of the anchored lane recipe (configs/finetune_lane_anchor.yaml: runs D-sS, rows anchor-sS), the three of
 # the same with an online adversary pool (configs/finetune_lane_anchor_pool.yaml: runs E-sS, rows pool-sS), the two SB3
@@ -42,7 +42,7 @@ for D in 0.5 1.0; do
     --set closed_loop.difficulty=$D --out runs/evaluate/issue15_d$D > /dev/null
   cp runs/evaluate/issue15_d$D/metrics.json $OUT/closed_loop_d$D.json
   $PY scripts/finetune_results.py $OUT/closed_loop_d$D.json --out $OUT/closed_loop_d$D.md \
-    --title "PPO fine-tuning, closed loop at difficulty $D: pretrained vs 3 fine-tuned seeds of each recipe (accel: acceleration only, shipped; lane: acceleration + lane change; anchor: lane + side-lane gaps + nominal anchor; pool: anchor + online adversary pool) vs SB3 at equal frames" \
+    --title "PPO fine-tuning, closed loop at difficulty $D: pretrained vs 3 fine-tuned seeds of each recipe (accel: acceleration only; lane: acceleration + lane change; anchor: lane + side-lane gaps + nominal anchor; pool: anchor + online adversary pool, shipped) vs SB3 at equal frames" \
     --paired "${PAIRED[@]}" > /dev/null
 done
 

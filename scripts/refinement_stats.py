@@ -1,6 +1,6 @@
 """What a fine-tuned head does on a dataset split: its mean acceleration and its lane choice, scene by scene.
 
-    .venv/bin/python scripts/refinement_stats.py accel-s0=pretrained/focalad-highway-ppo \
+    .venv/bin/python scripts/refinement_stats.py pool-s0=pretrained/focalad-highway-ppo \
         lane-s0=runs/finetune/issue15/C-s0/checkpoints/last --data data/highway-lapses --split nominal-val \
         --out docs/results/finetune/refinement_nominal_val.json
 
