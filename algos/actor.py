@@ -28,7 +28,7 @@ from focalad_rl import scene as S
 from focalad_rl.algos.value_head import ValueMLP
 from focalad_rl.model import FocalAD
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, gumbel_noise
-from focalad_rl.model.refinement import FEATURE_KEYS, SCENE_INPUTS, PlanRefinement, with_lane_options
+from focalad_rl.model.refinement import FEATURE_KEYS, SCENE_INPUTS, PlanRefinement, with_scene_inputs
 
 #: env observation keys the backbone reads (masks arrive as int8 0/1 from the env, bool from datasets)
 SCENE_KEYS = S.OBSERVATION_KEYS
@@ -68,7 +68,7 @@ class FocalADActorCritic(nn.Module):
         """{key: tensor} for CACHED_KEYS from scene tensors with batch dims [...] (masks int8 or bool)."""
         fields = S.with_bool_masks({k: scene[k] for k in SCENE_KEYS})
         out = self.model(TensorDict(fields, batch_size=fields["agents"].shape[:-3]))
-        return with_lane_options({k: out.get(k) for k in CACHED_KEYS if k not in SCENE_INPUTS}, fields)
+        return with_scene_inputs({k: out.get(k) for k in CACHED_KEYS if k not in SCENE_INPUTS}, fields)
 
     def distribution(self, cached: Mapping[str, torch.Tensor]) -> ExecutedPlanDistribution:
         """π(· | s) from the backbone outputs ``cached`` (differentiable in the head's parameters)."""

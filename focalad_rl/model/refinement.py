@@ -142,7 +142,7 @@ SCENE_INPUTS = {LANE_KEY: lambda scene: lane_availability(scene["map"], scene["m
                 GAP_KEY: lane_gaps}
 
 
-def with_lane_options(outputs, scene):
+def with_scene_inputs(outputs, scene):
     """``outputs`` (a backbone output mapping, changed in place and returned) with every :data:`SCENE_INPUTS`
     key (the lanes beside the ego, the gaps in them) from ``scene``."""
     for key, compute in SCENE_INPUTS.items():
@@ -177,8 +177,8 @@ class PlanRefinement(nn.Module):
         gap_features: also read :data:`GAP_KEY`, the gaps ahead and behind in the ego's and the next lanes.
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
-    lane_available [..., 3] or None, lane_gaps [..., 12] or None)`` returns (mean [..., R], logits [..., Kp·L], log_std [R]), L = 3 with
-    lane changes, else 1.
+    lane_available [..., 3] or None, lane_gaps [..., 12] or None)`` returns (mean [..., R], logits [..., Kp·L],
+    log_std [R]), L = 3 with lane changes, else 1.
     """
 
     def __init__(self, feature_dim: int, plan_modes: int, dims: Sequence[str] = ("acceleration",),
