@@ -22,6 +22,7 @@ from tensordict import TensorDict
 
 from focalad_rl.algos.actor import CACHED_KEYS, FocalADActorCritic
 from focalad_rl.config import ConfigError
+from focalad_rl.data import DatasetError
 from focalad_rl.data.dataset import open_split
 
 ANCHOR_CHUNK = 512  # scenes per backbone pass while caching
@@ -35,7 +36,7 @@ def anchor_states(actor_critic: FocalADActorCritic, data: str | Path, split: str
     dataset when it cannot be opened."""
     try:
         scenes = open_split(data, split)
-    except (FileNotFoundError, KeyError, ValueError) as err:
+    except DatasetError as err:  # no manifest, no such split, a bad shard: one line naming the file
         raise ConfigError(f"finetune: anchor_data={str(data)!r}, anchor_split={split!r}: {err}") from None
     order = torch.randperm(len(scenes), generator=torch.Generator().manual_seed(seed))[:samples]
     device = next(actor_critic.parameters()).device

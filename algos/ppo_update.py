@@ -121,23 +121,20 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                 entropy = dist.entropy().mean()
                 kl_prior = inputs.prior.kl(dist, minibatch).mean()
                 loss = loss + loss_policy - ppo.entropy_coeff * entropy + inputs.kl_coeff * kl_prior
-                anchor_kl = torch.zeros(())
+                actor_terms = {"policy": loss_policy, "kl": inputs.kl_coeff * kl_prior,
+                               "entropy": ppo.entropy_coeff * entropy}
                 if inputs.anchor is not None:  # nominal states: stay the pretrained plan (algos/anchor.py)
                     states = inputs.anchor[torch.randint(inputs.anchor.numel(), (size,))]
                     anchor_kl = inputs.prior.kl(ac.distribution(states), states).mean()
-                    loss = loss + ppo.anchor_coeff * anchor_kl
+                    actor_terms["anchor"] = ppo.anchor_coeff * anchor_kl
+                    loss = loss + actor_terms["anchor"]
+                    terms["anchor_kl"] = anchor_kl.detach()
                 if not first_step:  # which term drives the actor: gradient norm of each, once per update
-                    first_step = _term_gradient_norms(actor_params, policy=loss_policy,
-                                                      kl=inputs.kl_coeff * kl_prior,
-                                                      entropy=ppo.entropy_coeff * entropy,
-                                                      **({"anchor": ppo.anchor_coeff * anchor_kl}
-                                                         if inputs.anchor is not None else {}))
+                    first_step = _term_gradient_norms(actor_params, **actor_terms)
                 with torch.no_grad():
                     terms.update(loss_policy=loss_policy.detach(), entropy=entropy.detach(),
                                  kl_prior=kl_prior.detach(), approx_kl=((ratio - 1) - log_ratio).mean(),
                                  clip_fraction=((ratio - 1).abs() > ppo.clip_epsilon).float().mean())
-                    if inputs.anchor is not None:
-                        terms["anchor_kl"] = anchor_kl.detach()
 
             if not torch.isfinite(loss):
                 inputs.faults.fault("loss")  # never let a NaN reach the weights
