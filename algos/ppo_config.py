@@ -66,6 +66,10 @@ class PPOConfig:
     anchor_coeff: float = param(0.0, low=0.0, high=1000.0,
                                 doc="weight of KL(π ‖ π_pretrained) on expert-driven nominal dataset states "
                                     "(algos/anchor.py): keeps the refinement off in ordinary traffic; 0: off")
+    anchor_mean_std: float = param(0.0, low=0.0, high=100.0,
+                                   doc="σ (m/s², m) at which the anchor scores the mean refinement's shift, instead "
+                                       "of the exploration σ (≈1 m/s², where a 0.05 m/s² brake is nearly free yet "
+                                       "adds 6.5% open-loop L2); 0: the exploration σ")
     anchor_samples: int = param(4096, low=1, high=10_000_000,
                                 doc="dataset scenes the anchor draws its minibatches from (cached once)")
     hidden_dim: int = param(128, low=8, high=4096, doc="width of the refinement head and of the value MLP")

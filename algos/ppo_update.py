@@ -125,7 +125,8 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                                "entropy": ppo.entropy_coeff * entropy}
                 if inputs.anchor is not None:  # nominal states: stay the pretrained plan (algos/anchor.py)
                     states = inputs.anchor[torch.randint(inputs.anchor.numel(), (size,))]
-                    anchor_kl = inputs.prior.kl(ac.distribution(states), states).mean()
+                    anchor_kl = inputs.prior.kl(ac.distribution(states), states,
+                                                ppo.anchor_mean_std or None).mean()
                     actor_terms["anchor"] = ppo.anchor_coeff * anchor_kl
                     loss = loss + actor_terms["anchor"]
                     terms["anchor_kl"] = anchor_kl.detach()

@@ -37,9 +37,11 @@ class RefinementPrior:
     def distribution(self, cached: Mapping[str, torch.Tensor]) -> ExecutedPlanDistribution:
         return self.head.distribution(cached)
 
-    def kl(self, policy: ExecutedPlanDistribution, cached: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """[batch] KL(policy ‖ prior) at the states of ``cached``, nats; differentiable in ``policy``."""
-        return executed_kl(policy, self.distribution(cached))
+    def kl(self, policy: ExecutedPlanDistribution, cached: Mapping[str, torch.Tensor],
+           mean_std: float | None = None) -> torch.Tensor:
+        """[batch] KL(policy ‖ prior) at the states of ``cached``, nats; differentiable in ``policy``
+        (``mean_std``: see :func:`executed_kl`)."""
+        return executed_kl(policy, self.distribution(cached), mean_std)
 
     def state_dict(self) -> dict:
         return self.head.state_dict()

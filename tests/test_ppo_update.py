@@ -282,6 +282,26 @@ def test_the_anchor_pulls_the_head_back_to_the_prior_on_its_states():
     assert "anchor_kl" not in plain and "grad_norm_anchor" not in plain
 
 
+def test_anchor_mean_std_pulls_a_small_bias_harder_than_the_exploration_sigma():
+    pulls = {}
+    for mean_std in (0.0, 0.3):
+        ac = tiny_actor_critic()
+        prior = RefinementPrior(ac.refinement)
+        with torch.no_grad():  # a small bias, as the pool heads kept in nominal traffic
+            ac.refinement.net[-1].bias[0] = -0.05
+        anchor = TensorDict(cached_outputs((512,), seed=3), batch_size=[512])
+        batch = synthetic_batch(ac, seed=1)
+        batch["advantage"] = torch.zeros(256)
+        ppo = PPOConfig(epochs=1, minibatch_size=64, frames_per_batch=256, anchor_coeff=1.0,
+                        anchor_mean_std=mean_std)
+        torch.manual_seed(0)  # the same anchor states in both runs
+        faults = FaultCounter("test", 100, Path("/nonexistent/last"))
+        pulls[mean_std] = ppo_update(UpdateInputs(batch, ac, prior, torch.optim.Adam(ac.parameters(), lr=0.0),
+                                                  ppo, 0.0, faults, epochs=1, anchor=anchor))["grad_norm_anchor"]
+    variance = float((2 * ac.refinement.log_std[0].detach()).exp())  # the exploration σ², 1 at initialisation
+    assert pulls[0.3] / pulls[0.0] == pytest.approx(variance / 0.09, rel=1e-3)  # the mean term at σ 0.3
+
+
 def test_anchor_states_cache_the_backbone_on_a_dataset_split(monkeypatch):
     scenes = empty_scene((10,), with_data=True)
     scenes["ego_status"][:, 0] = torch.arange(10.0)  # ten different speeds: different backbone outputs

@@ -165,6 +165,16 @@ def test_entropy_is_categorical_plus_gaussian():
     torch.testing.assert_close(dist.entropy(), expected)
 
 
+def test_kl_mean_std_scores_the_mean_shift_at_a_fixed_sigma():
+    p, q = random_distribution(2, wide=True), random_distribution(3, wide=True)
+    shift = (p.mean - q.mean).square().sum(-1)
+    own = (p.mean - q.mean).square() / (2 * (2 * q.log_std).exp())
+    torch.testing.assert_close(executed_kl(p, q, mean_std=0.3) - executed_kl(p, q),
+                               shift / (2 * 0.09) - own.sum(-1))
+    same_sigma = ExecutedPlanDistribution(p.logits, q.mean, p.log_std[0], p.low, p.high)
+    torch.testing.assert_close(executed_kl(p, same_sigma, mean_std=0.3), shift / 0.18)  # only the means differ
+
+
 def test_kl_zero_for_identical_and_matches_torch_and_monte_carlo():
     p, same = random_distribution(2, wide=True), random_distribution(2, wide=True)
     assert executed_kl(p, same).abs().max() < 1e-6

@@ -96,10 +96,15 @@ def gumbel_noise(like: torch.Tensor) -> torch.Tensor:
     return -torch.log(-torch.log(uniform))
 
 
-def executed_kl(p: ExecutedPlanDistribution, q: ExecutedPlanDistribution) -> torch.Tensor:
-    """[...] closed-form KL(p ‖ q) = KL(Cat_p ‖ Cat_q) + Σ_j KL(N(μ_p, σ_p) ‖ N(μ_q, σ_q)), nats."""
+def executed_kl(p: ExecutedPlanDistribution, q: ExecutedPlanDistribution, mean_std: float | None = None
+                ) -> torch.Tensor:
+    """[...] closed-form KL(p ‖ q) = KL(Cat_p ‖ Cat_q) + Σ_j KL(N(μ_p, σ_p) ‖ N(μ_q, σ_q)), nats.
+
+    ``mean_std`` (refinement units), if given, scores the means' shift (μ_p − μ_q)² / 2σ² at this σ instead of
+    σ_q: at an exploration σ of 1 m/s² a 0.05 m/s² shift costs 0.001 nats, yet it adds 6.5% open-loop L2."""
     log_p, log_q = p.log_mode_probs, q.log_mode_probs
     categorical = (log_p.exp() * (log_p - log_q)).sum(-1)
     var_ratio = (2 * (p.log_std - q.log_std)).exp()
-    mean_term = (p.mean - q.mean).square() / (2 * (2 * q.log_std).exp())
+    mean_var = (2 * q.log_std).exp() if mean_std is None else mean_std ** 2
+    mean_term = (p.mean - q.mean).square() / (2 * mean_var)
     return categorical + (q.log_std - p.log_std + 0.5 * var_ratio + mean_term - 0.5).sum(-1)

@@ -1,0 +1,53 @@
+# focalad-rl finetune --config configs/finetune_pool_tight_anchor.yaml --init pretrained/focalad-highway --out runs/finetune/pool-tight-anchor
+# As configs/finetune_lane_anchor_pool.yaml (the pool recipe), with the anchor's mean term scored at a fixed
+# sigma of 0.3 m/s^2 (ppo.anchor_mean_std) instead of the exploration sigma of ~1 m/s^2: the pool heads kept a
+# -0.01 ... -0.04 m/s^2 bias in nominal traffic, which the KL at sigma 1 barely charges (0.04^2/2 = 0.0008 nats)
+# yet which costs 4.7-8.9% open-loop L2 (issue #15's target is +5%). Results: docs/results/finetune.md.
+env_id: focalad/adversarial-v0
+difficulty: 1.0                 # where the pretrained planner fails (59% at 1.0 vs 3% at 0.5)
+duration: 15.0
+env:
+  scenario_weights: {cut-in: 2.0, merge: 2.0, sudden-brake: 1.0, blind-spot: 2.0, tailgate: 2.0}
+checkpoint_every: 5
+pool:
+  enabled: true
+  share: 0.5                    # of the adversarial episodes; the rest drawn from the mixture as usual
+  refresh_every: 2              # batches between refreshes (one more before the first batch)
+  base_seeds: 2                 # per scenario and refresh, from the training mining range 700000+
+  budget: 4
+threads: 1
+ppo:
+  refinement: [acceleration]
+  acceleration_std: 1.0
+  lane_change: true             # tailgate is escaped only by a lane change (docs/results/finetune.md)
+  lane_change_logit: -3.0
+  hold_mode_decisions: 2        # a sampled change lasts 1 s: one lane over
+  gap_features: true            # is the next lane free: the car behind in it is not among ELAI's agents
+  anchor_coeff: 0.5             # KL to the pretrained head on nominal-train states
+  anchor_mean_std: 0.3          # m/s^2: a 0.1 m/s^2 mean shift costs 0.056 nats, not 0.005
+  anchor_samples: 4096
+  lr: 3.0e-4
+  log_std_lr: 3.0e-4
+  critic_lr: 1.0e-3
+  lr_schedule: linear
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_epsilon: 0.2
+  entropy_coeff: 0.0
+  kl_coeff: 0.01
+  kl_target: 0.0
+  epochs: 4
+  minibatch_size: 256
+  frames_per_batch: 4096
+  total_frames: 102400
+  max_grad_norm_actor: 0.5
+  max_grad_norm_critic: 1.0
+  normalize_returns: true
+  critic_warmup_iters: 1
+  critic_warmup_epochs: 20
+  eval_every: 5
+  eval_episodes: 4
+  num_envs: 4
+  collector: single
+  curriculum: {start: 0.1, end: 0.9, ramp_fraction: 0.5}
+  seed: 0
