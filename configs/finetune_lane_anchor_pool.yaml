@@ -23,7 +23,7 @@ ppo:
   lane_change_logit: -3.0
   hold_mode_decisions: 2        # a sampled change lasts 1 s: one lane over
   gap_features: true            # is the next lane free: the car behind in it is not among ELAI's agents
-  anchor_coeff: 0.5             # KL to the pretrained head on nominal-train states (the lane recipe's was 0.33 nats)
+  anchor_coeff: 0.5             # KL to the pretrained head on nominal-train states
   anchor_samples: 4096
   lr: 3.0e-4
   log_std_lr: 3.0e-4
