@@ -63,6 +63,9 @@ class PPOConfig:
                                          "(2: a sampled change lasts 1 s, which takes the pretrained planner one lane over)")
     gap_features: bool = param(False, doc="the head also reads the gaps ahead and behind in the ego's and the next "
                                           "lanes (lane_relation.side_lane_gaps): whether a change is safe")
+    cut_in_features: bool = param(False, doc="the head also reads whether the nearest next-lane cars drift and "
+                                             "move into the ego lane (lane_relation.side_lane_cut_ins): a merge "
+                                             "or cut-in before it is in the lane")
     anchor_coeff: float = param(0.0, low=0.0, high=1000.0,
                                 doc="weight of KL(π ‖ π_pretrained) on expert-driven nominal dataset states "
                                     "(algos/anchor.py): keeps the refinement off in ordinary traffic; 0: off")

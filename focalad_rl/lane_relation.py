@@ -102,3 +102,43 @@ def side_lane_gaps(agents_now: torch.Tensor, present: torch.Tensor, ego_status: 
             features.append(distance.gather(-1, nearest).squeeze(-1))
             features.append(closing.gather(-1, nearest).squeeze(-1) * found.to(gap.dtype))
     return torch.stack(features, dim=-1)
+
+
+#: per next lane (left, right) and side, the nearest car's position across its lane and its speed into the ego's
+CUT_IN_NAMES = tuple(f"{lane}_{side}_{what}" for lane, _ in GAP_LANES[1:] for side in ("front", "rear")
+                     for what in ("drift", "approach"))
+NUM_CUT_IN_FEATURES = len(CUT_IN_NAMES)
+
+
+def side_lane_cut_ins(agents_now: torch.Tensor, present: torch.Tensor, ego_status: torch.Tensor,
+                      ego_length: torch.Tensor) -> torch.Tensor:
+    """[..., 8] is the nearest car ahead and behind in each next lane moving into the ego's lane (:data:`CUT_IN_NAMES`).
+
+    The nearest car by bumper gap per lane and side, as in :func:`side_lane_gaps`. Per car: drift, how far its centre sits from its own
+    lane's centre toward the ego lane / :data:`LANE_HALF_WIDTH` (0 centred, 1 on the boundary, negative away), and
+    approach, its lane-frame lateral speed toward the ego lane / :data:`SPEED_SCALE` (a merge or cut-in over 1 s
+    reads 0.4); both 0 when the side is empty. A car that merges into the ego lane starts as a next-lane car, and
+    a gap alone says nothing about it until it is in the lane.
+
+    Args:
+        agents_now: [..., N, 8]. present: [..., N] bool. ego_status: [..., 6]. ego_length: [...] m.
+    """
+    dy, gap, _ = lane_geometry(agents_now, ego_status, ego_length)
+    heading = ego_status[..., _HEADING:_HEADING + 1]
+    lateral_speed = agents_now[..., 4] * torch.sin(heading) + agents_now[..., 5] * torch.cos(heading)  # left +
+    ahead = agents_now[..., 0] >= 0
+    features = []
+    for _, centre in GAP_LANES[1:]:
+        toward = -1.0 if centre > 0 else 1.0  # the ego lane lies to the right of the left lane, and vice versa
+        in_lane = present.bool() & ((dy - centre).abs() < LANE_HALF_WIDTH)
+        for side in (ahead, ~ahead):
+            member = in_lane & side
+            distance = torch.where(member, gap.abs(), torch.full_like(gap, float("inf")))
+            nearest = distance.argmin(dim=-1, keepdim=True)
+            found = member.gather(-1, nearest).squeeze(-1).to(gap.dtype)
+            drift = toward * (dy - centre) / LANE_HALF_WIDTH
+            approach = toward * lateral_speed / SPEED_SCALE
+            features.append(drift.gather(-1, nearest).squeeze(-1) * found)
+            features.append(approach.gather(-1, nearest).squeeze(-1) * found)
+    return torch.stack(features, dim=-1)
+

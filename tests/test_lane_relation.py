@@ -6,11 +6,13 @@ import pytest
 import torch
 
 from focalad_rl.lane_relation import (
+    CUT_IN_NAMES,
     GAP_NAMES,
     MAX_GAP,
     MAX_INVERSE_TTC,
     in_lane_leader,
     lane_relation,
+    side_lane_cut_ins,
     side_lane_gaps,
 )
 from focalad_rl.losses.config import LossConfig
@@ -93,6 +95,25 @@ def test_side_lane_gaps_are_the_nearest_cars_ahead_and_behind_per_lane():
     shifted = side_lane_gaps(agents((20.0, 3.0, 25.0)), torch.ones(1, 1, dtype=torch.bool),
                              status(lane_offset=-3.0), torch.tensor([5.0]))[0]
     assert shifted[GAP_NAMES.index("own_front_gap")] * 30 == pytest.approx(15.0)
+
+
+def test_side_lane_cut_ins_read_how_far_and_how_fast_a_next_lane_car_moves_into_the_ego_lane():
+    # right lane: a car 20 m ahead, 1 m off its centre toward the ego and moving left at 4 m/s (a merge), and a
+    # farther one ahead that does not count; left lane: a car 8 m behind drifting away (left) at 1 m/s
+    a = agents((20.0, -3.0, 15.0), (50.0, -4.0, 15.0), (-8.0, 4.5, 25.0))
+    a[0, 0, 5], a[0, 2, 5] = 4.0, 1.0
+    cut_ins = dict(zip(CUT_IN_NAMES, side_lane_cut_ins(a, torch.ones(1, 3, dtype=torch.bool), status(),
+                                                       torch.tensor([5.0]))[0].tolist()))
+    assert cut_ins["right_front_drift"] == pytest.approx(0.5) and cut_ins["right_front_approach"] == pytest.approx(0.4)
+    assert cut_ins["left_rear_drift"] == pytest.approx(-0.25) and cut_ins["left_rear_approach"] == pytest.approx(-0.1)
+    assert cut_ins["left_front_drift"] == cut_ins["right_rear_approach"] == 0.0  # empty sides read 0
+    # a merging car beside an ego heading 0.1 rad left of its lane: lane-frame speed vx sin h + vy cos h
+    beside = agents((2.0, -3.0, 15.0))
+    beside[0, 0, 5] = 4.0
+    tilted = side_lane_cut_ins(beside, torch.ones(1, 1, dtype=torch.bool),
+                               torch.tensor([[25.0, 0.0, 0.0, 0.0, 0.1, 30.0]]), torch.tensor([5.0]))[0]
+    lateral = 15.0 * math.sin(0.1) + 4.0 * math.cos(0.1)
+    assert tilted[CUT_IN_NAMES.index("right_front_approach")] == pytest.approx(lateral / 10, rel=1e-5)
 
 
 def test_in_lane_leader_is_the_nearest_car_ahead_in_the_lane_within_range():

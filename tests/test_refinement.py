@@ -10,9 +10,10 @@ import torch
 from torch.distributions import Categorical, Normal, kl_divergence
 
 from focalad_rl.action import X_RANGE, Y_RANGE
-from focalad_rl.lane_relation import NUM_GAP_FEATURES
+from focalad_rl.lane_relation import NUM_CUT_IN_FEATURES, NUM_GAP_FEATURES
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
 from focalad_rl.model.refinement import (
+    CUT_IN_KEY,
     EXECUTED_HORIZON,
     FEATURE_KEYS,
     GAP_KEY,
@@ -257,6 +258,22 @@ def test_a_gap_reading_head_starts_at_the_pretrained_plan_and_reads_the_gaps():
     assert head.spec()["gap_features"] is True and head.scene_keys() == (GAP_KEY,)
     torch.nn.init.normal_(head.net[-1].weight)
     moved = dict(out, **{GAP_KEY: out[GAP_KEY] + 1.0})
+    assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
+
+
+def test_a_cut_in_reading_head_starts_at_the_pretrained_plan_and_reads_the_cut_ins():
+    torch.manual_seed(0)
+    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16, gap_features=True, cut_in_features=True)
+    out = head_inputs()
+    out[GAP_KEY] = torch.rand(5, NUM_GAP_FEATURES)
+    with pytest.raises(ValueError, match="needs 'lane_cut_ins'"):
+        head.distribution(out)
+    out[CUT_IN_KEY] = torch.rand(5, NUM_CUT_IN_FEATURES)
+    dist = head.distribution(out)
+    assert torch.equal(dist.mean, torch.zeros(5, 1)) and torch.equal(dist.logits, out["plan_logits"])
+    assert head.spec()["cut_in_features"] is True and head.scene_keys() == (GAP_KEY, CUT_IN_KEY)
+    torch.nn.init.normal_(head.net[-1].weight)
+    moved = dict(out, **{CUT_IN_KEY: out[CUT_IN_KEY] + 1.0})
     assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
 
 

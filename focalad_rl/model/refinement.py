@@ -40,7 +40,7 @@ from torch import nn
 
 from focalad_rl import scene as S
 from focalad_rl.action import X_RANGE, Y_RANGE
-from focalad_rl.lane_relation import NUM_GAP_FEATURES, side_lane_gaps
+from focalad_rl.lane_relation import NUM_CUT_IN_FEATURES, NUM_GAP_FEATURES, side_lane_cut_ins, side_lane_gaps
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution
 
 #: what each refinement dimension means and its range (units: m/s², m)
@@ -61,6 +61,7 @@ LANE_WIDTH = 4.0  # m: highway-env's lane width (every scenario of envs/ uses st
 LANE_CHANGE_TIME = 2.0  # s over which a lane change's lateral shift is blended in (smoothstep)
 LANE_KEY = "lane_available"  # [..., 3] bool: which of LANE_OPTIONS exists beside the ego (keep always does)
 GAP_KEY = "lane_gaps"  # [..., 12] nearest car ahead / behind in the ego's and each next lane (lane_relation.py)
+CUT_IN_KEY = "lane_cut_ins"  # [..., 8] those next-lane cars' drift and lateral speed into the ego lane
 _MASKED_LOGIT = -1.0e4  # finite, so entropy and KL stay finite: exp() of it is exactly 0 in float32
 
 
@@ -137,9 +138,15 @@ def lane_gaps(scene) -> torch.Tensor:
                           ego_length)
 
 
+def lane_cut_ins(scene) -> torch.Tensor:
+    """[..., 8] :func:`focalad_rl.lane_relation.side_lane_cut_ins` of a scene mapping (masks bool or int8)."""
+    return side_lane_cut_ins(scene["agents"][..., -1, :], scene["agents_valid"][..., -1].bool(),
+                             scene["ego_status"], scene["ego_hist"][..., -1, 6])
+
+
 #: what a head may read from the scene besides the backbone's outputs, and how each is computed
 SCENE_INPUTS = {LANE_KEY: lambda scene: lane_availability(scene["map"], scene["map_valid"], scene["ego_status"]),
-                GAP_KEY: lane_gaps}
+                GAP_KEY: lane_gaps, CUT_IN_KEY: lane_cut_ins}
 
 
 def with_scene_inputs(outputs, scene):
@@ -175,15 +182,16 @@ class PlanRefinement(nn.Module):
             over Kp × 3 (mode, lane) pairs, index ``mode * 3 + lane``, and its inputs need :data:`LANE_KEY`.
         lane_change_logit: the initial logit of a change against keep's 0 (−3: each change ≈ 4.5% when both exist).
         gap_features: also read :data:`GAP_KEY`, the gaps ahead and behind in the ego's and the next lanes.
+        cut_in_features: also read :data:`CUT_IN_KEY`, whether those next-lane cars move into the ego lane.
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
-    lane_available [..., 3] or None, lane_gaps [..., 12] or None)`` returns (mean [..., R], logits [..., Kp·L],
+    lane_available [..., 3] or None, lane_gaps [..., 12] or None, lane_cut_ins [..., 8] or None)`` returns (mean [..., R], logits [..., Kp·L],
     log_std [R]), L = 3 with lane changes, else 1.
     """
 
     def __init__(self, feature_dim: int, plan_modes: int, dims: Sequence[str] = ("acceleration",),
                  hidden_dim: int = 128, init_std: Sequence[float] | None = None, lane_change: bool = False,
-                 lane_change_logit: float = -3.0, gap_features: bool = False):
+                 lane_change_logit: float = -3.0, gap_features: bool = False, cut_in_features: bool = False):
         super().__init__()
         self.dims = check_dims(dims)
         self.plan_modes = int(plan_modes)
@@ -192,8 +200,10 @@ class PlanRefinement(nn.Module):
         self.lane_change_logit = float(lane_change_logit)
         self.lanes = len(LANE_OPTIONS) if self.lane_change else 1
         self.gap_features = bool(gap_features)
+        self.cut_in_features = bool(cut_in_features)
         inputs = (feature_dim * len(FEATURE_KEYS) + self.plan_modes * S.PLAN_STEPS * 2
-                  + (NUM_GAP_FEATURES if self.gap_features else 0))
+                  + (NUM_GAP_FEATURES if self.gap_features else 0)
+                  + (NUM_CUT_IN_FEATURES if self.cut_in_features else 0))
         outputs = len(self.dims) + self.plan_modes + (self.lanes if self.lane_change else 0)
         self.net = nn.Sequential(nn.Linear(inputs, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
                                  nn.Tanh(), nn.Linear(hidden_dim, outputs))
@@ -214,21 +224,29 @@ class PlanRefinement(nn.Module):
             spec |= {"lane_change": True, "lane_change_logit": self.lane_change_logit}
         if self.gap_features:
             spec["gap_features"] = True
+        if self.cut_in_features:
+            spec["cut_in_features"] = True
         return spec
 
     def scene_keys(self) -> tuple[str, ...]:
         """The :data:`SCENE_INPUTS` keys this head reads."""
-        return (LANE_KEY,) * self.lane_change + (GAP_KEY,) * self.gap_features
+        return ((LANE_KEY,) * self.lane_change + (GAP_KEY,) * self.gap_features
+                + (CUT_IN_KEY,) * self.cut_in_features)
 
     def forward(self, plan_traj: torch.Tensor, plan_logits: torch.Tensor, *features: torch.Tensor,
-                lane_available: torch.Tensor | None = None, lane_gaps: torch.Tensor | None = None
-                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+                lane_available: torch.Tensor | None = None, lane_gaps: torch.Tensor | None = None,
+                lane_cut_ins: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         plan = (plan_traj / PLAN_SCALE).flatten(-3)
         if self.gap_features:
             if lane_gaps is None:
                 raise ValueError(f"PlanRefinement(gap_features=True) needs {GAP_KEY!r} in its inputs "
                                  "(distribution(outputs, scene) computes it from the scene's agents)")
             plan = torch.cat([plan, lane_gaps.to(plan.dtype)], dim=-1)
+        if self.cut_in_features:
+            if lane_cut_ins is None:
+                raise ValueError(f"PlanRefinement(cut_in_features=True) needs {CUT_IN_KEY!r} in its inputs "
+                                 "(distribution(outputs, scene) computes it from the scene's agents)")
+            plan = torch.cat([plan, lane_cut_ins.to(plan.dtype)], dim=-1)
         raw = self.net(torch.cat([*features, plan], dim=-1))
         r, kp = len(self.dims), self.plan_modes
         mean, logits = raw[..., :r], plan_logits + raw[..., r:r + kp]
@@ -249,7 +267,8 @@ class PlanRefinement(nn.Module):
         for key in self.scene_keys():
             extra[key] = outputs[key] if key in outputs else (None if scene is None else SCENE_INPUTS[key](scene))
         mean, logits, log_std = self(outputs["plan_traj"], outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS),
-                                     lane_available=extra.get(LANE_KEY), lane_gaps=extra.get(GAP_KEY))
+                                     lane_available=extra.get(LANE_KEY), lane_gaps=extra.get(GAP_KEY),
+                                     lane_cut_ins=extra.get(CUT_IN_KEY))
         low, high = refinement_bounds(self.dims)
         return ExecutedPlanDistribution(logits, mean, log_std, low, high)
 
