@@ -112,13 +112,14 @@ NUM_CUT_IN_FEATURES = len(CUT_IN_NAMES)
 
 def side_lane_cut_ins(agents_now: torch.Tensor, present: torch.Tensor, ego_status: torch.Tensor,
                       ego_length: torch.Tensor) -> torch.Tensor:
-    """[..., 8] is the nearest car ahead and behind in each next lane moving into the ego's lane (:data:`CUT_IN_NAMES`).
+    """[..., 8] whether the nearest car ahead and behind in each next lane moves into the ego's lane
+    (:data:`CUT_IN_NAMES`).
 
-    The nearest car by bumper gap per lane and side, as in :func:`side_lane_gaps`. Per car: drift, how far its centre sits from its own
-    lane's centre toward the ego lane / :data:`LANE_HALF_WIDTH` (0 centred, 1 on the boundary, negative away), and
-    approach, its lane-frame lateral speed toward the ego lane / :data:`SPEED_SCALE` (a merge or cut-in over 1 s
-    reads 0.4); both 0 when the side is empty. A car that merges into the ego lane starts as a next-lane car, and
-    a gap alone says nothing about it until it is in the lane.
+    The nearest car by bumper gap per lane and side, as in :func:`side_lane_gaps`. Per car: drift, how far its
+    centre sits from its own lane's centre toward the ego lane / :data:`LANE_HALF_WIDTH` (0 centred, 1 on the
+    boundary, negative away), and approach, its lane-frame lateral speed toward the ego lane /
+    :data:`SPEED_SCALE` (a 4 m merge over 1 s reads 0.4); both 0 when the side is empty. A car that merges into the
+    ego lane starts as a next-lane car, and a gap alone says nothing about it until it is in the lane.
 
     Args:
         agents_now: [..., N, 8]. present: [..., N] bool. ego_status: [..., 6]. ego_length: [...] m.
@@ -141,4 +142,3 @@ def side_lane_cut_ins(agents_now: torch.Tensor, present: torch.Tensor, ego_statu
             features.append(drift.gather(-1, nearest).squeeze(-1) * found)
             features.append(approach.gather(-1, nearest).squeeze(-1) * found)
     return torch.stack(features, dim=-1)
-

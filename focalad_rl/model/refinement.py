@@ -185,8 +185,8 @@ class PlanRefinement(nn.Module):
         cut_in_features: also read :data:`CUT_IN_KEY`, whether those next-lane cars move into the ego lane.
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
-    lane_available [..., 3] or None, lane_gaps [..., 12] or None, lane_cut_ins [..., 8] or None)`` returns (mean [..., R], logits [..., Kp·L],
-    log_std [R]), L = 3 with lane changes, else 1.
+    lane_available [..., 3] or None, lane_gaps [..., 12] or None, lane_cut_ins [..., 8] or None)`` returns
+    (mean [..., R], logits [..., Kp·L], log_std [R]), L = 3 with lane changes, else 1.
     """
 
     def __init__(self, feature_dim: int, plan_modes: int, dims: Sequence[str] = ("acceleration",),
