@@ -8,6 +8,17 @@ Open loop scores the executed plan, so this is why a fine-tuned checkpoint's ope
 refinement (the head's mean acceleration, m/s²) and the argmax lane on every scene of the split. Prints and
 writes the mean, standard deviation and 5/25/50/75/95% quantiles of the acceleration, and the share of scenes
 where the head would change lane.
+
+With ``--open-loop`` (issue #15: why the fine-tuned heads miss the open-loop target) each checkpoint also gets
+nominal-val L2 (stp3 average, m) of the pretrained plan, of the head's mode choice alone, of its mean acceleration
+alone and of both (what ``evaluate --open-loop`` scores), and the number of scenes whose mode argmax the head
+changes; the first checkpoint also gets the pretrained plan moved by each constant acceleration of
+:data:`CONSTANTS` (``refine_plan``: over the first second, held after; every fine-tuned checkpoint has the same
+frozen backbone):
+
+    .venv/bin/python scripts/refinement_stats.py pool-s0=runs/finetune/issue15/E-s0/checkpoints/last \
+        pool-s1=runs/finetune/issue15/E-s1/checkpoints/last pool-s2=runs/finetune/issue15/E-s2/checkpoints/last \
+        --open-loop --out docs/results/finetune/open_loop_sensitivity.json
 """
 
 from __future__ import annotations
@@ -20,17 +31,24 @@ import torch
 
 from focalad_rl.checkpoint import load_checkpoint, load_refinement
 from focalad_rl.data.dataset import open_split
+from focalad_rl.metrics import planning_errors, planning_sums
+from focalad_rl.model.refinement import executed_waypoints
 
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 
 
-@torch.inference_mode()
-def refinement_stats(checkpoint: str, data: str, split: str, batch_size: int = 256) -> dict:
+def fine_tuned(checkpoint: str):
+    """(backbone in eval mode, refinement head) of a fine-tuned checkpoint; exits naming it if it has no head."""
     model, info, extra = load_checkpoint(checkpoint)
     head = load_refinement(model, info, extra)
     if head is None:
         raise SystemExit(f"{checkpoint}: no refinement head (not a fine-tuned checkpoint)")
-    model.eval()
+    return model.eval(), head
+
+
+@torch.inference_mode()
+def refinement_stats(checkpoint: str, data: str, split: str, batch_size: int = 256) -> dict:
+    model, head = fine_tuned(checkpoint)
     scenes = open_split(data, split)
     accelerations, lanes = [], []
     for start in range(0, len(scenes), batch_size):
@@ -48,20 +66,59 @@ def refinement_stats(checkpoint: str, data: str, split: str, batch_size: int = 2
             "lane_change_share": float((lane != 0).float().mean())}
 
 
+CONSTANTS = (-0.2, -0.1, -0.05, -0.02, 0.0, 0.02, 0.05, 0.1)  # m/s²
+
+
+def l2(sums) -> float:
+    return float(sums.metrics("stp3")["l2_avg"])
+
+
+@torch.inference_mode()
+def open_loop_decomposition(checkpoint: str, data: str, split: str, constants: bool, batch_size: int = 256
+                            ) -> dict:
+    model, head = fine_tuned(checkpoint)
+    scenes = open_split(data, split)
+    totals: dict[str, object] = {}
+    mode_changed = 0
+    for start in range(0, len(scenes), batch_size):
+        batch = scenes[torch.arange(start, min(start + batch_size, len(scenes)))]
+        out = model(batch)
+        mode, lane, refinement = head.split_choice(head.distribution(out, batch).deterministic)
+        pretrained_mode = out["plan_logits"].argmax(-1)
+        mode_changed += int((mode != pretrained_mode).sum())
+        zero = torch.zeros_like(refinement)
+        plans = {"pretrained": (pretrained_mode, zero, None), "head_mode_only": (mode, zero, lane),
+                 "head_acceleration_only": (pretrained_mode, refinement, None), "head": (mode, refinement, lane)}
+        if constants:
+            plans |= {f"constant_{c:+.2f}": (pretrained_mode, torch.full_like(refinement, c), None)
+                      for c in CONSTANTS}
+        for name, (m, r, lane_choice) in plans.items():
+            waypoints = executed_waypoints(out["plan_traj"], m, r, head.dims, lane_choice).reshape(len(m), -1, 2)
+            sums = planning_sums(planning_errors(waypoints, batch["ego_future"], batch["ego_future_valid"],
+                                                 batch["agents_future"], batch["agents_future_valid"]))
+            totals[name] = sums if name not in totals else totals[name] + sums
+    return {"mode_changed": mode_changed, "l2_avg": {name: l2(sums) for name, sums in totals.items()}}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+", metavar="LABEL=CHECKPOINT")
     parser.add_argument("--data", default="data/highway-lapses")
     parser.add_argument("--split", default="nominal-val")
+    parser.add_argument("--open-loop", action="store_true", help="also take open-loop L2 apart (see above)")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     torch.set_num_threads(1)
     result = {}
-    for spec in args.checkpoints:
+    for i, spec in enumerate(args.checkpoints):
         label, _, checkpoint = spec.partition("=")
         result[label] = stats = refinement_stats(checkpoint, args.data, args.split)
         print(f"{label}: {stats['scenes']} scenes, acceleration {stats['acceleration_mean']:+.2f} ± "
               f"{stats['acceleration_std']:.2f} m/s², lane changes {100 * stats['lane_change_share']:.1f}%")
+        if args.open_loop:
+            stats |= open_loop_decomposition(checkpoint, args.data, args.split, constants=i == 0)
+            print(f"  {stats['mode_changed']} mode changes; L2 "
+                  + ", ".join(f"{k} {v:.4f}" for k, v in stats["l2_avg"].items()))
     args.out.write_text(json.dumps(result, indent=1) + "\n")
 
 
