@@ -75,6 +75,15 @@ NUM_GAP_FEATURES = len(GAP_NAMES)
 MAX_GAP = 3.0  # in GAP_SCALE units (90 m): what an empty stretch of lane reads as
 
 
+def _lane_sides(dy: torch.Tensor, present: torch.Tensor, ahead: torch.Tensor, lanes):
+    """Per lane of ``lanes`` ((name, centre offset) pairs) and side (ahead, then behind): (centre m, [..., N] bool
+    the present agents whose centre is in that lane, on that side)."""
+    for _, centre in lanes:
+        in_lane = present.bool() & ((dy - centre).abs() < LANE_HALF_WIDTH)
+        for side in (ahead, ~ahead):
+            yield centre, in_lane & side
+
+
 def side_lane_gaps(agents_now: torch.Tensor, present: torch.Tensor, ego_status: torch.Tensor,
                    ego_length: torch.Tensor) -> torch.Tensor:
     """[..., 12] the nearest car ahead and behind in the ego's lane and in each neighbouring lane (:data:`GAP_NAMES`).
@@ -92,15 +101,12 @@ def side_lane_gaps(agents_now: torch.Tensor, present: torch.Tensor, ego_status: 
     empty = torch.full_like(gap, MAX_GAP)
     closing = torch.where(ahead, -relative, relative) / SPEED_SCALE  # [..., N] > 0: the gap shrinks
     features = []
-    for _, centre in GAP_LANES:
-        in_lane = present.bool() & ((dy - centre).abs() < LANE_HALF_WIDTH)
-        for side in (ahead, ~ahead):
-            member = in_lane & side
-            distance = torch.where(member, (gap.abs() / GAP_SCALE).clamp(max=MAX_GAP), empty)
-            nearest = distance.argmin(dim=-1, keepdim=True)
-            found = member.gather(-1, nearest).squeeze(-1)
-            features.append(distance.gather(-1, nearest).squeeze(-1))
-            features.append(closing.gather(-1, nearest).squeeze(-1) * found.to(gap.dtype))
+    for _, member in _lane_sides(dy, present, ahead, GAP_LANES):
+        distance = torch.where(member, (gap.abs() / GAP_SCALE).clamp(max=MAX_GAP), empty)
+        nearest = distance.argmin(dim=-1, keepdim=True)
+        found = member.gather(-1, nearest).squeeze(-1)
+        features.append(distance.gather(-1, nearest).squeeze(-1))
+        features.append(closing.gather(-1, nearest).squeeze(-1) * found.to(gap.dtype))
     return torch.stack(features, dim=-1)
 
 
@@ -129,16 +135,13 @@ def side_lane_cut_ins(agents_now: torch.Tensor, present: torch.Tensor, ego_statu
     lateral_speed = agents_now[..., 4] * torch.sin(heading) + agents_now[..., 5] * torch.cos(heading)  # left +
     ahead = agents_now[..., 0] >= 0
     features = []
-    for _, centre in GAP_LANES[1:]:
+    for centre, member in _lane_sides(dy, present, ahead, GAP_LANES[1:]):
         toward = -1.0 if centre > 0 else 1.0  # the ego lane lies to the right of the left lane, and vice versa
-        in_lane = present.bool() & ((dy - centre).abs() < LANE_HALF_WIDTH)
-        for side in (ahead, ~ahead):
-            member = in_lane & side
-            distance = torch.where(member, gap.abs(), torch.full_like(gap, float("inf")))
-            nearest = distance.argmin(dim=-1, keepdim=True)
-            found = member.gather(-1, nearest).squeeze(-1).to(gap.dtype)
-            drift = toward * (dy - centre) / LANE_HALF_WIDTH
-            approach = toward * lateral_speed / SPEED_SCALE
-            features.append(drift.gather(-1, nearest).squeeze(-1) * found)
-            features.append(approach.gather(-1, nearest).squeeze(-1) * found)
+        distance = torch.where(member, gap.abs(), torch.full_like(gap, float("inf")))
+        nearest = distance.argmin(dim=-1, keepdim=True)
+        found = member.gather(-1, nearest).squeeze(-1).to(gap.dtype)
+        drift = toward * (dy - centre) / LANE_HALF_WIDTH
+        approach = toward * lateral_speed / SPEED_SCALE
+        features.append(drift.gather(-1, nearest).squeeze(-1) * found)
+        features.append(approach.gather(-1, nearest).squeeze(-1) * found)
     return torch.stack(features, dim=-1)
