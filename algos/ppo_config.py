@@ -66,6 +66,9 @@ class PPOConfig:
     cut_in_features: bool = param(False, doc="the head also reads whether the nearest next-lane cars drift and "
                                              "move into the ego lane (lane_relation.side_lane_cut_ins): a merge "
                                              "or cut-in before it is in the lane")
+    reach_features: bool = param(False, doc="the head also reads which lanes exist beside the ego and how far "
+                                            "ahead each goes (refinement.lane_reach): an on-ramp beside the ego "
+                                            "ends, so a merge is coming before any car drifts")
     anchor_coeff: float = param(0.0, low=0.0, high=1000.0,
                                 doc="weight of KL(π ‖ π_pretrained) on expert-driven nominal dataset states "
                                     "(algos/anchor.py): keeps the refinement off in ordinary traffic; 0: off")

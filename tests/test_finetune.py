@@ -125,12 +125,14 @@ def test_checkpoint_policy_applies_its_refinement_head(pretrained, warmup_only):
 
 def test_a_gap_reading_lane_head_round_trips_and_a_mismatched_resume_is_refused(pretrained, tmp_path, capsys):
     run = tmp_path / "gaps"
-    head_args = ["--set", "ppo.lane_change=true", "--set", "ppo.gap_features=true", "--set", "ppo.cut_in_features=true"]
+    head_args = ["--set", "ppo.lane_change=true", "--set", "ppo.gap_features=true", "--set", "ppo.cut_in_features=true",
+                 "--set", "ppo.reach_features=true"]
     assert main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, *head_args,
                  "--set", "ppo.total_frames=16"]) == 0
     checkpoint = run / "checkpoints" / "last"
     _, info, _ = load_checkpoint(checkpoint)
-    assert all(info["meta"]["refinement"][k] for k in ("gap_features", "cut_in_features", "lane_change"))
+    assert all(info["meta"]["refinement"][k] for k in ("gap_features", "cut_in_features", "reach_features",
+                                                        "lane_change"))
     plain, tuned = FocalADPolicy(pretrained), FocalADPolicy(checkpoint)
     for obs in _observations():  # evaluation computes the gaps from the scene; a zero head is the pretrained plan
         np.testing.assert_array_equal(tuned.act(obs), plain.act(obs))

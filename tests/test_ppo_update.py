@@ -20,7 +20,7 @@ from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter
 from focalad_rl.config import ConfigError
 from focalad_rl.model import FocalAD, ModelConfig
-from focalad_rl.model.refinement import CUT_IN_KEY, FEATURE_KEYS, GAP_KEY, LANE_KEY
+from focalad_rl.model.refinement import CUT_IN_KEY, FEATURE_KEYS, GAP_KEY, LANE_KEY, REACH_KEY
 from focalad_rl.scene import empty_scene
 
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
@@ -256,7 +256,7 @@ def test_actor_parameters_leave_log_std_and_the_frozen_backbone_out():
     assert not any(p.requires_grad for p in ac.model.parameters())
     ac.train()
     assert ac.refinement.training and not ac.model.training  # dropout stays off in the backbone
-    assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS, LANE_KEY, GAP_KEY, CUT_IN_KEY}
+    assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS, LANE_KEY, GAP_KEY, CUT_IN_KEY, REACH_KEY}
 
 
 def test_the_anchor_pulls_the_head_back_to_the_prior_on_its_states():

@@ -9,7 +9,10 @@ import pytest
 import torch
 from torch.distributions import Categorical, Normal, kl_divergence
 
+from focalad_rl import envs
 from focalad_rl.action import X_RANGE, Y_RANGE
+from focalad_rl.envs.observation import MAP_AHEAD
+from focalad_rl.envs.simple_plans import constant_velocity_plan
 from focalad_rl.lane_relation import NUM_CUT_IN_FEATURES, NUM_GAP_FEATURES
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
 from focalad_rl.model.refinement import (
@@ -21,10 +24,14 @@ from focalad_rl.model.refinement import (
     LANE_KEY,
     LANE_WIDTH,
     LOG_STD_BOUNDS,
+    MAP_REACH,
+    NUM_REACH_FEATURES,
+    REACH_KEY,
     PlanRefinement,
     check_dims,
     executed_waypoints,
     lane_availability,
+    lane_reach,
     refine_plan,
     refinement_bounds,
 )
@@ -277,6 +284,25 @@ def test_a_cut_in_reading_head_starts_at_the_pretrained_plan_and_reads_the_cut_i
     assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
 
 
+def test_a_reach_reading_head_starts_at_the_pretrained_plan_and_reads_the_reach():
+    torch.manual_seed(0)
+    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16, gap_features=True, reach_features=True)
+    out = head_inputs()
+    out[GAP_KEY] = torch.rand(5, NUM_GAP_FEATURES)
+    with pytest.raises(ValueError, match="needs 'lane_reach'"):
+        head.distribution(out)
+    out[REACH_KEY] = torch.rand(5, NUM_REACH_FEATURES)
+    dist = head.distribution(out)
+    assert torch.equal(dist.mean, torch.zeros(5, 1)) and torch.equal(dist.logits, out["plan_logits"])
+    assert head.spec()["reach_features"] is True and head.scene_keys() == (GAP_KEY, REACH_KEY)
+    assert "cut_in_features" not in head.spec()
+    torch.nn.init.normal_(head.net[-1].weight)
+    moved = dict(out, **{REACH_KEY: out[REACH_KEY] + 1.0})
+    assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
+    with pytest.raises(TypeError, match="unknown inputs"):
+        head(out["plan_traj"], out["plan_logits"], *(out[k] for k in FEATURE_KEYS), lane_ramp=out[REACH_KEY])
+
+
 # ---------------------------------------------------------------- lane changes
 
 
@@ -313,6 +339,37 @@ def test_lane_availability_reads_the_lanes_beside_the_ego_from_the_map():
     both = lane_availability(torch.stack([middle, single]), torch.stack([lane_map([4.0, 0.0, -4.0])[1], valid]),
                              torch.stack([status(), status()]))
     assert both.tolist() == [[True, True, True], [True, False, False]]
+
+
+def test_lane_reach_says_which_lanes_exist_beside_the_ego_and_where_each_ends():
+    assert MAP_REACH == MAP_AHEAD  # a lane that runs past the map reads exactly 1
+    road, valid = lane_map([0.0, -4.0])  # ego in the leftmost lane, one lane to its right
+    assert lane_reach(road, valid, status()).tolist() == [0.0, 1.0, 1.0, 0.0, 1.0]
+    ramp = valid.clone()
+    ramp[1, road[1, :, 0] > 40.0] = False  # the lane to the right (an on-ramp) ends 40 m ahead
+    last_x = road[1, ramp[1], 0].max().item()
+    assert lane_reach(road, ramp, status()).tolist() == pytest.approx([0.0, 1.0, 1.0, 0.0, last_x / MAP_REACH])
+    # batched with a three-lane road; the availability part matches lane_availability exactly
+    middle, middle_valid = lane_map([4.0, 0.0, -4.0])
+    maps, valids = torch.stack([road, middle]), torch.stack([ramp, middle_valid])
+    reach = lane_reach(maps, valids, torch.stack([status(), status()]))
+    assert reach[1].tolist() == [1.0, 1.0, 1.0, 1.0, 1.0]
+    assert torch.equal(reach[:, :2].bool(), lane_availability(maps, valids, torch.stack([status(), status()]))[:, 1:])
+
+
+def test_a_merge_shows_its_ramp_ending_before_the_merging_car_leaves_it():
+    env = envs.make("focalad/merge-v0", config={"difficulty": 1.0})
+    obs, _ = env.reset(seed=1000)
+    merging = next(v for v in env.unwrapped.road.vehicles if getattr(v, "role", None) == "adversary")
+    readings = []  # (right lane exists, its reach, merging car still on the ramp) per decision
+    while merging.phase == "wait":
+        reach = lane_reach(*(torch.as_tensor(obs[k]) for k in ("map", "map_valid", "ego_status")))
+        readings.append((bool(reach[1]), float(reach[4])))
+        obs, _, terminated, truncated, _ = env.step(constant_velocity_plan(obs))
+        assert not (terminated or truncated)
+    assert all(exists for exists, _ in readings)  # the ramp is the lane right of the ego all along
+    assert readings[0][1] == 1.0 and readings[-1][1] < 0.8  # it ends within the map before the merge begins
+    env.close()
 
 
 def test_a_lane_change_shifts_the_plan_one_lane_over_a_smoothstep():

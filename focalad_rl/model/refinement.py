@@ -62,6 +62,9 @@ LANE_CHANGE_TIME = 2.0  # s over which a lane change's lateral shift is blended 
 LANE_KEY = "lane_available"  # [..., 3] bool: which of LANE_OPTIONS exists beside the ego (keep always does)
 GAP_KEY = "lane_gaps"  # [..., 12] nearest car ahead / behind in the ego's and each next lane (lane_relation.py)
 CUT_IN_KEY = "lane_cut_ins"  # [..., 8] those next-lane cars' drift and lateral speed into the ego lane
+REACH_KEY = "lane_reach"  # [..., 5] which lanes exist beside the ego and how far ahead each lane goes
+NUM_REACH_FEATURES = 5
+MAP_REACH = 90.0  # m: how far ahead the scene's map samples each lane (envs/observation.py MAP_AHEAD)
 _MASKED_LOGIT = -1.0e4  # finite, so entropy and KL stay finite: exp() of it is exactly 0 in float32
 
 
@@ -108,14 +111,9 @@ def refine_plan(plan: torch.Tensor, refinement: torch.Tensor, dims: Sequence[str
     return torch.stack([x, y], dim=-1)
 
 
-def lane_availability(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
-    """[..., 3] bool: keep (always), left, right — whether a lane centre lies one :data:`LANE_WIDTH` beside the
-    ego's own lane centre, within half a lane, where the map's lanes cross x = 0.
-
-    Args:
-        lane_map: [..., M, P, 4] the scene's lane polylines (ego frame: x, y, cos, sin). map_valid: [..., M, P].
-        ego_status: [..., 6] (lane offset at index 3, m, left +).
-    """
+def _lanes_beside(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
+    """[..., 3, M] bool: which of the map's M lanes is the ego's own (keep), the one left and the one right of it —
+    a lane centre within half a lane of where that lane should be, where the map's lanes cross x = 0."""
     valid = map_valid.bool()
     x, y = lane_map[..., 0], lane_map[..., 1]
     slope = lane_map[..., 3] / lane_map[..., 2].clamp_min(1e-3)  # dy/dx of the centre line
@@ -124,11 +122,33 @@ def lane_availability(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_statu
     lane_y = y_at_ego.gather(-1, nearest).squeeze(-1)  # [..., M]
     lane_seen = valid.any(-1) & (x.abs().gather(-1, nearest).squeeze(-1) < 2 * LANE_WIDTH)
     own = -ego_status[..., 3:4]  # [..., 1] the ego lane's centre
-    options = []
-    for direction in _LANE_DIRECTION[1:]:
-        near = (lane_y - (own + direction * LANE_WIDTH)).abs() < 0.5 * LANE_WIDTH
-        options.append((near & lane_seen).any(-1))
-    return torch.stack([torch.ones_like(options[0]), *options], dim=-1)
+    return torch.stack([((lane_y - (own + direction * LANE_WIDTH)).abs() < 0.5 * LANE_WIDTH) & lane_seen
+                        for direction in _LANE_DIRECTION], dim=-2)
+
+
+def lane_availability(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
+    """[..., 3] bool: keep (always), left, right — whether a lane centre lies one :data:`LANE_WIDTH` beside the
+    ego's own lane centre, within half a lane, where the map's lanes cross x = 0.
+
+    Args:
+        lane_map: [..., M, P, 4] the scene's lane polylines (ego frame: x, y, cos, sin). map_valid: [..., M, P].
+        ego_status: [..., 6] (lane offset at index 3, m, left +).
+    """
+    available = _lanes_beside(lane_map, map_valid, ego_status).any(-1)
+    return torch.cat([torch.ones_like(available[..., :1]), available[..., 1:]], dim=-1)
+
+
+def lane_reach(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
+    """[..., 5] where the lanes go: whether a lane exists left and right of the ego (0/1), then how far ahead the
+    ego's own, the left and the right lane reach, as the forward x of their last mapped point over
+    :data:`MAP_REACH` (1: it runs past the map; 0: no such lane). An on-ramp beside the ego reads < 1 there: it
+    ends, and whoever drives on it must merge before the end. Arguments as :func:`lane_availability`."""
+    beside = _lanes_beside(lane_map, map_valid, ego_status)  # [..., 3, M]
+    valid = map_valid.bool()
+    last_x = torch.where(valid, lane_map[..., 0], torch.full_like(lane_map[..., 0], -math.inf)).amax(-1)  # [..., M]
+    reach = torch.where(beside, last_x.unsqueeze(-2), torch.full_like(beside, -math.inf, dtype=last_x.dtype))
+    reach = (reach.amax(-1) / MAP_REACH).clamp(0.0, 1.0)  # [..., 3]; an absent lane's −inf clamps to 0
+    return torch.cat([beside[..., 1:, :].any(-1).to(reach.dtype), reach], dim=-1)
 
 
 def lane_gaps(scene) -> torch.Tensor:
@@ -146,7 +166,8 @@ def lane_cut_ins(scene) -> torch.Tensor:
 
 #: what a head may read from the scene besides the backbone's outputs, and how each is computed
 SCENE_INPUTS = {LANE_KEY: lambda scene: lane_availability(scene["map"], scene["map_valid"], scene["ego_status"]),
-                GAP_KEY: lane_gaps, CUT_IN_KEY: lane_cut_ins}
+                GAP_KEY: lane_gaps, CUT_IN_KEY: lane_cut_ins,
+                REACH_KEY: lambda scene: lane_reach(scene["map"], scene["map_valid"], scene["ego_status"])}
 
 
 def with_scene_inputs(outputs, scene):
@@ -169,6 +190,12 @@ def executed_waypoints(plan_traj: torch.Tensor, mode: torch.Tensor, refinement: 
     return torch.maximum(torch.minimum(refined, high), low).flatten(-2)
 
 
+#: the optional scene readings of a head: its flag, the SCENE_INPUTS key it reads and how many numbers that is,
+#: in the order they join the head's input (new ones go last, so earlier checkpoints keep their layout)
+READ_OPTIONS = (("gap_features", GAP_KEY, NUM_GAP_FEATURES), ("cut_in_features", CUT_IN_KEY, NUM_CUT_IN_FEATURES),
+                ("reach_features", REACH_KEY, NUM_REACH_FEATURES))
+
+
 class PlanRefinement(nn.Module):
     """The refinement policy head.
 
@@ -183,15 +210,18 @@ class PlanRefinement(nn.Module):
         lane_change_logit: the initial logit of a change against keep's 0 (−3: each change ≈ 4.5% when both exist).
         gap_features: also read :data:`GAP_KEY`, the gaps ahead and behind in the ego's and the next lanes.
         cut_in_features: also read :data:`CUT_IN_KEY`, whether those next-lane cars move into the ego lane.
+        reach_features: also read :data:`REACH_KEY`, which lanes exist beside the ego and where each ends (a ramp).
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
-    lane_available [..., 3] or None, lane_gaps [..., 12] or None, lane_cut_ins [..., 8] or None)`` returns
-    (mean [..., R], logits [..., Kp·L], log_std [R]), L = 3 with lane changes, else 1.
+    lane_available=[..., 3] or None, and one keyword per reading the head has: lane_gaps=[..., 12],
+    lane_cut_ins=[..., 8], lane_reach=[..., 5])`` returns (mean [..., R], logits [..., Kp·L], log_std [R]),
+    L = 3 with lane changes, else 1.
     """
 
     def __init__(self, feature_dim: int, plan_modes: int, dims: Sequence[str] = ("acceleration",),
                  hidden_dim: int = 128, init_std: Sequence[float] | None = None, lane_change: bool = False,
-                 lane_change_logit: float = -3.0, gap_features: bool = False, cut_in_features: bool = False):
+                 lane_change_logit: float = -3.0, gap_features: bool = False, cut_in_features: bool = False,
+                 reach_features: bool = False):
         super().__init__()
         self.dims = check_dims(dims)
         self.plan_modes = int(plan_modes)
@@ -199,11 +229,10 @@ class PlanRefinement(nn.Module):
         self.lane_change = bool(lane_change)
         self.lane_change_logit = float(lane_change_logit)
         self.lanes = len(LANE_OPTIONS) if self.lane_change else 1
-        self.gap_features = bool(gap_features)
-        self.cut_in_features = bool(cut_in_features)
+        flags = {"gap_features": gap_features, "cut_in_features": cut_in_features, "reach_features": reach_features}
+        self.readings = tuple((flag, key, size) for flag, key, size in READ_OPTIONS if flags[flag])
         inputs = (feature_dim * len(FEATURE_KEYS) + self.plan_modes * S.PLAN_STEPS * 2
-                  + (NUM_GAP_FEATURES if self.gap_features else 0)
-                  + (NUM_CUT_IN_FEATURES if self.cut_in_features else 0))
+                  + sum(size for _, _, size in self.readings))
         outputs = len(self.dims) + self.plan_modes + (self.lanes if self.lane_change else 0)
         self.net = nn.Sequential(nn.Linear(inputs, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
                                  nn.Tanh(), nn.Linear(hidden_dim, outputs))
@@ -222,32 +251,25 @@ class PlanRefinement(nn.Module):
         spec = {"dims": list(self.dims), "plan_modes": self.plan_modes, "hidden_dim": self.hidden_dim}
         if self.lane_change:
             spec |= {"lane_change": True, "lane_change_logit": self.lane_change_logit}
-        if self.gap_features:
-            spec["gap_features"] = True
-        if self.cut_in_features:
-            spec["cut_in_features"] = True
-        return spec
+        return spec | {flag: True for flag, _, _ in self.readings}
 
     def scene_keys(self) -> tuple[str, ...]:
         """The :data:`SCENE_INPUTS` keys this head reads."""
-        return ((LANE_KEY,) * self.lane_change + (GAP_KEY,) * self.gap_features
-                + (CUT_IN_KEY,) * self.cut_in_features)
+        return (LANE_KEY,) * self.lane_change + tuple(key for _, key, _ in self.readings)
 
     def forward(self, plan_traj: torch.Tensor, plan_logits: torch.Tensor, *features: torch.Tensor,
-                lane_available: torch.Tensor | None = None, lane_gaps: torch.Tensor | None = None,
-                lane_cut_ins: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        plan = (plan_traj / PLAN_SCALE).flatten(-3)
-        if self.gap_features:
-            if lane_gaps is None:
-                raise ValueError(f"PlanRefinement(gap_features=True) needs {GAP_KEY!r} in its inputs "
-                                 "(distribution(outputs, scene) computes it from the scene's agents)")
-            plan = torch.cat([plan, lane_gaps.to(plan.dtype)], dim=-1)
-        if self.cut_in_features:
-            if lane_cut_ins is None:
-                raise ValueError(f"PlanRefinement(cut_in_features=True) needs {CUT_IN_KEY!r} in its inputs "
-                                 "(distribution(outputs, scene) computes it from the scene's agents)")
-            plan = torch.cat([plan, lane_cut_ins.to(plan.dtype)], dim=-1)
-        raw = self.net(torch.cat([*features, plan], dim=-1))
+                lane_available: torch.Tensor | None = None, **readings: torch.Tensor | None
+                ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        unknown = set(readings) - {key for _, key, _ in READ_OPTIONS}
+        if unknown:
+            raise TypeError(f"PlanRefinement got unknown inputs {sorted(unknown)}")
+        parts = [*features, (plan_traj / PLAN_SCALE).flatten(-3)]
+        for flag, key, _ in self.readings:
+            if readings.get(key) is None:
+                raise ValueError(f"PlanRefinement({flag}=True) needs {key!r} in its inputs "
+                                 "(distribution(outputs, scene) computes it from the scene)")
+            parts.append(readings[key].to(parts[-1].dtype))
+        raw = self.net(torch.cat(parts, dim=-1))
         r, kp = len(self.dims), self.plan_modes
         mean, logits = raw[..., :r], plan_logits + raw[..., r:r + kp]
         if self.lane_change:
@@ -267,8 +289,7 @@ class PlanRefinement(nn.Module):
         for key in self.scene_keys():
             extra[key] = outputs[key] if key in outputs else (None if scene is None else SCENE_INPUTS[key](scene))
         mean, logits, log_std = self(outputs["plan_traj"], outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS),
-                                     lane_available=extra.get(LANE_KEY), lane_gaps=extra.get(GAP_KEY),
-                                     lane_cut_ins=extra.get(CUT_IN_KEY))
+                                     **extra)
         low, high = refinement_bounds(self.dims)
         return ExecutedPlanDistribution(logits, mean, log_std, low, high)
 
