@@ -25,6 +25,8 @@ RECIPES = (
     ("tight", "KL, weight 0.5, the mean shift at σ 0.3 m/s²", "tight_", "tight"),
     ("cutin", "as tight, and the head reads the next-lane cars' lateral drift (cut_in_features)", "cutin_", "cutin"),
     ("mix", "as cutin, trained at difficulties 0.5 and 1.0 (half the envs each)", "mix_", "mix"),
+    ("reach", "as cutin, and the head reads where the lanes beside the ego end: a ramp (reach_features)", "reach_",
+     "reach"),
 )
 ADVERSARIAL = ("cut-in", "merge", "sudden-brake", "blind-spot", "tailgate")
 
