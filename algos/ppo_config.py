@@ -55,7 +55,8 @@ class PPOConfig:
                                 doc="decisions each refinement noise draw is held for while collecting (1: a new "
                                     "draw every 0.5 s; 4: a push to brake lasts 2 s)")
     lane_change: bool = param(False, doc="also choose keep / left / right lane each decision (a one-lane shift "
-                                        "blended in over 2 s; lanes absent from the map get no probability)")
+                                        "blended in over 2 s; lanes absent from the map, or ending sooner than the "
+                                        "ego's own (a ramp), get no probability)")
     lane_change_logit: float = param(-3.0, low=-20.0, high=0.0,
                                      doc="initial logit of a lane change against keep's 0 (-3: about 4.5% each)")
     hold_mode_decisions: int = param(1, low=1, high=100,

@@ -5,8 +5,9 @@
         ppo-s0:accel-s0 ppo-s1:accel-s1 ppo-s2:accel-s2 focalad-highway:focalad-highway
 
 Reads two ``focalad-rl evaluate`` metrics files (or ``compare_closed_loop`` results) and, for each ``OLD:NEW``
-label pair, compares the episode records in order: how many differ in any measured field (wall-clock time
-excluded) and how many differ in their outcome (collided, off-road, completed).
+label pair, compares each episode of the new file with the old file's episode of the same scenario and seed (the
+new file may hold a subset, e.g. one suite): how many differ in any measured field (wall-clock time excluded) and
+how many differ in their outcome (collided, off-road, completed).
 """
 
 from __future__ import annotations
@@ -33,14 +34,17 @@ def main() -> None:
     old, new = records(args.old), records(args.new)
     for pair in args.pairs:
         a, _, b = pair.partition(":")
-        first, second = old[a], new[b]
-        if [(r["scenario"], r["seed"]) for r in first] != [(r["scenario"], r["seed"]) for r in second]:
-            raise SystemExit(f"{pair}: the two files do not hold the same episodes")
+        by_episode = {(r["scenario"], r["seed"]): r for r in old[a]}
+        second = new[b]
+        missing = [key for key in ((r["scenario"], r["seed"]) for r in second) if key not in by_episode]
+        if missing:
+            raise SystemExit(f"{pair}: {len(missing)} episodes of the new file are not in the old one, e.g. {missing[0]}")
+        first = [by_episode[(r["scenario"], r["seed"])] for r in second]  # the new file may hold a subset (a suite)
         differ = sum(any(x[k] != y[k] for k in x if k != "extra") or
                      {k: v for k, v in x["extra"].items() if k != "wall_s"} !=
                      {k: v for k, v in y["extra"].items() if k != "wall_s"} for x, y in zip(first, second))
         outcome = sum(any(x[k] != y[k] for k in OUTCOME) for x, y in zip(first, second))
-        print(f"{pair}: {len(first)} episodes, {differ} records differ, {outcome} outcomes differ")
+        print(f"{pair}: {len(first)} episodes (of {len(by_episode)}), {differ} records differ, {outcome} outcomes differ")
 
 
 if __name__ == "__main__":

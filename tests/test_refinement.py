@@ -349,26 +349,31 @@ def test_lane_reach_says_which_lanes_exist_beside_the_ego_and_where_each_ends():
     ramp[1, road[1, :, 0] > 40.0] = False  # the lane to the right (an on-ramp) ends 40 m ahead
     last_x = road[1, ramp[1], 0].max().item()
     assert lane_reach(road, ramp, status()).tolist() == pytest.approx([0.0, 1.0, 1.0, 0.0, last_x / MAP_REACH])
-    # batched with a three-lane road; the availability part matches lane_availability exactly
+    # the ramp exists, but it is no lane to change into; a lane that ends with the ego's own (the road's end) is
+    assert lane_availability(road, ramp, status()).tolist() == [True, False, False]
+    road_end = valid.clone()
+    road_end[:2, road[0, :, 0] > 40.0] = False
+    assert lane_availability(road, road_end, status()).tolist() == [True, False, True]
+    # batched with a three-lane road
     middle, middle_valid = lane_map([4.0, 0.0, -4.0])
-    maps, valids = torch.stack([road, middle]), torch.stack([ramp, middle_valid])
-    reach = lane_reach(maps, valids, torch.stack([status(), status()]))
-    assert reach[1].tolist() == [1.0, 1.0, 1.0, 1.0, 1.0]
-    assert torch.equal(reach[:, :2].bool(), lane_availability(maps, valids, torch.stack([status(), status()]))[:, 1:])
+    reach = lane_reach(torch.stack([road, middle]), torch.stack([ramp, middle_valid]), torch.stack([status(), status()]))
+    assert reach[1].tolist() == [1.0, 1.0, 1.0, 1.0, 1.0] and reach[0, 1] == 1.0
 
 
 def test_a_merge_shows_its_ramp_ending_before_the_merging_car_leaves_it():
     env = envs.make("focalad/merge-v0", config={"difficulty": 1.0})
     obs, _ = env.reset(seed=1000)
     merging = next(v for v in env.unwrapped.road.vehicles if getattr(v, "role", None) == "adversary")
-    readings = []  # (right lane exists, its reach, merging car still on the ramp) per decision
+    readings = []  # (right lane exists, its reach, offered for a change) per decision while the car waits
     while merging.phase == "wait":
         reach = lane_reach(*(torch.as_tensor(obs[k]) for k in ("map", "map_valid", "ego_status")))
-        readings.append((bool(reach[1]), float(reach[4])))
+        available = lane_availability(*(torch.as_tensor(obs[k]) for k in ("map", "map_valid", "ego_status")))
+        readings.append((bool(reach[1]), float(reach[4]), bool(available[2])))
         obs, _, terminated, truncated, _ = env.step(constant_velocity_plan(obs))
         assert not (terminated or truncated)
-    assert all(exists for exists, _ in readings)  # the ramp is the lane right of the ego all along
+    assert all(exists for exists, _, _ in readings)  # the ramp is the lane right of the ego all along
     assert readings[0][1] == 1.0 and readings[-1][1] < 0.8  # it ends within the map before the merge begins
+    assert readings[0][2] and not readings[-1][2]  # offered for a lane change until its end is in sight
     env.close()
 
 

@@ -16,8 +16,8 @@ tracker reads the plan's end only for its stop rule (``envs/tracker.py``: an end
 
 Optionally (``lane_change=True``) the head also picks a lane: keep, left or right (:data:`LANE_OPTIONS`). A
 lane change moves the plan sideways by one lane width, blended in by a smoothstep over
-:data:`LANE_CHANGE_TIME`; a lane that does not exist beside the ego (:func:`lane_availability`, from the scene's
-map) gets no probability. The next decision plans from the new position, so a change that is kept for a few
+:data:`LANE_CHANGE_TIME`; a lane that does not exist beside the ego, or ends sooner than its own (an on-ramp;
+:func:`lane_availability`, from the scene's map), gets no probability. The next decision plans from the new position, so a change that is kept for a few
 decisions carries the ego across the lane boundary, where the backbone's lane-following prior takes over.
 
 The head reads the backbone's ELAI features and the plan itself and writes a mean refinement (zero at
@@ -65,6 +65,7 @@ CUT_IN_KEY = "lane_cut_ins"  # [..., 8] those next-lane cars' drift and lateral 
 REACH_KEY = "lane_reach"  # [..., 5] which lanes exist beside the ego and how far ahead each lane goes
 NUM_REACH_FEATURES = 5
 MAP_REACH = 90.0  # m: how far ahead the scene's map samples each lane (envs/observation.py MAP_AHEAD)
+LANE_END_MARGIN = 10.0  # m: a lane beside that ends this much sooner than the ego's own is not offered (a ramp)
 _MASKED_LOGIT = -1.0e4  # finite, so entropy and KL stay finite: exp() of it is exactly 0 in float32
 
 
@@ -126,16 +127,28 @@ def _lanes_beside(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: t
                         for direction in _LANE_DIRECTION], dim=-2)
 
 
+def _lane_ends(lane_map: torch.Tensor, map_valid: torch.Tensor, beside: torch.Tensor) -> torch.Tensor:
+    """[..., 3] m: the forward x of the last mapped point of the ego's own, the left and the right lane (−inf where
+    there is none), from the lanes ``beside`` [..., 3, M] of :func:`_lanes_beside`."""
+    last_x = torch.where(map_valid.bool(), lane_map[..., 0], torch.full_like(lane_map[..., 0], -math.inf)).amax(-1)
+    return torch.where(beside, last_x.unsqueeze(-2), torch.full_like(last_x, -math.inf).unsqueeze(-2)).amax(-1)
+
+
 def lane_availability(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
     """[..., 3] bool: keep (always), left, right — whether a lane centre lies one :data:`LANE_WIDTH` beside the
-    ego's own lane centre, within half a lane, where the map's lanes cross x = 0.
+    ego's own lane centre, within half a lane, where the map's lanes cross x = 0, and that lane goes on as far
+    ahead as the ego's own (within :data:`LANE_END_MARGIN`): an on-ramp that ends is no lane to change into (a
+    head that took it to escape a merging car drove off the road at the ramp's end).
 
     Args:
         lane_map: [..., M, P, 4] the scene's lane polylines (ego frame: x, y, cos, sin). map_valid: [..., M, P].
         ego_status: [..., 6] (lane offset at index 3, m, left +).
     """
-    available = _lanes_beside(lane_map, map_valid, ego_status).any(-1)
-    return torch.cat([torch.ones_like(available[..., :1]), available[..., 1:]], dim=-1)
+    beside = _lanes_beside(lane_map, map_valid, ego_status)
+    ends = _lane_ends(lane_map, map_valid, beside)  # [..., 3]
+    goes_on = ends[..., 1:] >= ends[..., :1] - LANE_END_MARGIN  # an ego off every lane (own −inf) keeps both
+    available = beside[..., 1:, :].any(-1) & goes_on
+    return torch.cat([torch.ones_like(available[..., :1]), available], dim=-1)
 
 
 def lane_reach(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
@@ -144,10 +157,7 @@ def lane_reach(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torc
     :data:`MAP_REACH` (1: it runs past the map; 0: no such lane). An on-ramp beside the ego reads < 1 there: it
     ends, and whoever drives on it must merge before the end. Arguments as :func:`lane_availability`."""
     beside = _lanes_beside(lane_map, map_valid, ego_status)  # [..., 3, M]
-    valid = map_valid.bool()
-    last_x = torch.where(valid, lane_map[..., 0], torch.full_like(lane_map[..., 0], -math.inf)).amax(-1)  # [..., M]
-    reach = torch.where(beside, last_x.unsqueeze(-2), torch.full_like(beside, -math.inf, dtype=last_x.dtype))
-    reach = (reach.amax(-1) / MAP_REACH).clamp(0.0, 1.0)  # [..., 3]; an absent lane's −inf clamps to 0
+    reach = (_lane_ends(lane_map, map_valid, beside) / MAP_REACH).clamp(0.0, 1.0)  # an absent lane's −inf → 0
     return torch.cat([beside[..., 1:, :].any(-1).to(reach.dtype), reach], dim=-1)
 
 
