@@ -7,7 +7,8 @@
 Open loop scores the executed plan, so this is why a fine-tuned checkpoint's open-loop L2 moves: the deterministic
 refinement (the head's mean acceleration, m/s²) and the argmax lane on every scene of the split. Prints and
 writes the mean, standard deviation and 5/25/50/75/95% quantiles of the acceleration, and the share of scenes
-where the head would change lane.
+where the head would change lane, and the mean acceleration per scenario of the scenes' episodes (and over the
+scenes where a lane right of the ego ends within the map before the ego's own: an on-ramp, ``lane_reach``).
 
 With ``--open-loop`` (issue #15: why the fine-tuned heads miss the open-loop target) each checkpoint also gets
 nominal-val L2 (stp3 average, m) of the pretrained plan, of the head's mode choice alone, of its mean acceleration
@@ -32,7 +33,8 @@ import torch
 from focalad_rl.checkpoint import load_checkpoint, load_refinement
 from focalad_rl.data.dataset import open_split
 from focalad_rl.metrics import planning_errors, planning_sums
-from focalad_rl.model.refinement import executed_waypoints
+from focalad_rl.model.refinement import executed_waypoints, lane_reach
+from focalad_rl.scene import SCENARIOS
 
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 
@@ -50,7 +52,7 @@ def fine_tuned(checkpoint: str):
 def refinement_stats(checkpoint: str, data: str, split: str, batch_size: int = 256) -> dict:
     model, head = fine_tuned(checkpoint)
     scenes = open_split(data, split)
-    accelerations, lanes = [], []
+    accelerations, lanes, scenarios, ramps = [], [], [], []
     for start in range(0, len(scenes), batch_size):
         batch = scenes[torch.arange(start, min(start + batch_size, len(scenes)))]
         choice = head.distribution(model(batch), batch).deterministic
@@ -58,8 +60,17 @@ def refinement_stats(checkpoint: str, data: str, split: str, batch_size: int = 2
         if "acceleration" in head.dims:
             accelerations.append(refinement[:, head.dims.index("acceleration")])
         lanes.append(lane if lane is not None else torch.zeros(len(choice), dtype=torch.long))
+        scenarios.append(batch["meta"]["scenario"])
+        reach = lane_reach(batch["map"], batch["map_valid"], batch["ego_status"])
+        ramps.append((reach[:, 1] > 0) & (reach[:, 4] < reach[:, 2]))  # a lane right of the ego ends before its own
     acceleration, lane = torch.cat(accelerations), torch.cat(lanes)
-    return {"checkpoint": checkpoint, "split": split, "scenes": len(acceleration),
+    scenario, ramp = torch.cat(scenarios), torch.cat(ramps)
+    by_scenario = {}
+    for index, name in enumerate(SCENARIOS):
+        for label, chosen in ((name, scenario == index), (f"{name}, ramp ending in view", (scenario == index) & ramp)):
+            if chosen.any():
+                by_scenario[label] = {"scenes": int(chosen.sum()), "acceleration_mean": float(acceleration[chosen].mean())}
+    return {"checkpoint": checkpoint, "split": split, "scenes": len(acceleration), "by_scenario": by_scenario,
             "acceleration_mean": float(acceleration.mean()), "acceleration_std": float(acceleration.std()),
             "acceleration_quantiles": dict(zip(map(str, QUANTILES),
                                                torch.quantile(acceleration, torch.tensor(QUANTILES)).tolist())),
@@ -115,6 +126,7 @@ def main() -> None:
         result[label] = stats = refinement_stats(checkpoint, args.data, args.split)
         print(f"{label}: {stats['scenes']} scenes, acceleration {stats['acceleration_mean']:+.2f} ± "
               f"{stats['acceleration_std']:.2f} m/s², lane changes {100 * stats['lane_change_share']:.1f}%")
+        print("  " + ", ".join(f"{k} {v['acceleration_mean']:+.3f}" for k, v in stats["by_scenario"].items()))
         if args.open_loop:
             stats |= open_loop_decomposition(checkpoint, args.data, args.split, constants=i == 0)
             print(f"  {stats['mode_changed']} mode changes; L2 "
