@@ -138,10 +138,11 @@ def collection_policy(actor_critic: FocalADActorCritic, hold_decisions: int = 1,
 def make_actor_critic(model: FocalAD, dims: tuple[str, ...] = ("acceleration",), init_std=None,
                       hidden_dim: int = 128, value_hidden_dim: int = 128, lane_change: bool = False,
                       lane_change_logit: float = -3.0, gap_features: bool = False,
-                      cut_in_features: bool = False, reach_features: bool = False) -> FocalADActorCritic:
+                      cut_in_features: bool = False, reach_features: bool = False,
+                      lane_safety: bool = False) -> FocalADActorCritic:
     """A fresh refinement head (mean 0 and keep-lane argmax: the pretrained plan exactly) and critic around
     ``model``."""
     head = PlanRefinement(model.feature_dim, model.config.plan_modes, dims, hidden_dim, init_std, lane_change,
-                          lane_change_logit, gap_features, cut_in_features, reach_features)
+                          lane_change_logit, gap_features, cut_in_features, reach_features, lane_safety)
     device = next(model.parameters()).device
     return FocalADActorCritic(model, head, value_hidden_dim).to(device)

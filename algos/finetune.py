@@ -150,13 +150,13 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
         init = info["meta"].get("init", init)
     actor_critic = make_actor_critic(model, tuple(ppo.refinement), ppo.init_std(), ppo.hidden_dim, ppo.hidden_dim,
                                      ppo.lane_change, ppo.lane_change_logit, ppo.gap_features, ppo.cut_in_features,
-                                     ppo.reach_features)
+                                     ppo.reach_features, ppo.lane_safety)
     fine_tuned = load_refinement(model, info, extra)
     if fine_tuned is not None:  # continue from a fine-tuned head (a resume, or fine-tuning a fine-tuned model)
         if fine_tuned.spec() != actor_critic.refinement.spec():
             raise ConfigError(f"finetune: {start_from}'s refinement head is {fine_tuned.spec()}, the ppo section "
                               f"builds {actor_critic.refinement.spec()} (ppo.refinement, lane_change, gap_features, "
-                              "cut_in_features, reach_features, hidden_dim)")
+                              "cut_in_features, reach_features, lane_safety, hidden_dim)")
         actor_critic.refinement.load_state_dict(fine_tuned.state_dict())
         if "value_head.net.0.weight" in extra:
             actor_critic.value_head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items()

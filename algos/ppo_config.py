@@ -70,6 +70,9 @@ class PPOConfig:
     reach_features: bool = param(False, doc="the head also reads which lanes exist beside the ego and how far "
                                             "ahead each goes (refinement.lane_reach): an on-ramp beside the ego "
                                             "ends, so a merge is coming before any car drifts")
+    lane_safety: bool = param(False, doc="with lane_change, mask a change into a lane whose nearest car ahead or "
+                                         "behind is closer than 5 m plus 1 s (ahead) / 2 s (behind) of its "
+                                         "closing speed (refinement.safe_lanes): a rule, not learned")
     anchor_coeff: float = param(0.0, low=0.0, high=1000.0,
                                 doc="weight of KL(π ‖ π_pretrained) on expert-driven nominal dataset states "
                                     "(algos/anchor.py): keeps the refinement off in ordinary traffic; 0: off")

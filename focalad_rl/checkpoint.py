@@ -182,7 +182,8 @@ def load_refinement(model: FocalAD, info: dict[str, Any], extra: dict[str, torch
                               lane_change_logit=spec.get("lane_change_logit", -3.0),
                               gap_features=spec.get("gap_features", False),
                               cut_in_features=spec.get("cut_in_features", False),
-                              reach_features=spec.get("reach_features", False))
+                              reach_features=spec.get("reach_features", False),
+                              lane_safety=spec.get("lane_safety", False))
         head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items() if k.startswith("refinement.")})
     except (KeyError, ValueError, RuntimeError) as err:
         raise CheckpointError(f"checkpoint refinement head does not match its spec {spec}: {err}") from None

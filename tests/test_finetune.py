@@ -2,6 +2,9 @@
 --resume continuing frames, optimizer, prior and return statistics, and the checkpoint's policy as evaluated."""
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -16,6 +19,7 @@ from focalad_rl.cli import main
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.model import FocalAD, ModelConfig
 
+ROOT = Path(__file__).resolve().parents[1]
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 ARGS = ["--set", "duration=3.0", "--set", "ppo.frames_per_batch=16", "--set", "ppo.minibatch_size=8",
         "--set", "ppo.num_envs=2", "--set", "ppo.critic_warmup_iters=1", "--set", "ppo.eval_episodes=1",
@@ -144,6 +148,12 @@ def test_a_gap_reading_lane_head_round_trips_and_a_mismatched_resume_is_refused(
     moved["agents_valid"][:] = False  # no traffic: every gap reads empty
     assert not torch.equal(tuned._refinement.distribution(out, scene).mean,
                            tuned._refinement.distribution(out, moved).mean)
+    # scripts/with_lane_safety.py: the same weights, the spec gains the mask, and the copy loads and acts
+    safe = tmp_path / "safe" / "checkpoints" / "last"
+    subprocess.run([sys.executable, str(ROOT / "scripts" / "with_lane_safety.py"), str(checkpoint), str(safe)],
+                   check=True, capture_output=True)
+    assert load_checkpoint(safe)[1]["meta"]["refinement"]["lane_safety"] is True
+    assert FocalADPolicy(safe).act(_observations(1)[0]).shape == (12,)
     code = main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, "--set", "ppo.lane_change=true",
                  "--set", "ppo.total_frames=32", "--resume"])
     assert code == 2 and "gap_features" in capsys.readouterr().err

@@ -34,6 +34,7 @@ from focalad_rl.model.refinement import (
     lane_reach,
     refine_plan,
     refinement_bounds,
+    safe_lanes,
 )
 
 TIMES = torch.tensor([0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
@@ -375,6 +376,43 @@ def test_a_merge_shows_its_ramp_ending_before_the_merging_car_leaves_it():
     assert readings[0][1] == 1.0 and readings[-1][1] < 0.8  # it ends within the map before the merge begins
     assert readings[0][2] and not readings[-1][2]  # offered for a lane change until its end is in sight
     env.close()
+
+
+def gaps(left_rear: tuple[float, float] | None = None, right_front: tuple[float, float] | None = None) -> torch.Tensor:
+    """[12] lane_gaps with every side empty but the given (bumper gap m, closing speed m/s) cars."""
+    features = torch.tensor([3.0, 0.0] * 6)  # MAX_GAP, no closing: an empty stretch of lane
+    for index, car in ((6, left_rear), (8, right_front)):  # GAP_NAMES: own, left, right × front, rear
+        if car is not None:
+            features[index:index + 2] = torch.tensor([car[0] / 30.0, car[1] / 10.0])
+    return features
+
+
+def test_safe_lanes_refuses_a_change_in_front_of_a_close_or_fast_follower():
+    assert safe_lanes(gaps()).tolist() == [True, True, True]
+    assert safe_lanes(gaps(left_rear=(2.0, 0.0))).tolist() == [True, False, True]  # a car in the blind spot
+    assert safe_lanes(gaps(left_rear=(30.0, 10.0))).tolist() == [True, True, True]  # 30 m ≥ 5 m + 2 s × 10 m/s
+    assert safe_lanes(gaps(left_rear=(30.0, 15.0))).tolist() == [True, False, True]  # it would close 30 m in 2 s
+    assert safe_lanes(gaps(left_rear=(6.0, -5.0))).tolist() == [True, True, True]  # falling back: the gap opens
+    assert safe_lanes(gaps(right_front=(12.0, 8.0))).tolist() == [True, True, False]  # 12 m < 5 m + 1 s × 8 m/s
+    both = safe_lanes(torch.stack([gaps(left_rear=(2.0, 0.0)), gaps(right_front=(3.0, 0.0))]))
+    assert both.tolist() == [[True, False, True], [True, True, False]]
+
+
+def test_a_lane_safe_head_never_changes_into_an_unsafe_lane_and_reads_the_gaps_only_for_the_mask():
+    torch.manual_seed(0)
+    with pytest.raises(ValueError, match="needs lane_change=True"):
+        PlanRefinement(8, 2, ("acceleration",), hidden_dim=16, lane_safety=True)
+    head = PlanRefinement(8, 2, ("acceleration",), hidden_dim=16, lane_change=True, lane_safety=True)
+    assert head.scene_keys() == (LANE_KEY, GAP_KEY) and head.spec()["lane_safety"] is True
+    plain = PlanRefinement(8, 2, ("acceleration",), hidden_dim=16, lane_change=True)
+    assert plain.net[0].in_features == head.net[0].in_features  # the gaps are no input: the same weights fit
+    torch.nn.init.normal_(head.net[-1].weight, std=3.0)
+    out = lane_head_inputs([[True, True, True]] * 2)
+    out[GAP_KEY] = torch.stack([gaps(left_rear=(2.0, 0.0)), gaps()])
+    probs = head.distribution(out).logits.softmax(-1).view(2, 2, 3).sum(-2)  # [batch, lane]
+    assert probs[0, 1] == 0.0 and probs[0, 2] > 0.0 and (probs[1] > 0.0).all()
+    with pytest.raises(ValueError, match="needs 'lane_gaps'"):
+        head.distribution(lane_head_inputs([[True, True, True]]))
 
 
 def test_a_lane_change_shifts_the_plan_one_lane_over_a_smoothstep():

@@ -40,7 +40,14 @@ from torch import nn
 
 from focalad_rl import scene as S
 from focalad_rl.action import X_RANGE, Y_RANGE
-from focalad_rl.lane_relation import NUM_CUT_IN_FEATURES, NUM_GAP_FEATURES, side_lane_cut_ins, side_lane_gaps
+from focalad_rl.lane_relation import (
+    GAP_SCALE,
+    NUM_CUT_IN_FEATURES,
+    NUM_GAP_FEATURES,
+    SPEED_SCALE,
+    side_lane_cut_ins,
+    side_lane_gaps,
+)
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution
 
 #: what each refinement dimension means and its range (units: m/s², m)
@@ -66,6 +73,11 @@ REACH_KEY = "lane_reach"  # [..., 5] which lanes exist beside the ego and how fa
 NUM_REACH_FEATURES = 5
 MAP_REACH = 90.0  # m: how far ahead the scene's map samples each lane (envs/observation.py MAP_AHEAD)
 LANE_END_MARGIN = 10.0  # m: a lane beside that ends this much sooner than the ego's own is not offered (a ramp)
+#: lane_safety: a change needs this bumper gap (m) to the nearest car ahead and behind in the target lane, plus
+#: this many seconds of its closing speed (a MOBIL-style safety criterion on the gaps of lane_relation)
+SAFE_GAP = 5.0
+SAFE_REAR_TIME = 2.0  # s of the follower's closing speed: it must not have to brake hard for the ego
+SAFE_FRONT_TIME = 1.0  # s of the ego's closing speed on the car it would follow
 _MASKED_LOGIT = -1.0e4  # finite, so entropy and KL stay finite: exp() of it is exactly 0 in float32
 
 
@@ -161,6 +173,18 @@ def lane_reach(lane_map: torch.Tensor, map_valid: torch.Tensor, ego_status: torc
     return torch.cat([beside[..., 1:, :].any(-1).to(reach.dtype), reach], dim=-1)
 
 
+def safe_lanes(lane_gaps: torch.Tensor) -> torch.Tensor:
+    """[..., 3] bool: keep (always), left, right — whether the target lane's nearest cars ahead and behind leave
+    :data:`SAFE_GAP` plus :data:`SAFE_FRONT_TIME` / :data:`SAFE_REAR_TIME` seconds of their closing speed, from
+    ``lane_gaps`` [..., 12] (:func:`focalad_rl.lane_relation.side_lane_gaps`: per lane own, left, right and side
+    front, rear: gap / GAP_SCALE, closing / SPEED_SCALE). A car in the ego's blind spot makes that side unsafe."""
+    gaps = lane_gaps.unflatten(-1, (3, 2, 2))  # [..., lane, side, (gap, closing)]
+    gap_m, closing = gaps[..., 0] * GAP_SCALE, gaps[..., 1].clamp_min(0.0) * SPEED_SCALE  # [..., 3, 2]
+    needed = SAFE_GAP + closing * closing.new_tensor([SAFE_FRONT_TIME, SAFE_REAR_TIME])
+    safe = (gap_m >= needed).all(-1)  # [..., 3]
+    return torch.cat([torch.ones_like(safe[..., :1]), safe[..., 1:]], dim=-1)
+
+
 def lane_gaps(scene) -> torch.Tensor:
     """[..., 12] :func:`focalad_rl.lane_relation.side_lane_gaps` of a scene mapping (masks bool or int8)."""
     ego_length = scene["ego_hist"][..., -1, 6]
@@ -221,6 +245,8 @@ class PlanRefinement(nn.Module):
         gap_features: also read :data:`GAP_KEY`, the gaps ahead and behind in the ego's and the next lanes.
         cut_in_features: also read :data:`CUT_IN_KEY`, whether those next-lane cars move into the ego lane.
         reach_features: also read :data:`REACH_KEY`, which lanes exist beside the ego and where each ends (a ramp).
+        lane_safety: with ``lane_change``, also mask a change into a lane whose gaps are unsafe (:func:`safe_lanes`,
+            from :data:`GAP_KEY`): a rule beside the learned choice, as the ramp mask is.
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
     lane_available=[..., 3] or None, and one keyword per reading the head has: lane_gaps=[..., 12],
@@ -231,7 +257,7 @@ class PlanRefinement(nn.Module):
     def __init__(self, feature_dim: int, plan_modes: int, dims: Sequence[str] = ("acceleration",),
                  hidden_dim: int = 128, init_std: Sequence[float] | None = None, lane_change: bool = False,
                  lane_change_logit: float = -3.0, gap_features: bool = False, cut_in_features: bool = False,
-                 reach_features: bool = False):
+                 reach_features: bool = False, lane_safety: bool = False):
         super().__init__()
         self.dims = check_dims(dims)
         self.plan_modes = int(plan_modes)
@@ -239,6 +265,9 @@ class PlanRefinement(nn.Module):
         self.lane_change = bool(lane_change)
         self.lane_change_logit = float(lane_change_logit)
         self.lanes = len(LANE_OPTIONS) if self.lane_change else 1
+        if lane_safety and not self.lane_change:
+            raise ValueError("PlanRefinement: lane_safety masks lane changes, so it needs lane_change=True")
+        self.lane_safety = bool(lane_safety)
         flags = {"gap_features": gap_features, "cut_in_features": cut_in_features, "reach_features": reach_features}
         self.readings = tuple((flag, key, size) for flag, key, size in READ_OPTIONS if flags[flag])
         inputs = (feature_dim * len(FEATURE_KEYS) + self.plan_modes * S.PLAN_STEPS * 2
@@ -261,11 +290,14 @@ class PlanRefinement(nn.Module):
         spec = {"dims": list(self.dims), "plan_modes": self.plan_modes, "hidden_dim": self.hidden_dim}
         if self.lane_change:
             spec |= {"lane_change": True, "lane_change_logit": self.lane_change_logit}
+        if self.lane_safety:
+            spec["lane_safety"] = True
         return spec | {flag: True for flag, _, _ in self.readings}
 
     def scene_keys(self) -> tuple[str, ...]:
         """The :data:`SCENE_INPUTS` keys this head reads."""
-        return (LANE_KEY,) * self.lane_change + tuple(key for _, key, _ in self.readings)
+        keys = (LANE_KEY,) * self.lane_change + tuple(key for _, key, _ in self.readings)
+        return keys + (GAP_KEY,) if self.lane_safety and GAP_KEY not in keys else keys
 
     def forward(self, plan_traj: torch.Tensor, plan_logits: torch.Tensor, *features: torch.Tensor,
                 lane_available: torch.Tensor | None = None, **readings: torch.Tensor | None
@@ -286,8 +318,12 @@ class PlanRefinement(nn.Module):
             if lane_available is None:
                 raise ValueError(f"PlanRefinement(lane_change=True) needs {LANE_KEY!r} in its inputs "
                                  "(distribution(outputs, scene) reads it from the scene's map)")
-            lane_logits = (self.lane_logit_init + raw[..., r + kp:]).masked_fill(~lane_available.bool(),
-                                                                                 _MASKED_LOGIT)
+            allowed = lane_available.bool()
+            if self.lane_safety:
+                if readings.get(GAP_KEY) is None:
+                    raise ValueError(f"PlanRefinement(lane_safety=True) needs {GAP_KEY!r} in its inputs")
+                allowed = allowed & safe_lanes(readings[GAP_KEY])
+            lane_logits = (self.lane_logit_init + raw[..., r + kp:]).masked_fill(~allowed, _MASKED_LOGIT)
             logits = (logits.unsqueeze(-1) + lane_logits.unsqueeze(-2)).flatten(-2)  # [..., Kp·3], mode-major
         return mean, logits, self.log_std.clamp(*LOG_STD_BOUNDS)
 
