@@ -17,8 +17,10 @@ tracker reads the plan's end only for its stop rule (``envs/tracker.py``: an end
 Optionally (``lane_change=True``) the head also picks a lane: keep, left or right (:data:`LANE_OPTIONS`). A
 lane change moves the plan sideways by one lane width, blended in by a smoothstep over
 :data:`LANE_CHANGE_TIME`; a lane that does not exist beside the ego, or ends sooner than its own (an on-ramp;
-:func:`lane_availability`, from the scene's map), gets no probability. The next decision plans from the new position, so a change that is kept for a few
-decisions carries the ego across the lane boundary, where the backbone's lane-following prior takes over.
+:func:`lane_availability`, from the scene's map), gets no probability, and with ``lane_safety=True`` neither does
+a lane whose gaps are unsafe (:func:`safe_lanes`). The next decision plans from the new position, so a change
+that is kept for a few decisions carries the ego across the lane boundary, where the backbone's lane-following
+prior takes over.
 
 The head reads the backbone's ELAI features and the plan itself and writes a mean refinement (zero at
 initialisation: the refined plan is then exactly the pretrained plan), a state-independent log σ, and
