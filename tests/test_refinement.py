@@ -269,39 +269,26 @@ def test_a_gap_reading_head_starts_at_the_pretrained_plan_and_reads_the_gaps():
     assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
 
 
-def test_a_cut_in_reading_head_starts_at_the_pretrained_plan_and_reads_the_cut_ins():
+@pytest.mark.parametrize(("flag", "key", "size", "other"), [
+    ("cut_in_features", CUT_IN_KEY, NUM_CUT_IN_FEATURES, "reach_features"),
+    ("reach_features", REACH_KEY, NUM_REACH_FEATURES, "cut_in_features"),
+])
+def test_a_reading_head_starts_at_the_pretrained_plan_and_reads_its_reading(flag, key, size, other):
     torch.manual_seed(0)
-    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16, gap_features=True, cut_in_features=True)
+    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16, gap_features=True, **{flag: True})
     out = head_inputs()
     out[GAP_KEY] = torch.rand(5, NUM_GAP_FEATURES)
-    with pytest.raises(ValueError, match="needs 'lane_cut_ins'"):
+    with pytest.raises(ValueError, match=f"needs '{key}'"):
         head.distribution(out)
-    out[CUT_IN_KEY] = torch.rand(5, NUM_CUT_IN_FEATURES)
+    out[key] = torch.rand(5, size)
     dist = head.distribution(out)
     assert torch.equal(dist.mean, torch.zeros(5, 1)) and torch.equal(dist.logits, out["plan_logits"])
-    assert head.spec()["cut_in_features"] is True and head.scene_keys() == (GAP_KEY, CUT_IN_KEY)
+    assert head.spec()[flag] is True and other not in head.spec() and head.scene_keys() == (GAP_KEY, key)
     torch.nn.init.normal_(head.net[-1].weight)
-    moved = dict(out, **{CUT_IN_KEY: out[CUT_IN_KEY] + 1.0})
-    assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
-
-
-def test_a_reach_reading_head_starts_at_the_pretrained_plan_and_reads_the_reach():
-    torch.manual_seed(0)
-    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16, gap_features=True, reach_features=True)
-    out = head_inputs()
-    out[GAP_KEY] = torch.rand(5, NUM_GAP_FEATURES)
-    with pytest.raises(ValueError, match="needs 'lane_reach'"):
-        head.distribution(out)
-    out[REACH_KEY] = torch.rand(5, NUM_REACH_FEATURES)
-    dist = head.distribution(out)
-    assert torch.equal(dist.mean, torch.zeros(5, 1)) and torch.equal(dist.logits, out["plan_logits"])
-    assert head.spec()["reach_features"] is True and head.scene_keys() == (GAP_KEY, REACH_KEY)
-    assert "cut_in_features" not in head.spec()
-    torch.nn.init.normal_(head.net[-1].weight)
-    moved = dict(out, **{REACH_KEY: out[REACH_KEY] + 1.0})
+    moved = dict(out, **{key: out[key] + 1.0})
     assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
     with pytest.raises(TypeError, match="unknown inputs"):
-        head(out["plan_traj"], out["plan_logits"], *(out[k] for k in FEATURE_KEYS), lane_ramp=out[REACH_KEY])
+        head(out["plan_traj"], out["plan_logits"], *(out[k] for k in FEATURE_KEYS), lane_ramp=out[key])
 
 
 # ---------------------------------------------------------------- lane changes
