@@ -27,6 +27,12 @@ RECIPES = (
     ("mix", "as cutin, trained at difficulties 0.5 and 1.0 (half the envs each)", "mix_", "mix"),
     ("reach", "as cutin, and the head reads where the lanes beside the ego end: a ramp (reach_features)", "reach_",
      "reach"),
+    ("poolreads", "as pool (exploration σ); the head reads cut-ins and lane reach as reach does", "poolreads_",
+     "poolreads"),
+    ("poolmask", "as pool, retrained with the ramp mask (session 8)", "poolmask_", "poolmask"),
+    ("readsafe", "poolreads' weights, with the lane-safety mask (scripts/with_lane_safety.py)", "readsafe_",
+     "readsafe"),
+    ("poolsafe", "pool's weights, with the lane-safety mask (scripts/with_lane_safety.py)", "poolsafe_", "poolsafe"),
 )
 ADVERSARIAL = ("cut-in", "merge", "sudden-brake", "blind-spot", "tailgate")
 
