@@ -33,6 +33,7 @@ RECIPES = (
     ("readsafe", "poolreads' weights, with the lane-safety mask (scripts/with_lane_safety.py)", "readsafe_",
      "readsafe"),
     ("poolsafe", "pool's weights, with the lane-safety mask (scripts/with_lane_safety.py)", "poolsafe_", "poolsafe"),
+    ("safe", "poolreads trained with the lane-safety mask in the loop (ppo.lane_safety)", "safe_", "safe"),
 )
 ADVERSARIAL = ("cut-in", "merge", "sudden-brake", "blind-spot", "tailgate")
 
