@@ -43,6 +43,7 @@ from torch import nn
 from focalad_rl import scene as S
 from focalad_rl.action import X_RANGE, Y_RANGE
 from focalad_rl.lane_relation import (
+    GAP_LANES,
     GAP_SCALE,
     NUM_CUT_IN_FEATURES,
     NUM_GAP_FEATURES,
@@ -180,7 +181,7 @@ def safe_lanes(lane_gaps: torch.Tensor) -> torch.Tensor:
     :data:`SAFE_GAP` plus :data:`SAFE_FRONT_TIME` / :data:`SAFE_REAR_TIME` seconds of their closing speed, from
     ``lane_gaps`` [..., 12] (:func:`focalad_rl.lane_relation.side_lane_gaps`: per lane own, left, right and side
     front, rear: gap / GAP_SCALE, closing / SPEED_SCALE). A car in the ego's blind spot makes that side unsafe."""
-    gaps = lane_gaps.unflatten(-1, (3, 2, 2))  # [..., lane, side, (gap, closing)]
+    gaps = lane_gaps.unflatten(-1, (len(GAP_LANES), 2, 2))  # [..., lane (own, left, right), side, (gap, closing)]
     gap_m, closing = gaps[..., 0] * GAP_SCALE, gaps[..., 1].clamp_min(0.0) * SPEED_SCALE  # [..., 3, 2]
     needed = SAFE_GAP + closing * closing.new_tensor([SAFE_FRONT_TIME, SAFE_REAR_TIME])
     safe = (gap_m >= needed).all(-1)  # [..., 3]
