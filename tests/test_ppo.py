@@ -5,6 +5,8 @@ Real numbers throughout: a tiny FocalAD, the fine-tuning env (``FinetuneEnvFacto
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -241,6 +243,9 @@ def test_difficulties_give_each_training_env_its_own_difficulty():
     assert anchored.ppo.gap_features and anchored.ppo.anchor_coeff > 0 and anchored.anchor_split == "nominal-train"
     pooled = load_config(FinetuneConfig, "configs/finetune_lane_anchor_pool.yaml")
     assert pooled.pool.enabled and pooled.ppo == anchored.ppo and pooled.env == anchored.env
+    shipped = load_config(FinetuneConfig, "configs/finetune_safe.yaml")  # the recipe of focalad-highway-ppo
+    readings = {"cut_in_features": True, "reach_features": True, "lane_safety": True}
+    assert shipped.ppo == dataclasses.replace(pooled.ppo, **readings) and shipped.pool == pooled.pool
     for bad in (1.5, -0.1, "hard", True):
         with pytest.raises(ConfigError, match=f"difficulties: {bad!r} is not a difficulty"):
             FinetuneConfig(difficulties=[0.5, bad])
