@@ -7,7 +7,7 @@
 Reads two ``focalad-rl evaluate`` metrics files (or ``compare_closed_loop`` results) and, for each ``OLD:NEW``
 label pair, compares each episode of the new file with the old file's episode of the same scenario and seed (the
 new file may hold a subset, e.g. one suite): how many differ in any measured field (wall-clock time excluded) and
-how many differ in their outcome (collided, off-road, completed).
+how many differ beyond float32 noise (1e-6 relative), how many differ in their outcome (collided, off-road, completed).
 """
 
 from __future__ import annotations
@@ -17,6 +17,25 @@ import json
 from pathlib import Path
 
 OUTCOME = ("collided", "off_road", "completed")
+
+
+RELATIVE = 1e-6  # float32 noise: the same episode replayed on another CPU differs in the last digits
+
+
+def measured(record: dict) -> list[str]:
+    """The fields compared: all but the wall-clock time."""
+    return [k for k in record if k != "wall_s"] if "extra" not in record else \
+        [k for k in record if k != "extra"] + ["extra"]
+
+
+def same(x, y, relative: float) -> bool:
+    """Equal up to ``relative`` for numbers, recursively for dicts (their ``wall_s`` ignored), exactly otherwise."""
+    if isinstance(x, dict) and isinstance(y, dict):
+        keys = (set(x) | set(y)) - {"wall_s"}
+        return all(same(x.get(k), y.get(k), relative) for k in keys)
+    if isinstance(x, float | int) and isinstance(y, float | int) and not isinstance(x, bool):
+        return abs(x - y) <= relative * max(abs(x), abs(y))
+    return x == y
 
 
 def records(path: Path) -> dict[str, list[dict]]:
@@ -40,11 +59,11 @@ def main() -> None:
         if missing:
             raise SystemExit(f"{pair}: {len(missing)} episodes of the new file are not in the old one, e.g. {missing[0]}")
         first = [by_episode[(r["scenario"], r["seed"])] for r in second]  # the new file may hold a subset (a suite)
-        differ = sum(any(x[k] != y[k] for k in x if k != "extra") or
-                     {k: v for k, v in x["extra"].items() if k != "wall_s"} !=
-                     {k: v for k, v in y["extra"].items() if k != "wall_s"} for x, y in zip(first, second))
+        differ = sum(any(not same(x[k], y[k], 0.0) for k in measured(x)) for x, y in zip(first, second))
+        beyond = sum(any(not same(x[k], y[k], RELATIVE) for k in measured(x)) for x, y in zip(first, second))
         outcome = sum(any(x[k] != y[k] for k in OUTCOME) for x, y in zip(first, second))
-        print(f"{pair}: {len(first)} episodes (of {len(by_episode)}), {differ} records differ, {outcome} outcomes differ")
+        print(f"{pair}: {len(first)} episodes (of {len(by_episode)}), {differ} records differ "
+              f"({beyond} by more than {RELATIVE:g} relative), {outcome} outcomes differ")
 
 
 if __name__ == "__main__":
