@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Everything measured for a newly shipped pretrained/focalad-highway-ppo beyond the standard suite:
+#   cp runs/finetune/issue15/T-s0/checkpoints/last/{model.safetensors,config.json} pretrained/focalad-highway-ppo/
+#   bash scripts/standard_suite.sh && bash scripts/ship_eval.sh        (about 20 minutes on 2 cores)
+# its training summary, its open loop, its adaptive attack success (B = 8) and the attack table, the replay of the set mined against the
+# pretrained planner, the held-out mined set, and tables that put the shipped checkpoint beside the safe recipe's
+# three seeds, the pool recipe and SB3 on the same episodes (docs/results/finetune/shipped_*). Episode records of
+# the policies both files hold are compared first (shipped_reproducibility.txt): the tables merge files by name.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=.venv/bin/python
+CLI=.venv/bin/focalad-rl
+R=docs/results
+F=$R/finetune
+P=pretrained/focalad-highway-ppo
+PAIRED=(focalad-highway:focalad-highway-ppo pool-s0:focalad-highway-ppo safe-s0:focalad-highway-ppo
+        focalad-highway-ppo:sb3-discrete focalad-highway-ppo:sb3-trajectory)
+TITLE="the shipped checkpoint (the safe recipe, seed 0, retrained) beside the safe and pool recipes' seeds and SB3"
+COMMAND="bash scripts/ship_eval.sh"
+RUN=${RUN:-runs/finetune/issue15/T-s0}  # the training run the checkpoint was copied from
+
+cp $RUN/metrics.json $F/run_shipped.json
+$PY scripts/finetune_runs.py shipped=$RUN --out $F/shipped_training.md > /dev/null
+
+$CLI evaluate --checkpoint $P --data data/highway-lapses --open-loop adversarial-val nominal-val --set threads=1 \
+  --out runs/evaluate/open_loop_focalad-highway-ppo > $R/open_loop_focalad-highway-ppo.txt
+cp runs/evaluate/open_loop_focalad-highway-ppo/metrics.json $R/open_loop_focalad-highway-ppo.json
+
+$CLI mine --policy $P --scenarios adversarial --base-seeds 600000:600010 --budget 8 --workers 2 \
+  --out $R/mined/focalad-highway-ppo_b8.json --name asr-focalad-highway-ppo > $R/mined/focalad-highway-ppo_b8.txt
+$PY scripts/asr_table.py $R/mined/{expert,lookahead-expert,idm-planner,constant-velocity,focalad-highway,sparsedrive-highway,focalad-highway-ppo,sb3-discrete,sb3-trajectory}_b8.json \
+  --out $R/asr_b8.md > /dev/null
+
+$CLI evaluate --checkpoint pretrained/focalad-highway --closed-loop $R/mined/focalad-highway_b8.json \
+  --baselines lookahead-expert expert idm-planner constant-velocity $P --workers 2 \
+  --out runs/evaluate/replay_focalad-highway_b8 > $R/replay_focalad-highway_b8.txt
+cp runs/evaluate/replay_focalad-highway_b8/metrics.json $R/replay_focalad-highway_b8.json
+
+$CLI evaluate --checkpoint pretrained/focalad-highway --closed-loop $F/mined/focalad-highway_heldout40_b8.json \
+  --baselines $P --workers 2 --out runs/evaluate/shipped_mined > /dev/null
+cp runs/evaluate/shipped_mined/metrics.json $F/shipped_mined_heldout40.json
+
+{
+  for D in 1.0 0.5; do
+    echo "# d $D: $R/closed_loop_d$D.json against $F/safe_d$D.json"
+    $PY scripts/compare_records.py $F/safe_d$D.json $R/closed_loop_d$D.json focalad-highway:focalad-highway
+  done
+  echo "# mined held-out set: $F/shipped_mined_heldout40.json against $F/safe_mined_heldout40.json"
+  $PY scripts/compare_records.py $F/safe_mined_heldout40.json $F/shipped_mined_heldout40.json \
+    focalad-highway:focalad-highway
+} > $F/shipped_reproducibility.txt
+
+for D in 1.0 0.5; do
+  $PY scripts/finetune_results.py $F/safe_d$D.json $R/closed_loop_d$D.json --out $F/shipped_d$D.md \
+    --title "Closed loop at difficulty $D: $TITLE" --paired "${PAIRED[@]}" \
+    --commands "bash scripts/standard_suite.sh" "$COMMAND" > /dev/null
+done
+$PY scripts/finetune_results.py $F/safe_mined_heldout40.json $F/shipped_mined_heldout40.json \
+  --out $F/shipped_mined_heldout40.md --title "The held-out mined set (mined against the pretrained planner): $TITLE" \
+  --paired "${PAIRED[@]}" --commands "$COMMAND" > /dev/null
