@@ -1,6 +1,6 @@
 # focalad-rl finetune --config configs/finetune.yaml --init pretrained/focalad-highway --out runs/finetune/focalad
 # The acceleration-only recipe (runs accel-s0..2 of docs/results/finetune.md; pretrained/focalad-highway-ppo until
-# session 6, now configs/finetune_lane_anchor_pool.yaml): the backbone frozen, PPO acts on the executed plan's
+# session 6, now configs/finetune_safe.yaml): the backbone frozen, PPO acts on the executed plan's
 # acceleration (algos/actor.py), 25 batches of 4096 decisions on the adversarial mixture.
 env_id: focalad/adversarial-v0
 difficulty: 1.0                 # where the pretrained planner fails (59% at 1.0 vs 3% at 0.5)

@@ -1,5 +1,5 @@
 # focalad-rl finetune --config configs/finetune_lane_anchor_pool.yaml --init pretrained/focalad-highway --out runs/finetune/lane-anchor-pool
-# The recipe of pretrained/focalad-highway-ppo (seed 0; runs pool-s0..2 of docs/results/finetune.md): as
+# The recipe of pretrained/focalad-highway-ppo until session 9 (pool-s0; runs pool-s0..2 of docs/results/finetune.md): as
 # configs/finetune_lane_anchor.yaml, but half of the adversarial episodes replay adversaries mined against the
 # policy being trained (algos/adversary_pool.py, refreshed every 2 batches), so training meets the attacks that
 # beat it now: the anchored recipe still failed 60-78% of merges at difficulty 1.0 and blind-spot attacks won.

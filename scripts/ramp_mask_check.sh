@@ -2,9 +2,9 @@
 # The on-ramp mask of refinement.lane_availability (a lane beside the ego that ends sooner than its own is not
 # offered for a lane change), checked on what is committed (docs/results/finetune.md, "The ramp is no lane"):
 #   bash scripts/ramp_mask_check.sh        (about 6 minutes on 2 cores)
-# 1. the shipped head (pool-s0 = pretrained/focalad-highway-ppo) re-played with the mask: the adversarial suite at
-#    difficulty 1.0 and 0.5, the held-out mined set and its attacks at B = 8, each compared with the committed
-#    records, which were made without the mask;
+# 1. the head shipped then (pool-s0, pretrained/focalad-highway-ppo until session 9) re-played with the mask: the
+#    adversarial suite at difficulty 1.0 and 0.5, the held-out mined set and its attacks at B = 8, each compared
+#    with the committed records, which were made without the mask;
 # 2. reach-s2, the head that learned to escape merges onto the ramp, re-played the same way.
 # Writes docs/results/finetune/ramp_mask_check.txt; the evaluations go to runs/evaluate/mask_*.
 set -euo pipefail

@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Everything measured for a newly shipped pretrained/focalad-highway-ppo beyond the standard suite:
 #   cp runs/finetune/issue15/T-s0/checkpoints/last/{model.safetensors,config.json} pretrained/focalad-highway-ppo/
-#   bash scripts/standard_suite.sh && bash scripts/ship_eval.sh        (about 20 minutes on 2 cores)
-# its training summary, its open loop, its adaptive attack success (B = 8) and the attack table, the replay of the set mined against the
-# pretrained planner, the held-out mined set, and tables that put the shipped checkpoint beside the safe recipe's
-# three seeds, the pool recipe and SB3 on the same episodes (docs/results/finetune/shipped_*). Episode records of
-# the policies both files hold are compared first (shipped_reproducibility.txt): the tables merge files by name.
+#   bash scripts/standard_suite.sh && bash scripts/ship_eval.sh        (about 15 minutes on 2 cores)
+# Its training summary; its open loop, and what its head does on the validation splits; its adaptive attack success
+# (B = 8) and the attack table; its deterministic against its stochastic policy at d 1.0; the replay of the set
+# mined against the pretrained planner; the held-out mined set; and tables that put the shipped checkpoint beside
+# the safe recipe's three seeds, the pool recipe and SB3 on the same episodes (docs/results/finetune/shipped_*).
+# The tables merge files by policy name, so the episode records of the policy both files hold (the pretrained
+# planner) are compared first (shipped_reproducibility.txt).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=.venv/bin/python
@@ -25,6 +27,9 @@ $PY scripts/finetune_runs.py shipped=$RUN --out $F/shipped_training.md > /dev/nu
 $CLI evaluate --checkpoint $P --data data/highway-lapses --open-loop adversarial-val nominal-val --set threads=1 \
   --out runs/evaluate/open_loop_focalad-highway-ppo > $R/open_loop_focalad-highway-ppo.txt
 cp runs/evaluate/open_loop_focalad-highway-ppo/metrics.json $R/open_loop_focalad-highway-ppo.json
+for SPLIT in nominal-val adversarial-val; do  # why open loop moves: the head's acceleration and lane choice per scene
+  $PY scripts/refinement_stats.py shipped=$P --split $SPLIT --out $F/shipped_refinement_${SPLIT/-/_}.json > /dev/null
+done
 
 $CLI mine --policy $P --scenarios adversarial --base-seeds 600000:600010 --budget 8 --workers 2 \
   --out $R/mined/focalad-highway-ppo_b8.json --name asr-focalad-highway-ppo > $R/mined/focalad-highway-ppo_b8.txt
@@ -39,6 +44,12 @@ cp runs/evaluate/replay_focalad-highway_b8/metrics.json $R/replay_focalad-highwa
 $CLI evaluate --checkpoint pretrained/focalad-highway --closed-loop $F/mined/focalad-highway_heldout40_b8.json \
   --baselines $P --workers 2 --out runs/evaluate/shipped_mined > /dev/null
 cp runs/evaluate/shipped_mined/metrics.json $F/shipped_mined_heldout40.json
+
+STOCHASTIC="python scripts/stochastic_eval.py $P --difficulty 1.0 --episodes 40 --out $F/stochastic_d1.0.json"
+.venv/bin/$STOCHASTIC > /dev/null
+$PY scripts/finetune_results.py $F/stochastic_d1.0.json --out $F/stochastic_d1.0.md --paired deterministic:stochastic \
+  --title "Shipped focalad-highway-ppo: deterministic (executed) vs stochastic (collected with) policy, difficulty 1.0" \
+  --commands "$STOCHASTIC" > /dev/null
 
 {
   for D in 1.0 0.5; do
