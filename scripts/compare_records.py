@@ -17,19 +17,11 @@ import json
 from pathlib import Path
 
 OUTCOME = ("collided", "off_road", "completed")
-
-
 RELATIVE = 1e-6  # float32 noise: the same episode replayed on another CPU differs in the last digits
 
 
-def measured(record: dict) -> list[str]:
-    """The fields compared: all but the wall-clock time."""
-    return [k for k in record if k != "wall_s"] if "extra" not in record else \
-        [k for k in record if k != "extra"] + ["extra"]
-
-
 def same(x, y, relative: float) -> bool:
-    """Equal up to ``relative`` for numbers, recursively for dicts (their ``wall_s`` ignored), exactly otherwise."""
+    """Equal up to ``relative`` for numbers, key by key for dicts (wall-clock ``wall_s`` ignored), exactly otherwise."""
     if isinstance(x, dict) and isinstance(y, dict):
         keys = (set(x) | set(y)) - {"wall_s"}
         return all(same(x.get(k), y.get(k), relative) for k in keys)
@@ -59,8 +51,8 @@ def main() -> None:
         if missing:
             raise SystemExit(f"{pair}: {len(missing)} episodes of the new file are not in the old one, e.g. {missing[0]}")
         first = [by_episode[(r["scenario"], r["seed"])] for r in second]  # the new file may hold a subset (a suite)
-        differ = sum(any(not same(x[k], y[k], 0.0) for k in measured(x)) for x, y in zip(first, second))
-        beyond = sum(any(not same(x[k], y[k], RELATIVE) for k in measured(x)) for x, y in zip(first, second))
+        differ = sum(not same(x, y, 0.0) for x, y in zip(first, second))
+        beyond = sum(not same(x, y, RELATIVE) for x, y in zip(first, second))
         outcome = sum(any(x[k] != y[k] for k in OUTCOME) for x, y in zip(first, second))
         print(f"{pair}: {len(first)} episodes (of {len(by_episode)}), {differ} records differ "
               f"({beyond} by more than {RELATIVE:g} relative), {outcome} outcomes differ")

@@ -6,6 +6,9 @@
 # Needs the pool runs E-s0..2 and the SB3 runs of scripts/finetune_eval.sh. Writes docs/results/finetune/LABEL_*,
 # mined/LABEL-s*_b8.* and run_LABEL-s*.json. The adaptive attacks are deterministic per checkpoint: a result file
 # already there is kept unless FORCE=1.
+# Without those runs (they are not committed), REFERENCE=OTHER takes the pool and SB3 rows from OTHER's committed
+# evaluations (docs/results/finetune/OTHER_*.json, the same episodes) and plays only the pretrained planner and
+# LABEL's seeds: e.g. REFERENCE=safe bash scripts/recipe_eval.sh safe9 T "the safe recipe, trained in session 9".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 L=$1 RUN=$2 WHAT=$3
@@ -21,19 +24,25 @@ PAIRED=(focalad-highway:$L-s0 focalad-highway:$L-s1 focalad-highway:$L-s2 pool-s
         $L-s2:sb3-discrete $L-s2:sb3-trajectory)
 TITLE="the $L recipe ($WHAT) vs the pool recipe and SB3 at equal frames"
 COMMAND="bash scripts/recipe_eval.sh $L $RUN \"$WHAT\""
+REFERENCE=${REFERENCE:-}
+if [ -n "$REFERENCE" ]; then
+  POLICIES=("${POLICIES[@]:3:3}")
+  COMMAND="REFERENCE=$REFERENCE $COMMAND"
+fi
+inputs() { [ -n "$REFERENCE" ] && echo "$OUT/${REFERENCE}_$1.json"; echo "$OUT/${L}_$1.json"; }  # reference first
 
 for D in 1.0 0.5; do
   $CLI evaluate --checkpoint pretrained/focalad-highway --closed-loop nominal adversarial --baselines "${POLICIES[@]}" \
     --episodes 40 --workers 2 --set closed_loop.difficulty=$D --out runs/evaluate/issue15_${L}_d$D > /dev/null
   cp runs/evaluate/issue15_${L}_d$D/metrics.json $OUT/${L}_d$D.json
-  $PY scripts/finetune_results.py $OUT/${L}_d$D.json --out $OUT/${L}_d$D.md \
+  $PY scripts/finetune_results.py $(inputs d$D) --out $OUT/${L}_d$D.md \
     --title "Closed loop at difficulty $D: $TITLE" --paired "${PAIRED[@]}" --commands "$COMMAND" > /dev/null
 done
 
 $CLI evaluate --checkpoint pretrained/focalad-highway --closed-loop $OUT/mined/focalad-highway_heldout40_b8.json \
   --baselines "${POLICIES[@]}" --workers 2 --out runs/evaluate/issue15_${L}_mined > /dev/null
 cp runs/evaluate/issue15_${L}_mined/metrics.json $OUT/${L}_mined_heldout40.json
-$PY scripts/finetune_results.py $OUT/${L}_mined_heldout40.json --out $OUT/${L}_mined_heldout40.md \
+$PY scripts/finetune_results.py $(inputs mined_heldout40) --out $OUT/${L}_mined_heldout40.md \
   --title "The held-out mined set (mined against the pretrained planner): $TITLE" --paired "${PAIRED[@]}" \
   --commands "$COMMAND" > /dev/null
 
