@@ -34,6 +34,8 @@ RECIPES = (
      "readsafe"),
     ("poolsafe", "pool's weights, with the lane-safety mask (scripts/with_lane_safety.py)", "poolsafe_", "poolsafe"),
     ("safe", "poolreads trained with the lane-safety mask in the loop (ppo.lane_safety)", "safe_", "safe"),
+    ("safe9", "safe (configs/finetune_safe.yaml) trained again in session 9; s0 is the shipped checkpoint", "safe9_",
+     "safe9"),
 )
 ADVERSARIAL = ("cut-in", "merge", "sudden-brake", "blind-spot", "tailgate")
 
