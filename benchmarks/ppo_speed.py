@@ -3,8 +3,8 @@
 Runs on the adversarial mixture with the same env-step budget and the same number of envs, one after the other
 in this process (so they share the machine's state), each timed over collection + updates:
 
-* ``focalad``: ``focalad-rl finetune`` with ``configs/finetune.yaml`` (frozen FocalAD, refinement head and
-  critic, exact fast simulation), one process (``ppo.collector=single``);
+* ``focalad``: ``focalad-rl finetune`` with ``configs/finetune.yaml`` or ``--config`` (frozen FocalAD, refinement
+  head and critic, exact fast simulation), one process (``ppo.collector=single``);
 * ``focalad_multisync``: the same with ``ppo.collector=multisync`` over ``--workers`` processes (both cores);
 * ``sb3_fast``: stable-baselines3 PPO, MlpPolicy on the flattened scene, on the same fast simulation;
 * ``sb3_stock`` (``--stock``): the same SB3 run on **stock** highway-env code (slow: ~17 frames/s here).
@@ -29,7 +29,8 @@ from pathlib import Path
 from _common import repo_path
 
 
-def run_focalad(frames: int, envs: int, init: str, workdir: Path, workers: int = 1) -> float:
+def run_focalad(frames: int, envs: int, init: str, workdir: Path, workers: int = 1,
+                config_file: str = "configs/finetune.yaml") -> float:
     from focalad_rl.algos.finetune import FinetuneConfig, finetune
     from focalad_rl.config import load_config
     from focalad_rl.runs import make_run_dir
@@ -37,7 +38,7 @@ def run_focalad(frames: int, envs: int, init: str, workdir: Path, workers: int =
     envs = envs if envs % workers == 0 else envs * workers  # each worker steps an equal share of the envs
     per_batch = min(4096, frames // 2 // envs * envs or frames)
     collector = ["ppo.collector=single"] if workers == 1 else ["ppo.collector=multisync", f"ppo.num_workers={workers}"]
-    config = load_config(FinetuneConfig, repo_path("configs/finetune.yaml"), [
+    config = load_config(FinetuneConfig, repo_path(config_file), [
         f"ppo.total_frames={frames}", f"ppo.frames_per_batch={per_batch}", f"ppo.num_envs={envs}",
         f"ppo.minibatch_size={min(256, per_batch)}", "ppo.critic_warmup_iters=0", "progress=false",
         "checkpoint_every=1000", "ppo.eval_every=0", "ppo.eval_episodes=1", *collector])
@@ -65,6 +66,8 @@ def main() -> None:
     parser.add_argument("--stock", action="store_true", help="also time SB3 on stock highway-env (slow)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--init", default="pretrained/focalad-highway")
+    parser.add_argument("--config", default="configs/finetune.yaml",
+                        help="fine-tuning recipe timed, e.g. configs/finetune_safe.yaml (its pool and anchor included)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     results = {"focalad": [], "focalad_multisync": [], "sb3_fast": [], **({"sb3_stock": []} if args.stock else {})}
@@ -72,15 +75,17 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for _ in range(args.repeats):  # interleaved, so load drift hits every run alike
-            results["focalad"].append(run_focalad(args.frames, args.envs, init, work))
+            results["focalad"].append(run_focalad(args.frames, args.envs, init, work, 1, args.config))
             results["sb3_fast"].append(run_sb3(args.frames, args.envs, True, work))
-            results["focalad_multisync"].append(run_focalad(args.frames, args.envs, init, work, args.workers))
+            results["focalad_multisync"].append(run_focalad(args.frames, args.envs, init, work, args.workers,
+                                                            args.config))
             if args.stock:
                 results["sb3_stock"].append(run_sb3(args.frames, args.envs, False, work))
     medians = {k: statistics.median(v) for k, v in results.items()}
     for name, values in results.items():
         print(json.dumps({"run": name, "frames_per_s": medians[name], "repeats": values, "frames": args.frames,
-                          "envs": args.envs, **({"workers": args.workers} if name == "focalad_multisync" else {})}))
+                          "envs": args.envs, **({"workers": args.workers} if name == "focalad_multisync" else {}),
+                          **({"config": args.config} if name.startswith("focalad") else {})}))
     best = max(medians["focalad"], medians["focalad_multisync"])
     summary = {"summary": True, "ratio_vs_sb3_fast": best / medians["sb3_fast"],
                "ratio_single_vs_sb3_fast": medians["focalad"] / medians["sb3_fast"], "best_frames_per_s": best,
