@@ -1,8 +1,9 @@
 # focalad-rl finetune --config configs/finetune_safe.yaml --init pretrained/focalad-highway --out runs/finetune/safe
-# The recipe of pretrained/focalad-highway-ppo (seed 0; runs safe-s0..2 of docs/results/finetune.md): the pooled
-# recipe (configs/finetune_lane_anchor_pool.yaml) whose head also reads whether a car is cutting in and how far
-# each lane reaches, and whose lane changes pass a lane-safety rule (focalad_rl/model/refinement.py, safe_lanes) during
-# training as at evaluation: the pooled heads changed lanes into the blind-spot adversary.
+# The recipe of pretrained/focalad-highway-ppo (seed 0, trained in session 9 = safe9-s0; runs safe-s0..2 and
+# safe9-s0..2 of docs/results/finetune.md): the pooled recipe (configs/finetune_lane_anchor_pool.yaml) whose head
+# also reads whether a car is cutting in and how far each lane reaches, and whose lane changes pass a lane-safety
+# rule (focalad_rl/model/refinement.py, safe_lanes) in training as at evaluation: the pooled heads changed lanes
+# into the blind-spot adversary.
 env_id: focalad/adversarial-v0
 difficulty: 1.0                 # where the pretrained planner fails (59% at 1.0 vs 3% at 0.5)
 duration: 15.0

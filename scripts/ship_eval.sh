@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Everything measured for a newly shipped pretrained/focalad-highway-ppo beyond the standard suite:
 #   cp runs/finetune/issue15/T-s0/checkpoints/last/{model.safetensors,config.json} pretrained/focalad-highway-ppo/
-#   bash scripts/standard_suite.sh && bash scripts/ship_eval.sh        (about 15 minutes on 2 cores)
+#   bash scripts/standard_suite.sh && bash scripts/ship_eval.sh        (about 8 + 10 minutes on 2 cores)
 # Its training summary; its open loop, and what its head does on the validation splits; its adaptive attack success
 # (B = 8) and the attack table; its deterministic against its stochastic policy at d 1.0; the replay of the set
 # mined against the pretrained planner; the held-out mined set; and tables that put the shipped checkpoint beside
