@@ -75,10 +75,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for _ in range(args.repeats):  # interleaved, so load drift hits every run alike
-            results["focalad"].append(run_focalad(args.frames, args.envs, init, work, 1, args.config))
+            results["focalad"].append(run_focalad(args.frames, args.envs, init, work, config_file=args.config))
             results["sb3_fast"].append(run_sb3(args.frames, args.envs, True, work))
             results["focalad_multisync"].append(run_focalad(args.frames, args.envs, init, work, args.workers,
-                                                            args.config))
+                                                            config_file=args.config))
             if args.stock:
                 results["sb3_stock"].append(run_sb3(args.frames, args.envs, False, work))
     medians = {k: statistics.median(v) for k, v in results.items()}

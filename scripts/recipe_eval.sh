@@ -16,9 +16,9 @@ PY=.venv/bin/python
 CLI=.venv/bin/focalad-rl
 R=runs/finetune/issue15
 OUT=docs/results/finetune
+OWN=($L-s0=$R/$RUN-s0/checkpoints/last $L-s1=$R/$RUN-s1/checkpoints/last $L-s2=$R/$RUN-s2/checkpoints/last)
 POLICIES=(pool-s0=$R/E-s0/checkpoints/last pool-s1=$R/E-s1/checkpoints/last pool-s2=$R/E-s2/checkpoints/last
-          $L-s0=$R/$RUN-s0/checkpoints/last $L-s1=$R/$RUN-s1/checkpoints/last $L-s2=$R/$RUN-s2/checkpoints/last
-          sb3-discrete=runs/sb3/discrete-100k-d1.0-s0 sb3-trajectory=runs/sb3/trajectory-100k-d1.0-s0)
+          "${OWN[@]}" sb3-discrete=runs/sb3/discrete-100k-d1.0-s0 sb3-trajectory=runs/sb3/trajectory-100k-d1.0-s0)
 PAIRED=(focalad-highway:$L-s0 focalad-highway:$L-s1 focalad-highway:$L-s2 pool-s0:$L-s0 pool-s1:$L-s1 pool-s2:$L-s2
         $L-s0:sb3-discrete $L-s0:sb3-trajectory $L-s1:sb3-discrete $L-s1:sb3-trajectory
         $L-s2:sb3-discrete $L-s2:sb3-trajectory)
@@ -26,7 +26,7 @@ TITLE="the $L recipe ($WHAT) vs the pool recipe and SB3 at equal frames"
 COMMAND="bash scripts/recipe_eval.sh $L $RUN \"$WHAT\""
 REFERENCE=${REFERENCE:-}
 if [ -n "$REFERENCE" ]; then
-  POLICIES=("${POLICIES[@]:3:3}")
+  POLICIES=("${OWN[@]}")
   COMMAND="REFERENCE=$REFERENCE $COMMAND"
 fi
 inputs() { [ -n "$REFERENCE" ] && echo "$OUT/${REFERENCE}_$1.json"; echo "$OUT/${L}_$1.json"; }  # reference first
