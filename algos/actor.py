@@ -1,15 +1,16 @@
-"""The PPO actor-critic around FocalAD: a frozen backbone, a refinement head that acts, a value head that judges.
+"""The PPO actor-critic around FocalAD: the network that acts (FocalAD + a refinement head) and a value head.
 
-    scene ──► FocalAD (frozen, eval) ──► plan_traj, plan_logits, h_ego′, c_ego, Σα h, ego_feature   (CACHED_KEYS)
+    scene ──► FocalAD (eval mode) ──► plan_traj, plan_logits, h_ego′, c_ego, Σα h, ego_feature   (CACHED_KEYS)
                                               │
-                       ├──► PlanRefinement ──► ExecutedPlanDistribution ──► choice [1 + R] ──► action [12]
+                       ├──► PlanRefinement ──► ExecutedPlan/SegmentDistribution ──► choice ──► action [12]
                        └──► ValueMLP (ELAI features) ──► state_value
 
-Why the backbone is frozen: issue #15 measured that a shared, trained backbone moves every plan mode by
-0.2–0.8 m (lateral drift → off-road) while PPO's signal concerns only what is executed. Freezing it keeps the
-executed trajectory exactly the pretrained plan until the refinement head says otherwise, and makes the PPO
-update cheap: the backbone's outputs are computed once at collection, stored in the batch (``CACHED_KEYS``) and
-reused by every epoch, the prior and the critic — no backbone pass per minibatch at all.
+Which parts learn is ``HeadSpec.train`` (``focalad_rl/model/head_spec.py``): the head, and any of FocalAD's
+encoder, ELAI and planner. FocalAD always runs in eval mode (dropout off, so the ratio of an unchanged policy is
+1). With the backbone frozen its outputs are computed once at collection, stored in the batch (``CACHED_KEYS``)
+and reused by every epoch, the prior and the critic. With backbone parts learning, :meth:`FocalADActorCritic.
+features` runs FocalAD inside every minibatch (gradients reach exactly the named parts); the critic reads those
+features detached, so only the policy's and the imitation term's gradients shape the backbone.
 
 :func:`collection_policy` is the torchrl module the collector acts with (it samples); deterministic evaluation
 goes through :class:`focalad_rl.evaluation.policies.FocalADPolicy`, which applies the same head's mean.
@@ -28,6 +29,8 @@ from focalad_rl import scene as S
 from focalad_rl.algos.value_head import ValueMLP
 from focalad_rl.model import FocalAD
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, gumbel_noise
+from focalad_rl.model.executed_segment import ExecutedSegmentDistribution
+from focalad_rl.model.head_spec import ALL_PARTS, HeadSpec
 from focalad_rl.model.refinement import FEATURE_KEYS, SCENE_INPUTS, PlanRefinement, with_scene_inputs
 
 #: env observation keys the backbone reads (masks arrive as int8 0/1 from the env, bool from datasets)
@@ -42,45 +45,85 @@ VALUE_KEY = "state_value"
 STEP_KEY = "step_count"  # decisions since the episode's reset (torchrl's StepCounter in algos/finetune_env.py)
 
 
+def backbone_outputs(model: FocalAD, scene: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """{key: tensor} for CACHED_KEYS from scene tensors with batch dims [...] (masks int8 or bool): ``model``'s
+    outputs the head and the critic read, and the scene readings of :data:`SCENE_INPUTS`."""
+    fields = S.with_bool_masks({k: scene[k] for k in SCENE_KEYS})
+    out = model(TensorDict(fields, batch_size=fields["agents"].shape[:-3]))
+    return with_scene_inputs({k: out.get(k) for k in CACHED_KEYS if k not in SCENE_INPUTS}, fields)
+
+
+def backbone_modules(model: FocalAD) -> dict[str, nn.Module]:
+    """FocalAD's trainable stages by :data:`~focalad_rl.model.head_spec.BACKBONE_PARTS` name (no ``elai`` in the
+    no-ELAI baseline)."""
+    parts = {"encoder": model.encoder, "elai": model.elai, "planner": model.planner}
+    return {name: module for name, module in parts.items() if module is not None}
+
+
 class FocalADActorCritic(nn.Module):
-    """Frozen FocalAD + :class:`PlanRefinement` (actor) + :class:`ValueMLP` on the ELAI features (critic).
+    """FocalAD + :class:`PlanRefinement` (actor) + :class:`ValueMLP` on the ELAI features (critic).
 
     Args:
-        model: a pretrained FocalAD; frozen and kept in eval mode (dropout off: it would move the ratio off 1).
-        refinement: the policy head (fresh from :func:`make_actor_critic`, or a fine-tuned one).
+        model: a pretrained FocalAD; kept in eval mode (dropout off: it would move the ratio off 1). Only the
+            parts ``train`` names get gradients; the rest are frozen.
+        refinement: the policy head (fresh from :func:`make_actor_critic`, or a fine-tuned one); its
+            ``spec.train`` says which parts learn.
         value_hidden_dim: hidden width of the value MLP.
     """
 
     def __init__(self, model: FocalAD, refinement: PlanRefinement, value_hidden_dim: int = 128):
         super().__init__()
         self.model = model.eval()
-        self.model.requires_grad_(False)
         self.refinement = refinement
         self.value_head = ValueMLP(model.feature_dim, len(FEATURE_KEYS), value_hidden_dim)
+        self.trained_parts = refinement.spec.trained_parts()
+        stages = backbone_modules(model)
+        named = refinement.spec.trained_backbone_parts()
+        missing = [p for p in named if p not in stages]
+        if missing and ALL_PARTS not in refinement.spec.train:  # `all`: every part this model has
+            raise ValueError(f"head.train names {missing[0]!r}, which this FocalAD does not have (use_elai=false "
+                             f"has no ELAI); it has {', '.join(stages)}")
+        self.model.requires_grad_(False)
+        self.learning_parts = {p: stages[p] for p in named if p in stages}
+        for module in self.learning_parts.values():
+            module.requires_grad_(True)
+        self.refinement.requires_grad_("head" in self.trained_parts)
+
+    @property
+    def backbone_learns(self) -> bool:
+        """True when some FocalAD part learns: the update then runs the backbone inside every minibatch."""
+        return bool(self.learning_parts)
 
     def train(self, mode: bool = True) -> FocalADActorCritic:
         super().train(mode)
-        self.model.eval()  # the frozen backbone never runs with dropout
+        self.model.eval()  # the backbone never runs with dropout, learning or not
         return self
+
+    def features(self, scene: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """:func:`backbone_outputs` of this actor's FocalAD: differentiable in the learning backbone parts."""
+        return backbone_outputs(self.model, scene)
 
     @torch.no_grad()
     def backbone(self, scene: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """{key: tensor} for CACHED_KEYS from scene tensors with batch dims [...] (masks int8 or bool)."""
-        fields = S.with_bool_masks({k: scene[k] for k in SCENE_KEYS})
-        out = self.model(TensorDict(fields, batch_size=fields["agents"].shape[:-3]))
-        return with_scene_inputs({k: out.get(k) for k in CACHED_KEYS if k not in SCENE_INPUTS}, fields)
+        """:meth:`features` without gradients: what collection and the per-batch caches store."""
+        return self.features(scene)
 
-    def distribution(self, cached: Mapping[str, torch.Tensor]) -> ExecutedPlanDistribution:
-        """π(· | s) from the backbone outputs ``cached`` (differentiable in the head's parameters)."""
+    def distribution(self, cached: Mapping[str, torch.Tensor]) -> ExecutedPlanDistribution | ExecutedSegmentDistribution:
+        """π(· | s) from the backbone outputs ``cached`` (differentiable in the head's parameters, and in the
+        backbone's when ``cached`` comes from :meth:`features`)."""
         return self.refinement.distribution(cached)
 
     def value(self, cached: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """[...] V(s) in the (normalised) return units the critic is trained in."""
-        return self.value_head(*(cached[k] for k in FEATURE_KEYS)).squeeze(-1)
+        """[...] V(s) in the (normalised) return units the critic is trained in; reads the features detached."""
+        return self.value_head(*(cached[k].detach() for k in FEATURE_KEYS)).squeeze(-1)
 
     def actor_parameters(self) -> list[nn.Parameter]:
         """The refinement head's weights (its log σ excluded: it has its own learning rate)."""
         return [p for name, p in self.refinement.named_parameters() if name != "log_std"]
+
+    def backbone_parameters(self) -> dict[str, list[nn.Parameter]]:
+        """{part: its parameters} of the FocalAD parts that learn (empty with the backbone frozen)."""
+        return {name: list(module.parameters()) for name, module in self.learning_parts.items()}
 
 
 class CollectionPolicy(nn.Module):
@@ -116,13 +159,15 @@ class CollectionPolicy(nn.Module):
         *scene, step_count = inputs
         cached = self.actor_critic.backbone(dict(zip(SCENE_KEYS, scene, strict=True)))
         dist = self.actor_critic.distribution(cached)
-        self._noise = self._held(torch.randn_like(dist.mean), self._noise, step_count, self.hold_decisions)
+        fresh = torch.randn(*dist.logits.shape[:-1], dist.noise_size, dtype=dist.logits.dtype,
+                            device=dist.logits.device)
+        self._noise = self._held(fresh, self._noise, step_count, self.hold_decisions)
         gumbel = None
         if self.hold_mode_decisions > 1:
             gumbel = self._held(gumbel_noise(dist.logits), self._gumbel, step_count, self.hold_mode_decisions)
             self._gumbel = gumbel
         choice = dist.sample(noise=self._noise, gumbel=gumbel)
-        action = self.actor_critic.refinement.waypoints(cached["plan_traj"], choice)
+        action = self.actor_critic.refinement.action(dist, cached["plan_traj"], choice)
         return (*(cached[k] for k in CACHED_KEYS), choice, dist.log_prob(choice), action)
 
 
@@ -135,14 +180,10 @@ def collection_policy(actor_critic: FocalADActorCritic, hold_decisions: int = 1,
                             out_keys=[*CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, ACTION_KEY])
 
 
-def make_actor_critic(model: FocalAD, dims: tuple[str, ...] = ("acceleration",), init_std=None,
-                      hidden_dim: int = 128, value_hidden_dim: int = 128, lane_change: bool = False,
-                      lane_change_logit: float = -3.0, gap_features: bool = False,
-                      cut_in_features: bool = False, reach_features: bool = False,
-                      lane_safety: bool = False) -> FocalADActorCritic:
-    """A fresh refinement head (mean 0 and keep-lane argmax: the pretrained plan exactly) and critic around
-    ``model``."""
-    head = PlanRefinement(model.feature_dim, model.config.plan_modes, dims, hidden_dim, init_std, lane_change,
-                          lane_change_logit, gap_features, cut_in_features, reach_features, lane_safety)
+def make_actor_critic(model: FocalAD, spec: HeadSpec | None = None, value_hidden_dim: int = 128
+                      ) -> FocalADActorCritic:
+    """A fresh refinement head built from ``spec`` (mean 0 and keep-lane argmax: the pretrained plan exactly) and
+    critic around ``model``; the parts ``spec.train`` names learn."""
+    head = PlanRefinement(model.feature_dim, model.config.plan_modes, spec)
     device = next(model.parameters()).device
     return FocalADActorCritic(model, head, value_hidden_dim).to(device)

@@ -2,15 +2,20 @@
 
 The story, top to bottom:
 
-1. load the pretrained checkpoint, freeze it, and put a fresh refinement head (the actor: the executed plan's
-   acceleration, optionally its lateral offset, and the plan-mode logits; mean 0 = the pretrained plan) and a
-   critic on its ELAI features beside it (``algos/actor.py``);
-2. keep a frozen copy of the fresh head as the prior (``algos/prior.py``) and, with ``ppo.anchor_coeff`` > 0, the
-   backbone's outputs on nominal dataset states where the head is held to it (``algos/anchor.py``);
-3. one Adam group per part — head, log σ, critic — each with its own learning rate and schedule;
+1. load the pretrained checkpoint and put a fresh refinement head (the actor: the executed plan's acceleration,
+   optionally its lateral offset, the plan-mode logits and a lane choice; mean 0 = the pretrained plan) and a
+   critic on its ELAI features beside it (``algos/actor.py``); ``ppo.head.train`` says which parts learn (the
+   head, and any of FocalAD's encoder, ELAI and planner), the rest stay frozen;
+2. keep a frozen copy of the fresh head (and, when the backbone learns, of the pretrained network) as the prior
+   (``algos/prior.py``); with ``ppo.anchor_coeff`` > 0, nominal dataset states where the policy is held to it
+   (``algos/anchor.py``); with ``ppo.bc_coeff`` > 0 and a learning backbone, pretraining's loss on dataset
+   samples (``algos/imitation_term.py``);
+3. one Adam group per part — head, log σ, critic, each learning backbone part — each with its own learning rate
+   and schedule;
 4. build the mixture envs (curriculum: the adversarial share ramps 0.1 → 0.9; optional online adversary pool)
    and the ``ppo.collector`` backend that steps them;
-5. for each collected batch: cache the backbone's outputs for the next states, normalise rewards, GAE; the first
+5. for each collected batch: cache the backbone's outputs for the next states (and the pretrained network's for
+   the prior when the backbone learns), normalise rewards, GAE; the first
    ``critic_warmup_iters`` batches fit only the critic, on λ = 1 Monte-Carlo targets re-estimated as it learns;
    afterwards ``ppo_update`` (``algos/ppo_update.py``); adapt the KL coefficient;
 6. log return, failure rate, explained variance (before the update), KL to the prior, clip fraction, gradient
@@ -41,6 +46,7 @@ from focalad_rl.algos.adversary_pool import AdversaryPool, PoolConfig
 from focalad_rl.algos.anchor import anchor_states
 from focalad_rl.algos.collectors import make_collector
 from focalad_rl.algos.finetune_env import env_factories
+from focalad_rl.algos.imitation_term import ImitationTerm
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.ppo_update import (
     UpdateInputs,
@@ -58,6 +64,8 @@ from focalad_rl.envs import SUITE_IDS
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import FocalADPolicy
+from focalad_rl.losses.config import LossConfig
+from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import LANE_OPTIONS
 from focalad_rl.process_setup import resolve_device, seed_everything
 from focalad_rl.run_logs import training_logger
@@ -86,8 +94,11 @@ class FinetuneConfig:
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
                                 doc="further env config of the training envs (envs/config.py: reward weights, "
                                     "scenario_weights, …); difficulty and duration are set above")
-    anchor_data: str = param("data/highway-lapses", doc="dataset of the anchor's states (ppo.anchor_coeff > 0)")
+    anchor_data: str = param("data/highway-lapses",
+                             doc="dataset of the anchor's states and the imitation term's samples (ppo.anchor_coeff "
+                                 "> 0, ppo.bc_coeff > 0)")
     anchor_split: str = param("nominal-train", doc="its split: expert driving in nominal traffic")
+    imitation: LossConfig = field(default_factory=lambda: LossConfig(score=1.0, score_target="critical_or_leader"))
     ppo: PPOConfig = field(default_factory=PPOConfig)
     pool: PoolConfig = field(default_factory=PoolConfig)
     checkpoint_every: int = param(5, low=1, doc="batches between checkpoints")
@@ -144,33 +155,38 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     last = run_dir.checkpoints / "last"
     start_from = resume_checkpoint(last) if resume else Path(init)
 
-    # 1. the pretrained network, frozen, with the refinement head that acts and the critic
+    # 1. the pretrained network with the refinement head that acts and the critic; head.train says what learns
     model, info, extra = load_checkpoint(start_from, map_location=device)
     if resume:
         init = info["meta"].get("init", init)
-    actor_critic = make_actor_critic(model, tuple(ppo.refinement), ppo.init_std(), ppo.hidden_dim, ppo.hidden_dim,
-                                     ppo.lane_change, ppo.lane_change_logit, ppo.gap_features, ppo.cut_in_features,
-                                     ppo.reach_features, ppo.lane_safety)
+    actor_critic = make_actor_critic(model, ppo.head, ppo.value_hidden_dim)
     fine_tuned = load_refinement(model, info, extra)
     if fine_tuned is not None:  # continue from a fine-tuned head (a resume, or fine-tuning a fine-tuned model)
-        if fine_tuned.spec() != actor_critic.refinement.spec():
-            raise ConfigError(f"finetune: {start_from}'s refinement head is {fine_tuned.spec()}, the ppo section "
-                              f"builds {actor_critic.refinement.spec()} (ppo.refinement, lane_change, gap_features, "
-                              "cut_in_features, reach_features, lane_safety, hidden_dim)")
+        _check_same_head(fine_tuned.spec, ppo.head, start_from, resume)
         actor_critic.refinement.load_state_dict(fine_tuned.state_dict())
         if "value_head.net.0.weight" in extra:
             actor_critic.value_head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items()
                                                      if k.startswith("value_head.")})
 
-    # 2. the prior: the head before the first update; the anchor's nominal states, where the head stays the prior
-    prior = RefinementPrior(actor_critic.refinement)
-    anchor = (anchor_states(actor_critic, config.anchor_data, config.anchor_split, ppo.anchor_samples, ppo.seed)
-              if ppo.anchor_coeff > 0 else None)
+    # 2. the prior: the head before the first update, on the pretrained network (a frozen copy when the backbone
+    #    learns); the anchor's nominal states, where the policy stays the prior; the imitation term's samples
+    pretrained = None
+    if actor_critic.backbone_learns:
+        pretrained = load_checkpoint(init, map_location=device)[0] if resume else model
+    prior = RefinementPrior(actor_critic.refinement, pretrained)
+    anchor = (anchor_states(actor_critic, config.anchor_data, config.anchor_split, ppo.anchor_samples, ppo.seed,
+                            prior) if ppo.anchor_coeff > 0 else None)
+    imitation = (ImitationTerm(config.anchor_data, config.anchor_split, ppo.bc_samples, ppo.bc_batch_size,
+                               config.imitation, ppo.seed, device)
+                 if ppo.bc_coeff > 0 and actor_critic.backbone_learns else None)
 
     # 3. optimiser (one group per part, each its own rate), return statistics, KL coefficient, counters
-    groups = [("actor", actor_critic.actor_parameters(), ppo.lr),
-              ("log_std", [actor_critic.refinement.log_std], ppo.log_std_lr),
-              ("critic", list(actor_critic.value_head.parameters()), ppo.critic_lr)]
+    groups = [("critic", list(actor_critic.value_head.parameters()), ppo.critic_lr)]
+    if "head" in actor_critic.trained_parts:
+        groups += [("actor", actor_critic.actor_parameters(), ppo.lr),
+                   ("log_std", [actor_critic.refinement.log_std], ppo.log_std_lr)]
+    part_lr = {"encoder": ppo.encoder_lr, "elai": ppo.elai_lr, "planner": ppo.planner_lr}
+    groups += [(part, params, part_lr[part]) for part, params in actor_critic.backbone_parameters().items()]
     optimizer = torch.optim.Adam([{"name": name, "params": params, "lr": lr, "base_lr": lr}
                                   for name, params, lr in groups])
     return_scale = ReturnScale(ppo.num_envs, ppo.gamma) if ppo.normalize_returns else None
@@ -195,14 +211,14 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                           "raise ppo.total_frames to train on")
     faults = FaultCounter("finetune", config.max_bad_steps, last, skipped)
     meta = {"command": "finetune", "init": str(init), "env_id": config.env_id, "seed": ppo.seed,
-            "refinement": actor_critic.refinement.spec(), "executes": "deterministic: argmax mode, mean refinement"}
+            "head": ppo.head.to_dict(), "executes": "deterministic: argmax mode, mean refinement"}
 
     # 4. envs and the collector
     pool = None  # adversaries mined against the current policy (algos/adversary_pool.py)
     if config.pool.enabled:
         pool = AdversaryPool(config.pool, run_dir.root / "pool", config.duration, config.env_id)
         pool.refresh(model, iteration, extra_modules={"refinement": actor_critic.refinement},
-                     meta={"refinement": actor_critic.refinement.spec()})
+                     meta={"head": ppo.head.to_dict()})
     factories = env_factories(config.env_id, {**config.env_config(), **(pool.env_config() if pool else {})},
                               ppo.num_envs, curriculum=asdict(ppo.curriculum), frames_done=frames_done,
                               total_frames=ppo.total_frames, difficulties=config.difficulties)
@@ -234,13 +250,16 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                     group["lr"] = ppo.learning_rate(progress, base=group["base_lr"])
                 warming_up = iteration < ppo.critic_warmup_iters
                 cache_next_features(batch, actor_critic)
+                if actor_critic.backbone_learns:  # the pretrained network's outputs, once per batch
+                    prior.cache(batch)
                 if return_scale is not None:
                     return_scale.update(batch["next", "reward"].squeeze(-1), batch["next", "done"].squeeze(-1))
                 lmbda = 1.0 if warming_up else ppo.gae_lambda  # warm-up: Monte-Carlo returns of the prior
                 estimate_advantages(batch, actor_critic, ppo.gamma, lmbda, return_scale)
                 ev_before = explained_variance(batch)
                 inputs = UpdateInputs(batch.reshape(-1), actor_critic, prior, optimizer, ppo, kl_coeff.value,
-                                      faults, train_actor=not warming_up, epochs=ppo.epochs, anchor=anchor)
+                                      faults, train_actor=not warming_up, epochs=ppo.epochs, anchor=anchor,
+                                      imitation=imitation)
                 if warming_up:  # the targets bootstrap from the critic itself: re-estimate as it learns
                     for _ in range(WARMUP_REFITS):
                         inputs.epochs = max(1, ppo.critic_warmup_epochs // WARMUP_REFITS)
@@ -255,7 +274,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                 bar.update(batch.numel())
                 if pool is not None and pool.due(iteration):
                     pool.refresh(model, iteration, extra_modules={"refinement": actor_critic.refinement},
-                                 meta={"refinement": actor_critic.refinement.spec()})
+                                 meta={"head": ppo.head.to_dict()})
 
                 # 6. log, evaluate, checkpoint
                 record = {"iteration": iteration, "frames": frames_done, "warmup": warming_up,
@@ -302,6 +321,20 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     return metrics
 
 
+def _check_same_head(stored: HeadSpec, configured: HeadSpec, source, resume: bool) -> None:
+    """``ConfigError`` in one line when the checkpoint's head cannot continue as the ppo.head section says: another
+    architecture, or (on a resume) other trainable parts, whose optimiser state and prior would not match."""
+    if stored.architecture() != configured.architecture():
+        differ = sorted(k for k, v in configured.architecture().items() if stored.architecture().get(k) != v)
+        raise ConfigError(f"finetune: {source}'s head differs from ppo.head in {', '.join(differ)} "
+                          f"(stored {[stored.architecture().get(k) for k in differ]}, configured "
+                          f"{[configured.architecture()[k] for k in differ]})")
+    if resume and stored.trained_parts() != configured.trained_parts():
+        raise ConfigError(f"finetune: --resume with ppo.head.train={list(configured.trained_parts())}, but "
+                          f"{source} was trained with {list(stored.trained_parts())}: resume with the same parts, "
+                          "or start a new run from it with --init")
+
+
 def evaluate_during_training(actor_critic: FocalADActorCritic, config: FinetuneConfig, iteration: int,
                              frames: int) -> dict[str, Any]:
     """Failure rate of the deterministic and of the stochastic policy on ``eval_episodes`` held-out episodes per
@@ -342,14 +375,20 @@ def _episode_stats(batch) -> dict:
 
 
 def _executed_stats(batch, head) -> dict:
-    """What the policy executed: mean refinement per dimension, braking share, plan-mode frequencies and, for a
+    """What the policy executed: mean refinement per dimension (for an executed-segment policy, the acceleration
+    its segment adds to its own plan, 2 (x1 − plan x1) m/s²), braking share, plan-mode frequencies and, for a
     lane-changing head, the share of decisions that change lane left and right."""
     choice = batch[CHOICE_KEY].reshape(-1, batch[CHOICE_KEY].shape[-1])
-    dims = head.dims
-    out = {f"executed_{dim}": float(choice[:, 1 + i].mean()) for i, dim in enumerate(dims)}
-    if "acceleration" in dims:
-        out["braking_share"] = float((choice[:, 1 + dims.index("acceleration")] < BRAKING).float().mean())
-    modes, lanes, _ = head.split_choice(choice)
+    modes, lanes, rest = head.split_choice(choice)
+    if head.spec.action == "executed":
+        plan = batch["plan_traj"].reshape(choice.shape[0], *batch["plan_traj"].shape[-3:])
+        plan_x1 = plan[torch.arange(choice.shape[0]), modes, 1, 0]
+        refinements = {"acceleration": 2.0 * (rest[:, 2] - plan_x1)}  # ½ a t² at t = 1 s
+    else:
+        refinements = {dim: rest[:, i] for i, dim in enumerate(head.dims)}
+    out = {f"executed_{dim}": float(value.mean()) for dim, value in refinements.items()}
+    if "acceleration" in refinements:
+        out["braking_share"] = float((refinements["acceleration"] < BRAKING).float().mean())
     out["mode_frequencies"] = torch.bincount(modes, minlength=head.plan_modes).float().div(modes.numel()).tolist()
     if lanes is not None:
         for index, name in enumerate(LANE_OPTIONS[1:], start=1):

@@ -1,8 +1,9 @@
 """PPOConfig: the typed schema of PPO fine-tuning (optimiser, GAE, clipped loss, prior, collection, curriculum).
 
-Defaults are sized for the 2-core CPU machine and a pretrained FocalAD whose backbone stays frozen: PPO trains a
-small refinement head and a critic on cached backbone outputs, so updates are cheap and batches can be large.
-Each field's ``doc`` says why its default is what it is.
+Defaults are sized for the 2-core CPU machine. ``head`` (a :class:`~focalad_rl.model.head_spec.HeadSpec`) says
+what the policy head is and which parts of FocalAD learn: with the backbone frozen (``train: [head]``) PPO trains
+the head and a critic on cached backbone outputs; with backbone parts named, each gets its own Adam group and
+rate, and the backbone runs inside every minibatch. Each field's ``doc`` says why its default is what it is.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from focalad_rl.config import ConfigError, param
-from focalad_rl.model.refinement import REFINEMENT_DIMS
+from focalad_rl.model.head_spec import HeadSpec
 
 #: the adversarial share never exceeds this, so at least 10 % of episodes stay nominal (no forgetting)
 MAX_ADVERSARIAL_SHARE = 0.9
@@ -43,36 +44,13 @@ class CurriculumConfig:
 class PPOConfig:
     """Hyper-parameters of ``focalad-rl finetune`` (clipped PPO on the executed refinement, prior KL)."""
 
-    refinement: list[str] = param(default_factory=lambda: ["acceleration"], choices=REFINEMENT_DIMS,  # noqa: RUF009
-                                  doc="what the actor refines of the executed plan: acceleration (m/s²) and/or "
-                                      "lateral_offset (m); failures in the suite are late braking, so "
-                                      "longitudinal only by default")
-    acceleration_std: float = param(1.0, low=1e-3, high=10.0,
-                                    doc="initial σ of the acceleration refinement, m/s²: a gentle brake or push")
-    lateral_std: float = param(0.2, low=1e-3, high=5.0,
-                               doc="initial σ of the lateral offset, m (a twentieth of a lane over 3 s)")
+    head: HeadSpec = field(default_factory=HeadSpec)
     hold_decisions: int = param(1, low=1, high=100,
                                 doc="decisions each refinement noise draw is held for while collecting (1: a new "
                                     "draw every 0.5 s; 4: a push to brake lasts 2 s)")
-    lane_change: bool = param(False, doc="also choose keep / left / right lane each decision (a one-lane shift "
-                                        "blended in over 2 s; lanes absent from the map, or ending sooner than the "
-                                        "ego's own (a ramp), get no probability)")
-    lane_change_logit: float = param(-3.0, low=-20.0, high=0.0,
-                                     doc="initial logit of a lane change against keep's 0 (-3: about 4.5% each)")
     hold_mode_decisions: int = param(1, low=1, high=100,
                                      doc="decisions each mode/lane draw (Gumbel noise) is held for while collecting "
                                          "(2: a sampled change lasts 1 s, which takes the pretrained planner one lane over)")
-    gap_features: bool = param(False, doc="the head also reads the gaps ahead and behind in the ego's and the next "
-                                          "lanes (lane_relation.side_lane_gaps): whether a change is safe")
-    cut_in_features: bool = param(False, doc="the head also reads whether the nearest next-lane cars drift and "
-                                             "move into the ego lane (lane_relation.side_lane_cut_ins): a merge "
-                                             "or cut-in before it is in the lane")
-    reach_features: bool = param(False, doc="the head also reads which lanes exist beside the ego and how far "
-                                            "ahead each goes (refinement.lane_reach): an on-ramp beside the ego "
-                                            "ends, so a merge is coming before any car drifts")
-    lane_safety: bool = param(False, doc="with lane_change, mask a change into a lane whose nearest car ahead or "
-                                         "behind is closer than 5 m plus 1 s (ahead) / 2 s (behind) of its "
-                                         "closing speed (refinement.safe_lanes): a rule, not learned")
     anchor_coeff: float = param(0.0, low=0.0, high=1000.0,
                                 doc="weight of KL(π ‖ π_pretrained) on expert-driven nominal dataset states "
                                     "(algos/anchor.py): keeps the refinement off in ordinary traffic; 0: off")
@@ -82,12 +60,28 @@ class PPOConfig:
                                        "adds 6.5% open-loop L2); 0: the exploration σ")
     anchor_samples: int = param(4096, low=1, high=10_000_000,
                                 doc="dataset scenes the anchor draws its minibatches from (cached once)")
-    hidden_dim: int = param(128, low=8, high=4096, doc="width of the refinement head and of the value MLP")
+    value_hidden_dim: int = param(128, low=8, high=4096, doc="width of the value MLP")
     lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement head (fresh, small)")
     log_std_lr: float = param(3e-4, low=0.0, high=1.0, doc="Adam step of the refinement's log σ, its own group")
     critic_lr: float = param(1e-3, low=0.0, high=1.0, doc="Adam step of the value MLP, its own group")
     lr_schedule: str = param("linear", choices=("constant", "linear"),
                              doc="linear decay to 0 of every group from its own base rate")
+    encoder_lr: float = param(1e-5, low=0.0, high=1.0,
+                              doc="Adam step of FocalAD's scene encoder when head.train names it (pretrained: "
+                                  "30-100x below the fresh head's)")
+    elai_lr: float = param(3e-5, low=0.0, high=1.0, doc="Adam step of ELAI when head.train names it")
+    planner_lr: float = param(3e-5, low=0.0, high=1.0,
+                              doc="Adam step of the motion planner (decoder) when head.train names it")
+    max_grad_norm_backbone: float = param(1.0, low=0.0, high=1e6,
+                                          doc="gradient clipping of the learning backbone parts, together and "
+                                              "apart from the head's (0: measure only)")
+    bc_coeff: float = param(0.0, low=0.0, high=1000.0,
+                            doc="weight of the imitation term on nominal dataset samples (plan + motion + FLA + "
+                                "score losses of pretraining, the finetune section's `imitation` weights) added "
+                                "to every actor step; acts only on backbone parts that learn; 0: off")
+    bc_batch_size: int = param(64, low=1, high=100_000, doc="dataset samples per imitation minibatch")
+    bc_samples: int = param(4096, low=1, high=10_000_000,
+                            doc="dataset samples the imitation term draws its minibatches from (loaded once)")
     gamma: float = param(0.99, low=0.0, high=1.0,
                          doc="discount per 0.5 s decision: ~50 s horizon, longer than any episode")
     gae_lambda: float = param(0.95, low=0.0, high=1.0, doc="standard GAE bias/variance trade-off")
@@ -102,7 +96,7 @@ class PPOConfig:
     epochs: int = param(4, low=1, high=100, doc="passes over each batch (cheap: the backbone is cached)")
     minibatch_size: int = param(256, low=1, high=1_000_000, doc="frames per gradient step")
     frames_per_batch: int = param(4096, low=1, high=10_000_000,
-                                  doc="frames between updates; critic fits overfit below ~3k frames (issue #15)")
+                                  doc="frames between updates; critic fits overfit below ~3k frames")
     total_frames: int = param(102_400, low=1, high=1_000_000_000, doc="total env decisions (0.5 s each)")
     max_grad_norm_actor: float = param(0.5, low=0.0, high=1e6, doc="actor gradient clipping (0: measure only)")
     max_grad_norm_critic: float = param(1.0, low=0.0, high=1e6, doc="critic gradient clipping, separately")
@@ -132,14 +126,7 @@ class PPOConfig:
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     seed: int = param(0, low=0, doc="seeds torch, the envs and the collector")
 
-    def init_std(self) -> list[float]:
-        """Initial σ per refinement dimension, in ``refinement`` order."""
-        return [self.acceleration_std if d == "acceleration" else self.lateral_std for d in self.refinement]
-
     def __post_init__(self) -> None:
-        if not self.refinement or len(set(self.refinement)) != len(self.refinement):
-            raise ConfigError(f"ppo: refinement={self.refinement} must name distinct dimensions of "
-                              f"{', '.join(REFINEMENT_DIMS)}")
         if self.minibatch_size > self.frames_per_batch:  # a minibatch larger than the batch never fills
             raise ConfigError(f"ppo: minibatch_size={self.minibatch_size} exceeds "
                               f"frames_per_batch={self.frames_per_batch}")

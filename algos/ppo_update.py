@@ -4,9 +4,13 @@
     stats = ppo_update(UpdateInputs(batch.reshape(-1), actor_critic, prior, optimizer, ppo, kl_coeff, ...))
 
 Per minibatch: the clipped surrogate on log π(choice) — the executed mode and refinement only —, minus the
-entropy bonus, plus ``kl_coeff`` · KL to the pretrained head, plus the L2 value loss; one backward, then the
-actor's and the critic's gradients clipped *separately* (one shared norm let the critic's 35–38 swamp the
-actor's, issue #15). Every term reads the backbone outputs cached in the batch: no backbone pass here.
+entropy bonus, plus ``kl_coeff`` · KL to the pretrained policy, plus the anchor and the imitation term when on,
+plus the L2 value loss; one backward, then the head's, the learning backbone's and the critic's gradients
+clipped *separately* (one shared norm lets the critic's or the backbone's swamp the head's). With the backbone
+frozen every term reads the outputs cached in the batch; with backbone parts learning the policy terms run
+FocalAD on the minibatch's scenes (eval mode, so an unchanged policy's ratio is 1: ``first_ratio_max_dev``
+measures it on the update's first minibatch), and the prior reads the frozen network's outputs cached per batch.
+The critic always reads the collection-time features the advantages were estimated with.
 """
 
 from __future__ import annotations
@@ -18,8 +22,9 @@ from tensordict import TensorDictBase
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from focalad_rl.algos.actor import CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, VALUE_KEY, FocalADActorCritic
+from focalad_rl.algos.imitation_term import ImitationTerm
 from focalad_rl.algos.ppo_config import PPOConfig
-from focalad_rl.algos.prior import RefinementPrior
+from focalad_rl.algos.prior import RefinementPrior, prior_inputs
 from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter, finite_gradients
 
@@ -73,8 +78,10 @@ class UpdateInputs:
         batch: flat [N] batch with CACHED_KEYS, choice, choice_log_prob, advantage, value_target.
         train_actor: False while the critic warms up (only the value loss is stepped).
         epochs: passes over the batch.
-        anchor: [S] cached backbone outputs of nominal dataset states (``algos/anchor.py``), or None; each
-            minibatch adds ``ppo.anchor_coeff`` · KL to the prior on as many of them, drawn at random.
+        anchor: [S] nominal dataset states (``algos/anchor.py``), or None; each minibatch adds
+            ``ppo.anchor_coeff`` · KL to the prior on as many of them, drawn at random.
+        imitation: the imitation term (``algos/imitation_term.py``), or None; with ``ppo.bc_coeff`` > 0 and
+            backbone parts learning, each actor step adds ``bc_coeff`` · its loss on a fresh dataset minibatch.
     """
 
     batch: TensorDictBase
@@ -87,13 +94,17 @@ class UpdateInputs:
     train_actor: bool = True
     epochs: int = 1
     anchor: TensorDictBase | None = None
+    imitation: ImitationTerm | None = None
 
 
 def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
     """``inputs.epochs`` passes of shuffled minibatches; the mean of each logged term over the steps taken."""
     ppo, ac, batch = inputs.ppo, inputs.actor_critic, inputs.batch
-    actor_params = list(ac.refinement.parameters())
+    head_params = [p for p in ac.refinement.parameters() if p.requires_grad]
+    backbone_params = [p for params in ac.backbone_parameters().values() for p in params]
+    actor_params = head_params + backbone_params
     critic_params = list(ac.value_head.parameters())
+    imitation = inputs.imitation if ppo.bc_coeff > 0 and ac.backbone_learns else None
     sums: dict[str, float] = {}
     first_step: dict[str, float] = {}  # measured once per update, reported as is
     steps = 0
@@ -103,14 +114,14 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
         for start in range(0, batch.numel() - size + 1, size):
             minibatch = batch[order[start:start + size]]
 
-            # critic: L2 on the normalised return target
+            # critic: L2 on the normalised return target, at the features the advantages were estimated with
             loss_critic = 0.5 * (ac.value(minibatch) - minibatch["value_target"]).square().mean()
             loss = loss_critic
             terms = {"loss_critic": loss_critic.detach()}
 
             if inputs.train_actor:
-                # actor: clipped surrogate over the executed choice, entropy, KL to the pretrained head
-                dist = ac.distribution(minibatch)
+                # actor: clipped surrogate over the executed choice, entropy, KL to the pretrained policy
+                dist = ac.distribution(_policy_inputs(ac, minibatch))
                 log_ratio = dist.log_prob(minibatch[CHOICE_KEY]) - minibatch[LOG_PROB_KEY]
                 ratio = log_ratio.exp()
                 advantage = minibatch["advantage"]
@@ -119,19 +130,25 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                                       -advantage * ratio.clamp(1 - ppo.clip_epsilon, 1 + ppo.clip_epsilon))
                 loss_policy = surrogate.mean()
                 entropy = dist.entropy().mean()
-                kl_prior = inputs.prior.kl(dist, minibatch).mean()
+                kl_prior = inputs.prior.kl(dist, prior_inputs(minibatch)).mean()
                 loss = loss + loss_policy - ppo.entropy_coeff * entropy + inputs.kl_coeff * kl_prior
                 actor_terms = {"policy": loss_policy, "kl": inputs.kl_coeff * kl_prior,
                                "entropy": ppo.entropy_coeff * entropy}
                 if inputs.anchor is not None:  # nominal states: stay the pretrained plan (algos/anchor.py)
                     states = inputs.anchor[torch.randint(inputs.anchor.numel(), (size,))]
-                    anchor_kl = inputs.prior.kl(ac.distribution(states), states,
+                    anchor_kl = inputs.prior.kl(ac.distribution(_policy_inputs(ac, states)), prior_inputs(states),
                                                 ppo.anchor_mean_std or None).mean()
                     actor_terms["anchor"] = ppo.anchor_coeff * anchor_kl
                     loss = loss + actor_terms["anchor"]
                     terms["anchor_kl"] = anchor_kl.detach()
+                if imitation is not None:  # expert states: pretraining's loss keeps the backbone's other outputs
+                    bc = imitation(ac.model)
+                    actor_terms["bc"] = ppo.bc_coeff * bc["total"]
+                    loss = loss + actor_terms["bc"]
+                    terms.update({f"bc_{k}": bc[k] for k in ("total", "plan", "motion", "fla", "score")})
                 if not first_step:  # which term drives the actor: gradient norm of each, once per update
                     first_step = _term_gradient_norms(actor_params, **actor_terms)
+                    first_step["first_ratio_max_dev"] = float((ratio.detach() - 1).abs().max())
                 with torch.no_grad():
                     terms.update(loss_policy=loss_policy.detach(), entropy=entropy.detach(),
                                  kl_prior=kl_prior.detach(), approx_kl=((ratio - 1) - log_ratio).mean(),
@@ -142,20 +159,38 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                 continue
             inputs.optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            actor_ok, actor_norm = finite_gradients(actor_params, ppo.max_grad_norm_actor)
+            part_norms = _part_gradient_norms(ac) if backbone_params else {}
+            actor_ok, actor_norm = finite_gradients(head_params, ppo.max_grad_norm_actor)
+            backbone_ok, backbone_norm = finite_gradients(backbone_params, ppo.max_grad_norm_backbone)
             critic_ok, critic_norm = finite_gradients(critic_params, ppo.max_grad_norm_critic)
-            if not (actor_ok and critic_ok):
+            if not (actor_ok and backbone_ok and critic_ok):
                 inputs.optimizer.zero_grad(set_to_none=True)  # a finite loss can still back-propagate inf * 0
                 inputs.faults.fault("grad")
                 continue
             inputs.faults.ok()
             inputs.optimizer.step()
             steps += 1
-            terms.update(grad_norm_actor=actor_norm, grad_norm_critic=critic_norm)
+            terms.update(grad_norm_actor=actor_norm, grad_norm_critic=critic_norm, **part_norms)
+            if backbone_params:
+                terms["grad_norm_backbone"] = backbone_norm
             for key, value in terms.items():
                 sums[key] = sums.get(key, 0.0) + float(value)
     means = {key: value / steps for key, value in sums.items()} if steps else {}
     return {**means, **first_step, "gradient_steps": float(steps)}
+
+
+def _policy_inputs(ac: FocalADActorCritic, states: TensorDictBase):
+    """What the policy reads at ``states``: the live backbone's outputs when it learns, else the cached ones."""
+    return ac.features(states) if ac.backbone_learns else states
+
+
+def _part_gradient_norms(ac: FocalADActorCritic) -> dict[str, float]:
+    """{"grad_norm_<part>": ‖∇‖} of each learning backbone part, before clipping."""
+    norms = {}
+    for part, params in ac.backbone_parameters().items():
+        grads = [p.grad.square().sum() for p in params if p.grad is not None]
+        norms[f"grad_norm_{part}"] = float(torch.stack(grads).sum().sqrt()) if grads else 0.0
+    return norms
 
 
 def _term_gradient_norms(params: list[torch.nn.Parameter], **terms: torch.Tensor) -> dict[str, float]:

@@ -1,17 +1,18 @@
-# focalad-rl finetune --config configs/finetune.yaml --init pretrained/focalad-highway --out runs/finetune/focalad
-# The acceleration-only recipe (runs accel-s0..2 of docs/results/finetune.md; pretrained/focalad-highway-ppo until
-# session 6, now configs/finetune_safe.yaml): the backbone frozen, PPO acts on the executed plan's
-# acceleration (algos/actor.py), 25 batches of 4096 decisions on the adversarial mixture.
+# focalad-rl finetune --config configs/finetune.yaml --init pretrained/focalad-highway --out runs/finetune/accel
+# The base every fine-tuning recipe overlays (`base: finetune.yaml`): the backbone frozen, PPO acts on the executed
+# plan's acceleration (algos/actor.py), 25 batches of 4096 decisions on the adversarial mixture at difficulty 1.0.
 env_id: focalad/adversarial-v0
-difficulty: 1.0                 # where the pretrained planner fails (59% at 1.0 vs 3% at 0.5)
+difficulty: 1.0                 # where the pretrained planner fails most
 duration: 15.0
 env:
   scenario_weights: {cut-in: 2.0, merge: 2.0, sudden-brake: 1.0, blind-spot: 0.5, tailgate: 0.5}
 checkpoint_every: 5
 threads: 1
 ppo:
-  refinement: [acceleration]
-  acceleration_std: 1.0
+  head:
+    refinement: [acceleration]
+    acceleration_std: 1.0
+    train: [head]
   lr: 3.0e-4
   log_std_lr: 3.0e-4
   critic_lr: 1.0e-3

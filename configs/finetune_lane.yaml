@@ -1,42 +1,11 @@
 # focalad-rl finetune --config configs/finetune_lane.yaml --init pretrained/focalad-highway --out runs/finetune/lane
-# The lane-change recipe (runs lane-s0..2 of docs/results/finetune.md): as configs/finetune.yaml, but PPO also
-# chooses keep / left / right lane (algos/actor.py), with tailgate and blind-spot weighted up. Better than the
-# acceleration-only recipe at difficulty 1.0 and on the mined set, worse at difficulty 0.5: not shipped.
-env_id: focalad/adversarial-v0
-difficulty: 1.0                 # where the pretrained planner fails (59% at 1.0 vs 3% at 0.5)
-duration: 15.0
+# finetune.yaml + PPO also chooses keep / left / right lane, with tailgate and blind-spot weighted up (tailgate is
+# escaped only by a lane change).
+base: finetune.yaml
 env:
-  scenario_weights: {cut-in: 2.0, merge: 2.0, sudden-brake: 1.0, blind-spot: 1.0, tailgate: 2.0}
-checkpoint_every: 5
-threads: 1
+  scenario_weights: {blind-spot: 1.0, tailgate: 2.0}
 ppo:
-  refinement: [acceleration]
-  acceleration_std: 1.0
-  lane_change: true             # tailgate is escaped only by a lane change (docs/results/finetune.md)
-  lane_change_logit: -3.0
+  head:
+    lane_change: true
+    lane_change_logit: -3.0
   hold_mode_decisions: 2        # a sampled change lasts 1 s: one lane over
-  lr: 3.0e-4
-  log_std_lr: 3.0e-4
-  critic_lr: 1.0e-3
-  lr_schedule: linear
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_epsilon: 0.2
-  entropy_coeff: 0.0
-  kl_coeff: 0.01
-  kl_target: 0.0
-  epochs: 4
-  minibatch_size: 256
-  frames_per_batch: 4096
-  total_frames: 102400
-  max_grad_norm_actor: 0.5
-  max_grad_norm_critic: 1.0
-  normalize_returns: true
-  critic_warmup_iters: 1
-  critic_warmup_epochs: 20
-  eval_every: 5
-  eval_episodes: 4
-  num_envs: 4
-  collector: single
-  curriculum: {start: 0.1, end: 0.9, ramp_fraction: 0.5}
-  seed: 0

@@ -1,46 +1,11 @@
 # focalad-rl finetune --config configs/finetune_lane_anchor.yaml --init pretrained/focalad-highway --out runs/finetune/lane-anchor
-# The anchored lane-change recipe (runs anchor-s0..2 of docs/results/finetune.md): as configs/finetune_lane.yaml,
-# but the head also reads the gaps ahead and behind in the next lanes (ppo.gap_features), an anchor keeps it at
-# the pretrained plan on nominal expert states (ppo.anchor_coeff, algos/anchor.py) and blind-spot is weighted up:
-# the lane recipe changed lane into blind-spot cars and refined ordinary traffic too (open-loop L2 doubled).
-env_id: focalad/adversarial-v0
-difficulty: 1.0                 # where the pretrained planner fails (59% at 1.0 vs 3% at 0.5)
-duration: 15.0
+# finetune_lane.yaml + the head reads the gaps ahead and behind in the next lanes (hand-built), an anchor keeps it
+# at the pretrained plan on nominal expert states (algos/anchor.py), blind-spot weighted up.
+base: finetune_lane.yaml
 env:
-  scenario_weights: {cut-in: 2.0, merge: 2.0, sudden-brake: 1.0, blind-spot: 2.0, tailgate: 2.0}
-checkpoint_every: 5
-threads: 1
+  scenario_weights: {blind-spot: 2.0}
 ppo:
-  refinement: [acceleration]
-  acceleration_std: 1.0
-  lane_change: true             # tailgate is escaped only by a lane change (docs/results/finetune.md)
-  lane_change_logit: -3.0
-  hold_mode_decisions: 2        # a sampled change lasts 1 s: one lane over
-  gap_features: true            # is the next lane free: the car behind in it is not among ELAI's agents
-  anchor_coeff: 0.5             # KL to the pretrained head on nominal-train states (1.0 was tried: worse closed loop)
+  head:
+    gap_features: true
+  anchor_coeff: 0.5             # KL to the pretrained policy on nominal-train states
   anchor_samples: 4096
-  lr: 3.0e-4
-  log_std_lr: 3.0e-4
-  critic_lr: 1.0e-3
-  lr_schedule: linear
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_epsilon: 0.2
-  entropy_coeff: 0.0
-  kl_coeff: 0.01
-  kl_target: 0.0
-  epochs: 4
-  minibatch_size: 256
-  frames_per_batch: 4096
-  total_frames: 102400
-  max_grad_norm_actor: 0.5
-  max_grad_norm_critic: 1.0
-  normalize_returns: true
-  critic_warmup_iters: 1
-  critic_warmup_epochs: 20
-  eval_every: 5
-  eval_episodes: 4
-  num_envs: 4
-  collector: single
-  curriculum: {start: 0.1, end: 0.9, ramp_fraction: 0.5}
-  seed: 0

@@ -28,6 +28,7 @@ from safetensors.torch import load_file, save_file
 
 from focalad_rl.config import ConfigError, InputError, load_config_dict
 from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import PlanRefinement
 
 FORMAT_VERSION = 1
@@ -169,23 +170,20 @@ def _first_sentence(text: str, limit: int = 120) -> str:
 
 def load_refinement(model: FocalAD, info: dict[str, Any], extra: dict[str, torch.Tensor]
                     ) -> PlanRefinement | None:
-    """The fine-tuned refinement head a checkpoint carries (``extra_modules`` "refinement"), or None."""
+    """The fine-tuned refinement head a checkpoint carries (``extra_modules`` "refinement"), rebuilt from the
+    :class:`~focalad_rl.model.head_spec.HeadSpec` in its meta, or None for a checkpoint without a head."""
     if "refinement" not in info.get("extra_modules", []):
         return None
-    spec = info.get("meta", {}).get("refinement")
-    if not isinstance(spec, dict):
-        raise CheckpointError(f"checkpoint stores a refinement head but no meta.refinement spec (dims, plan_modes, "
-                              f"hidden_dim): {info.get('meta', {}).get('command', 'unknown command')}")
+    meta = info.get("meta", {})
+    source = f"checkpoint of {meta.get('command', 'an unknown command')}"
     try:
-        head = PlanRefinement(model.feature_dim, spec["plan_modes"], spec["dims"], spec["hidden_dim"],
-                              lane_change=spec.get("lane_change", False),
-                              lane_change_logit=spec.get("lane_change_logit", -3.0),
-                              gap_features=spec.get("gap_features", False),
-                              cut_in_features=spec.get("cut_in_features", False),
-                              reach_features=spec.get("reach_features", False),
-                              lane_safety=spec.get("lane_safety", False))
+        spec = HeadSpec.from_meta(meta, source=source)
+    except ConfigError as err:
+        raise CheckpointError(str(err)) from None
+    try:
+        head = PlanRefinement(model.feature_dim, model.config.plan_modes, spec)
         head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items() if k.startswith("refinement.")})
     except (KeyError, ValueError, RuntimeError) as err:
-        raise CheckpointError(f"checkpoint refinement head does not match its spec {spec}: {err}") from None
+        raise CheckpointError(f"{source}: refinement head does not match its spec {spec.architecture()}: "
+                              f"{_first_sentence(str(err))}") from None
     return head.to(next(model.parameters()).device).eval()
-

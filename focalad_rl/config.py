@@ -51,34 +51,62 @@ def load_config(schema: type[T], path: str | Path | None = None, overrides: list
     data: dict[str, Any] = {}
     source = "defaults"
     if path is not None:
-        path = Path(path)
         source = str(path)
-        if not path.is_file():
-            raise ConfigError(f"{path}: config file not found")
-        try:
-            text = path.read_bytes().decode("utf-8")
-        except UnicodeDecodeError as err:
-            raise ConfigError(f"{path}: not UTF-8 text (byte 0x{err.object[err.start]:02x} at offset "
-                              f"{err.start}); save the config as UTF-8") from None
-        except OSError as err:
-            raise ConfigError(f"{path}: cannot read the config ({err.strerror})") from None
-        try:
-            loaded = safe_load_unique(text)
-        except DuplicateKeyError as err:
-            raise ConfigError(f"{path}: {err}") from None
-        except yaml.YAMLError as err:
-            mark = getattr(err, "problem_mark", None)
-            at = f" at line {mark.line + 1}" if mark is not None else ""
-            raise ConfigError(f"{path}: not valid YAML{at}: {getattr(err, 'problem', err)}") from None
-        if loaded is None:
-            loaded = {}
-        if not isinstance(loaded, dict):
-            raise ConfigError(f"{path}: top level must be a mapping, got {type(loaded).__name__}")
-        data = loaded
+        data = read_config_file(Path(path))
     for item in overrides:  # merged into the raw data first, so cross-field checks see the final values
         key, value = _parse_override(item)
         _merge_override(schema, data, key.split("."), value, full_key=key)
     return _build(schema, data, prefix="", source=source if not overrides else f"{source} + --set")
+
+
+#: a config file may start from another one: ``base: finetune.yaml`` (relative to the file), then list only what
+#: differs; sections merge key by key, a value (or a list) replaces the base's
+BASE_KEY = "base"
+
+
+def read_config_file(path: Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The raw mapping of a YAML config file, with its ``base`` chain resolved (overlay over base, recursively)."""
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file not found")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte 0x{err.object[err.start]:02x} at offset "
+                          f"{err.start}); save the config as UTF-8") from None
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read the config ({err.strerror})") from None
+    try:
+        loaded = safe_load_unique(text)
+    except DuplicateKeyError as err:
+        raise ConfigError(f"{path}: {err}") from None
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        at = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{path}: not valid YAML{at}: {getattr(err, 'problem', err)}") from None
+    if loaded is None:
+        loaded = {}
+    if not isinstance(loaded, dict):
+        raise ConfigError(f"{path}: top level must be a mapping, got {type(loaded).__name__}")
+    if BASE_KEY not in loaded:
+        return loaded
+    base = loaded.pop(BASE_KEY)
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"{path}: '{BASE_KEY}' must name a config file (relative to {path.parent}), got {base!r}")
+    base_path = (path.parent / base).resolve()
+    if base_path in (*_chain, path.resolve()):
+        raise ConfigError(f"{path}: '{BASE_KEY}: {base}' makes a cycle of config files")
+    return _overlay(read_config_file(base_path, (*_chain, path.resolve())), loaded)
+
+
+def _overlay(base: dict[str, Any], overlay: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``overlay`` on top: mappings merge key by key, anything else replaces."""
+    out = dict(base)
+    for key, value in overlay.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _overlay(out[key], value)
+        else:
+            out[key] = value
+    return out
 
 
 class DuplicateKeyError(yaml.YAMLError):

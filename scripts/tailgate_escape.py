@@ -24,6 +24,7 @@ from focalad_rl import scene as S
 from focalad_rl.algos.actor import make_actor_critic
 from focalad_rl.checkpoint import load_checkpoint
 from focalad_rl.evaluation.closed_loop import HELD_OUT_SEED_BASE
+from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import LANE_KEY, LANE_OPTIONS
 
 
@@ -55,7 +56,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     model, _, _ = load_checkpoint(args.checkpoint)
-    actor_critic = make_actor_critic(model, lane_change=True)  # a fresh head: exactly the pretrained plan
+    actor_critic = make_actor_critic(model, HeadSpec(lane_change=True))  # a fresh head: exactly the pretrained plan
     episodes = []
     for seed in range(HELD_OUT_SEED_BASE, HELD_OUT_SEED_BASE + args.episodes):
         fails_at = play(actor_critic, seed, args.difficulty, None, 0)

@@ -22,10 +22,12 @@ def main() -> None:
     parser.add_argument("target", type=Path)
     args = parser.parse_args()
     config = json.loads((args.source / "config.json").read_text())
-    spec = config.get("meta", {}).get("refinement")
+    meta = config.get("meta", {})
+    key = "head" if "head" in meta else "refinement"  # meta.head (HeadSpec), or an older checkpoint's spec
+    spec = meta.get(key)
     if not isinstance(spec, dict) or not spec.get("lane_change"):
-        raise SystemExit(f"{args.source}/config.json: meta.refinement has no lane_change head to mask")
-    config["meta"]["refinement"] = spec | {"lane_safety": True}
+        raise SystemExit(f"{args.source}/config.json: meta.{key} has no lane_change head to mask")
+    config["meta"][key] = spec | {"lane_safety": True}
     config["meta"]["lane_safety_from"] = str(args.source)
     args.target.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(args.source / "model.safetensors", args.target / "model.safetensors")

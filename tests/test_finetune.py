@@ -106,7 +106,7 @@ def _observations(n: int = 3, seed: int = 500_321) -> list:
 def test_checkpoint_policy_applies_its_refinement_head(pretrained, warmup_only):
     _, info, extra = load_checkpoint(warmup_only)
     assert extra["value_head.net.0.weight"].abs().max() > 0 and extra["refinement.net.4.weight"].abs().max() == 0
-    assert info["meta"]["refinement"]["dims"] == ["acceleration"]
+    assert info["meta"]["head"]["refinement"] == ["acceleration"]
     observations = _observations()
     plain, tuned = FocalADPolicy(pretrained), FocalADPolicy(warmup_only)
     for obs in observations:  # a zero head executes the pretrained plan exactly
@@ -129,14 +129,13 @@ def test_checkpoint_policy_applies_its_refinement_head(pretrained, warmup_only):
 
 def test_a_gap_reading_lane_head_round_trips_and_a_mismatched_resume_is_refused(pretrained, tmp_path, capsys):
     run = tmp_path / "gaps"
-    head_args = ["--set", "ppo.lane_change=true", "--set", "ppo.gap_features=true", "--set", "ppo.cut_in_features=true",
-                 "--set", "ppo.reach_features=true"]
+    head_args = ["--set", "ppo.head.lane_change=true", "--set", "ppo.head.gap_features=true",
+                 "--set", "ppo.head.cut_in_features=true", "--set", "ppo.head.reach_features=true"]
     assert main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, *head_args,
                  "--set", "ppo.total_frames=16"]) == 0
     checkpoint = run / "checkpoints" / "last"
     _, info, _ = load_checkpoint(checkpoint)
-    assert all(info["meta"]["refinement"][k] for k in ("gap_features", "cut_in_features", "reach_features",
-                                                        "lane_change"))
+    assert all(info["meta"]["head"][k] for k in ("gap_features", "cut_in_features", "reach_features", "lane_change"))
     plain, tuned = FocalADPolicy(pretrained), FocalADPolicy(checkpoint)
     for obs in _observations():  # evaluation computes the gaps from the scene; a zero head is the pretrained plan
         np.testing.assert_array_equal(tuned.act(obs), plain.act(obs))
@@ -152,8 +151,8 @@ def test_a_gap_reading_lane_head_round_trips_and_a_mismatched_resume_is_refused(
     safe = tmp_path / "safe" / "checkpoints" / "last"
     subprocess.run([sys.executable, str(ROOT / "scripts" / "with_lane_safety.py"), str(checkpoint), str(safe)],
                    check=True, capture_output=True)
-    assert load_checkpoint(safe)[1]["meta"]["refinement"]["lane_safety"] is True
+    assert load_checkpoint(safe)[1]["meta"]["head"]["lane_safety"] is True
     assert FocalADPolicy(safe).act(_observations(1)[0]).shape == (12,)
-    code = main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, "--set", "ppo.lane_change=true",
-                 "--set", "ppo.total_frames=32", "--resume"])
+    code = main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS,
+                 "--set", "ppo.head.lane_change=true", "--set", "ppo.total_frames=32", "--resume"])
     assert code == 2 and "gap_features" in capsys.readouterr().err

@@ -30,6 +30,7 @@ from focalad_rl.algos.ppo_config import CurriculumConfig, PPOConfig
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.envs.tracker import STAND_DISPLACEMENT
 from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import FEATURE_KEYS, LANE_KEY, LANE_WIDTH
 
 TINY = {"hidden_dim": 16, "heads": 2, "encoder_layers": 1, "decoder_layers": 1}
@@ -40,8 +41,8 @@ def tiny_actor_critic(use_elai: bool = True, seed: int = 0, dims=("acceleration"
                       lane_change_logit: float = -3.0):
     torch.manual_seed(seed)
     model = FocalAD(ModelConfig(**TINY, use_elai=use_elai))
-    return make_actor_critic(model, dims, hidden_dim=32, value_hidden_dim=32, lane_change=lane_change,
-                             lane_change_logit=lane_change_logit)
+    return make_actor_critic(model, HeadSpec(refinement=list(dims), hidden_dim=32, lane_change=lane_change,
+                                             lane_change_logit=lane_change_logit), value_hidden_dim=32)
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +153,7 @@ def test_a_lane_change_held_for_one_second_takes_the_ego_one_lane_over():
     # a lane-following tiny model (its fresh residuals are small: it plans "keep speed, keep lane")
     torch.manual_seed(0)
     model = FocalAD(ModelConfig(**TINY, lane_prior=True))
-    ac = make_actor_critic(model, hidden_dim=32, value_hidden_dim=32, lane_change=True)
+    ac = make_actor_critic(model, HeadSpec(hidden_dim=32, lane_change=True), value_hidden_dim=32)
     lateral = {}
     for name, index in (("keep", 0), ("left", 1), ("right", 2)):  # choice index = mode 0 · 3 + lane
         env = gym.make("focalad/nominal-v0", config={"duration": 8.0})
@@ -204,15 +205,21 @@ def test_ppo_config_bounds_and_schedules():
     assert config.learning_rate(0.5) == pytest.approx(config.lr / 2)
     assert config.learning_rate(0.25, base=1e-3) == pytest.approx(7.5e-4)  # each group from its own base
     assert load_config(PPOConfig, overrides=["lr_schedule=constant"]).learning_rate(0.9, base=2e-3) == 2e-3
-    assert PPOConfig(refinement=["lateral_offset", "acceleration"], lateral_std=0.3).init_std() == [0.3, 1.0]
+    assert HeadSpec(refinement=["lateral_offset", "acceleration"], lateral_std=0.3).init_std() == [0.3, 1.0]
     with pytest.raises(ConfigError, match="curriculum.end"):
         load_config(PPOConfig, overrides=["curriculum.end=1.0"])  # keeps >= 10 % nominal
     with pytest.raises(ConfigError, match="minibatch_size"):
         load_config(PPOConfig, overrides=["minibatch_size=8192"])
     with pytest.raises(ConfigError, match="refinement"):
-        load_config(PPOConfig, overrides=["refinement=[acceleration, acceleration]"])
+        load_config(PPOConfig, overrides=["head.refinement=[acceleration, acceleration]"])
     with pytest.raises(ConfigError, match="refinement"):
-        load_config(PPOConfig, overrides=["refinement=[jerk]"])
+        load_config(PPOConfig, overrides=["head.refinement=[jerk]"])
+    with pytest.raises(ConfigError, match="train"):
+        load_config(PPOConfig, overrides=["head.train=[all, elai]"])
+    with pytest.raises(ConfigError, match="train"):
+        load_config(PPOConfig, overrides=["head.train=[decoder]"])
+    assert HeadSpec(train=["all"]).trained_backbone_parts() == ("encoder", "elai", "planner")
+    assert HeadSpec(train=["planner", "head"]).trained_parts() == ("head", "planner")
     assert CurriculumConfig(ramp_fraction=0.0).adversarial_share(0.0) == pytest.approx(0.9)
 
 
@@ -238,14 +245,21 @@ def test_difficulties_give_each_training_env_its_own_difficulty():
     plain = env_factories(config.env_id, config.env_config(), 2, None, 0, 4096)
     assert [f().base_env._env.unwrapped.config["difficulty"] for f in plain] == [1.0, 1.0]
     lane = load_config(FinetuneConfig, "configs/finetune_lane.yaml")
-    assert lane.ppo.lane_change and lane.ppo.hold_mode_decisions == 2 and lane.difficulties == []
+    assert lane.ppo.head.lane_change and lane.ppo.hold_mode_decisions == 2 and lane.difficulties == []
     anchored = load_config(FinetuneConfig, "configs/finetune_lane_anchor.yaml")
-    assert anchored.ppo.gap_features and anchored.ppo.anchor_coeff > 0 and anchored.anchor_split == "nominal-train"
+    assert anchored.ppo.head.gap_features and anchored.ppo.anchor_coeff > 0 and anchored.anchor_split == "nominal-train"
     pooled = load_config(FinetuneConfig, "configs/finetune_lane_anchor_pool.yaml")
     assert pooled.pool.enabled and pooled.ppo == anchored.ppo and pooled.env == anchored.env
     shipped = load_config(FinetuneConfig, "configs/finetune_safe.yaml")  # the recipe of focalad-highway-ppo
     readings = {"cut_in_features": True, "reach_features": True, "lane_safety": True}
-    assert shipped.ppo == dataclasses.replace(pooled.ppo, **readings) and shipped.pool == pooled.pool
+    assert shipped.ppo == dataclasses.replace(pooled.ppo, head=dataclasses.replace(pooled.ppo.head, **readings))
+    assert shipped.pool == pooled.pool
+    scene = load_config(FinetuneConfig, "configs/finetune_scene.yaml")  # the same recipe, reading only FocalAD
+    assert scene.ppo.head.scene_only() and scene.ppo.head.lane_change and scene.pool == shipped.pool
+    assert dataclasses.replace(scene.ppo, head=shipped.ppo.head) == shipped.ppo
+    e2e = load_config(FinetuneConfig, "configs/finetune_e2e.yaml")  # ... and FocalAD itself learning
+    assert e2e.ppo.head.trained_backbone_parts() == ("encoder", "elai", "planner") and e2e.ppo.bc_coeff > 0
+    assert dataclasses.replace(e2e.ppo.head, train=["head"]) == scene.ppo.head and e2e.env == scene.env
     for bad in (1.5, -0.1, "hard", True):
         with pytest.raises(ConfigError, match=f"difficulties: {bad!r} is not a difficulty"):
             FinetuneConfig(difficulties=[0.5, bad])

@@ -20,6 +20,7 @@ from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter
 from focalad_rl.config import ConfigError
 from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import CUT_IN_KEY, FEATURE_KEYS, GAP_KEY, LANE_KEY, REACH_KEY
 from focalad_rl.scene import empty_scene
 
@@ -29,7 +30,7 @@ TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 def tiny_actor_critic(seed: int = 0, dims=("acceleration",)):
     torch.manual_seed(seed)
     model = FocalAD(TINY).eval()
-    return make_actor_critic(model, dims, hidden_dim=32, value_hidden_dim=32)
+    return make_actor_critic(model, HeadSpec(refinement=list(dims), hidden_dim=32), value_hidden_dim=32)
 
 
 def cached_outputs(shape: tuple[int, ...], modes: int = 6, dim: int = 16, seed: int = 0) -> dict:
@@ -138,7 +139,7 @@ def test_nonfinite_losses_are_skipped_counted_and_abort(monkeypatch):
     real = RefinementPrior.kl
     monkeypatch.setattr(RefinementPrior, "kl", lambda self, policy, cached: real(self, policy, cached) * math.nan)
     stats = ppo_update(update)  # 4 minibatches, all NaN: counted, not stepped
-    assert stats == {"gradient_steps": 0.0, **{k: v for k, v in stats.items() if k.startswith("grad_norm_")}}
+    assert stats == {"gradient_steps": 0.0, **{k: v for k, v in stats.items() if k.startswith(("grad_norm_", "first_"))}}
     assert update.faults.skipped == {"loss": 4, "grad": 0} and update.faults.in_a_row == 4
     assert all(torch.equal(a, p) for a, p in zip(before, ac.parameters()))
     with pytest.raises(FloatingPointError, match=r"test: 5 non-finite losses/gradients in a row .*last good "

@@ -11,10 +11,12 @@ from torch.distributions import Categorical, Normal, kl_divergence
 
 from focalad_rl import envs
 from focalad_rl.action import X_RANGE, Y_RANGE
+from focalad_rl.config import ConfigError, load_config
 from focalad_rl.envs.observation import MAP_AHEAD
 from focalad_rl.envs.simple_plans import constant_velocity_plan
 from focalad_rl.lane_relation import NUM_CUT_IN_FEATURES, NUM_GAP_FEATURES
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
+from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import (
     CUT_IN_KEY,
     EXECUTED_HORIZON,
@@ -227,7 +229,8 @@ def head_inputs(batch: int = 5, modes: int = 3, dim: int = 8, seed: int = 0):
 
 def test_fresh_head_is_the_pretrained_plan_exactly():
     torch.manual_seed(0)
-    head = PlanRefinement(8, 3, ("acceleration", "lateral_offset"), hidden_dim=16, init_std=[1.0, 0.2])
+    head = PlanRefinement(8, 3, HeadSpec(refinement=["acceleration", "lateral_offset"], hidden_dim=16,
+                                         acceleration_std=1.0, lateral_std=0.2))
     out = head_inputs()
     dist = head.distribution(out)
     assert torch.equal(dist.mean, torch.zeros(5, 2)) and torch.equal(dist.logits, out["plan_logits"])
@@ -235,14 +238,14 @@ def test_fresh_head_is_the_pretrained_plan_exactly():
     waypoints = head.waypoints(out["plan_traj"], dist.deterministic)
     best = out["plan_logits"].argmax(-1)
     assert torch.equal(waypoints, out["plan_traj"][torch.arange(5), best].flatten(-2))
-    assert head.spec() == {"dims": ["acceleration", "lateral_offset"], "plan_modes": 3, "hidden_dim": 16}
-    with pytest.raises(ValueError, match="one positive σ per dimension"):
-        PlanRefinement(8, 3, ("acceleration",), init_std=[1.0, 2.0])
+    assert head.spec.dims == ("acceleration", "lateral_offset") and head.spec.scene_only()
+    with pytest.raises(ConfigError, match="acceleration_std"):
+        load_config(HeadSpec, overrides=["acceleration_std=0"])
 
 
 def test_log_std_is_clamped_and_the_head_reads_its_inputs():
     torch.manual_seed(0)
-    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16)
+    head = PlanRefinement(8, 3, HeadSpec(hidden_dim=16))
     with torch.no_grad():
         head.log_std.fill_(10.0)
     out = head_inputs()
@@ -256,14 +259,14 @@ def test_log_std_is_clamped_and_the_head_reads_its_inputs():
 
 def test_a_gap_reading_head_starts_at_the_pretrained_plan_and_reads_the_gaps():
     torch.manual_seed(0)
-    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16, gap_features=True)
+    head = PlanRefinement(8, 3, HeadSpec(hidden_dim=16, gap_features=True))
     out = head_inputs()
     with pytest.raises(ValueError, match="needs 'lane_gaps'"):
         head.distribution(out)
     out[GAP_KEY] = torch.rand(5, NUM_GAP_FEATURES)
     dist = head.distribution(out)
     assert torch.equal(dist.mean, torch.zeros(5, 1)) and torch.equal(dist.logits, out["plan_logits"])
-    assert head.spec()["gap_features"] is True and head.scene_keys() == (GAP_KEY,)
+    assert head.spec.gap_features and not head.spec.scene_only() and head.scene_keys() == (GAP_KEY,)
     torch.nn.init.normal_(head.net[-1].weight)
     moved = dict(out, **{GAP_KEY: out[GAP_KEY] + 1.0})
     assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
@@ -275,7 +278,7 @@ def test_a_gap_reading_head_starts_at_the_pretrained_plan_and_reads_the_gaps():
 ])
 def test_a_reading_head_starts_at_the_pretrained_plan_and_reads_its_reading(flag, key, size, other):
     torch.manual_seed(0)
-    head = PlanRefinement(8, 3, ("acceleration",), hidden_dim=16, gap_features=True, **{flag: True})
+    head = PlanRefinement(8, 3, HeadSpec(hidden_dim=16, gap_features=True, **{flag: True}))
     out = head_inputs()
     out[GAP_KEY] = torch.rand(5, NUM_GAP_FEATURES)
     with pytest.raises(ValueError, match=f"needs '{key}'"):
@@ -283,7 +286,7 @@ def test_a_reading_head_starts_at_the_pretrained_plan_and_reads_its_reading(flag
     out[key] = torch.rand(5, size)
     dist = head.distribution(out)
     assert torch.equal(dist.mean, torch.zeros(5, 1)) and torch.equal(dist.logits, out["plan_logits"])
-    assert head.spec()[flag] is True and other not in head.spec() and head.scene_keys() == (GAP_KEY, key)
+    assert getattr(head.spec, flag) and not getattr(head.spec, other) and head.scene_keys() == (GAP_KEY, key)
     torch.nn.init.normal_(head.net[-1].weight)
     moved = dict(out, **{key: out[key] + 1.0})
     assert (head.distribution(moved).mean - head.distribution(out).mean).abs().max() > 1e-4
@@ -387,11 +390,11 @@ def test_safe_lanes_refuses_a_change_in_front_of_a_close_or_fast_follower():
 
 def test_a_lane_safe_head_never_changes_into_an_unsafe_lane_and_reads_the_gaps_only_for_the_mask():
     torch.manual_seed(0)
-    with pytest.raises(ValueError, match="needs lane_change=True"):
-        PlanRefinement(8, 2, ("acceleration",), hidden_dim=16, lane_safety=True)
-    head = PlanRefinement(8, 2, ("acceleration",), hidden_dim=16, lane_change=True, lane_safety=True)
-    assert head.scene_keys() == (LANE_KEY, GAP_KEY) and head.spec()["lane_safety"] is True
-    plain = PlanRefinement(8, 2, ("acceleration",), hidden_dim=16, lane_change=True)
+    with pytest.raises(ConfigError, match="needs lane_change=true"):
+        PlanRefinement(8, 2, HeadSpec(hidden_dim=16, lane_safety=True))
+    head = PlanRefinement(8, 2, HeadSpec(hidden_dim=16, lane_change=True, lane_safety=True))
+    assert head.scene_keys() == (LANE_KEY, GAP_KEY) and head.spec.lane_safety
+    plain = PlanRefinement(8, 2, HeadSpec(hidden_dim=16, lane_change=True))
     assert plain.net[0].in_features == head.net[0].in_features  # the gaps are no input: the same weights fit
     torch.nn.init.normal_(head.net[-1].weight, std=3.0)
     out = lane_head_inputs([[True, True, True]] * 2)
@@ -423,7 +426,7 @@ def lane_head_inputs(available: list[list[bool]], modes: int = 2):
 
 def test_lane_changing_head_starts_at_keep_and_never_picks_a_missing_lane():
     torch.manual_seed(0)
-    head = PlanRefinement(8, 2, ("acceleration",), hidden_dim=16, lane_change=True, lane_change_logit=-3.0)
+    head = PlanRefinement(8, 2, HeadSpec(hidden_dim=16, lane_change=True, lane_change_logit=-3.0))
     out = lane_head_inputs([[True, True, True], [True, False, True], [True, False, False]])
     dist = head.distribution(out)
     assert dist.logits.shape == (3, 6)  # (mode, lane) pairs, mode-major
@@ -447,8 +450,9 @@ def test_lane_changing_head_starts_at_keep_and_never_picks_a_missing_lane():
     assert torch.isfinite(dist.entropy()).all() and torch.isfinite(dist.log_prob(samples[0])).all()
     with torch.no_grad():
         assert float(executed_kl(dist, head.distribution(out)).abs().max()) < 1e-6
-    assert head.spec() == {"dims": ["acceleration"], "plan_modes": 2, "hidden_dim": 16, "lane_change": True,
-                           "lane_change_logit": -3.0}
+    assert head.spec.architecture() == {"refinement": ["acceleration"], "hidden_dim": 16, "lane_change": True,
+                                        "lane_change_logit": -3.0, "gap_features": False,
+                                        "cut_in_features": False, "reach_features": False, "lane_safety": False}
     with pytest.raises(ValueError, match="needs 'lane_available'"):
         head.distribution(head_inputs(batch=3, modes=2))
 

@@ -50,7 +50,7 @@ def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str 
             scored = out["plan_traj"][torch.arange(len(index)), out["plan_logits"].argmax(-1)]
         else:
             dist = refinement.distribution(out, batch)
-            refined = refinement.waypoints(out["plan_traj"], dist.deterministic)
+            refined = refinement.action(dist, out["plan_traj"], dist.deterministic)
             scored = refined.reshape(len(index), -1, 2)
         errors = planning_errors(scored,
                                  batch["ego_future"], batch["ego_future_valid"], batch["agents_future"],

@@ -153,7 +153,7 @@ class FocalADPolicy:
             else:
                 dist = self._refinement.distribution(out, scene)
                 choice = dist.sample(self._rng()) if self.stochastic else dist.deterministic
-                waypoints = self._refinement.waypoints(out["plan_traj"], choice)[0].cpu().numpy()
+                waypoints = self._refinement.action(dist, out["plan_traj"], choice)[0].cpu().numpy()
         box = trajectory_space()
         return np.clip(waypoints, box.low, box.high).astype(np.float32)  # the env refuses points outside
 

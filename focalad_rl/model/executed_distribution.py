@@ -71,6 +71,11 @@ class ExecutedPlanDistribution:
         return self._choice(mode, self.mean + self.log_std.exp() * noise)
 
     @property
+    def noise_size(self) -> int:
+        """R: the standard normals one sample draws (a caller holding its noise draws this many)."""
+        return self.mean.shape[-1]
+
+    @property
     def deterministic(self) -> torch.Tensor:
         """[..., 1 + R]: the argmax mode and the mean refinement (clamped) — what evaluation executes."""
         return self._choice(self.logits.argmax(-1), self.mean)

@@ -2,8 +2,8 @@
 
 The plan is re-issued every 0.5 s and the tracker only executes its first 0.5 s, which depends on the first two
 waypoints alone. PPO therefore acts on a low-dimensional *refinement* of the plan rather than on its 12
-coordinates (issue #15: 0.94 of the 1.03 nats that moved per iteration were in waypoints 2–5, which never reach
-the simulator). A refinement is, per decision,
+coordinates (noise, log-probs and KL on waypoints 2–5 would score moves that never reach the simulator). A
+refinement is, per decision,
 
     acceleration   a  (m/s², in :data:`REFINEMENT_BOUNDS`): added to the plan as ½ a t² along x,
     lateral_offset d  (m, ±4): added as d · t / 3 along y,
@@ -27,7 +27,7 @@ initialisation: the refined plan is then exactly the pretrained plan), a state-i
 corrections to the plan-mode logits (zero at initialisation too; a one-mode checkpoint has nothing to correct)
 and to the lane logits (which start at ``lane_change_logit`` for a change, so the argmax starts at keep).
 
-    head = PlanRefinement(feature_dim=64, plan_modes=1, dims=("acceleration",))
+    head = PlanRefinement(feature_dim=64, plan_modes=1, spec=HeadSpec(refinement=["acceleration"]))
     mean, logits, log_std = head(out["plan_traj"], out["plan_logits"], *(out[k] for k in FEATURE_KEYS))
     waypoints = executed_waypoints(out["plan_traj"], logits.argmax(-1), mean, head.dims)   # [B, 12]
 """
@@ -51,11 +51,10 @@ from focalad_rl.lane_relation import (
     side_lane_cut_ins,
     side_lane_gaps,
 )
-from focalad_rl.model.executed_distribution import ExecutedPlanDistribution
+from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
+from focalad_rl.model.executed_segment import ExecutedSegmentDistribution, segment_kl
+from focalad_rl.model.head_spec import REFINEMENT_BOUNDS, REFINEMENT_DIMS, HeadSpec
 
-#: what each refinement dimension means and its range (units: m/s², m)
-REFINEMENT_BOUNDS: dict[str, tuple[float, float]] = {"acceleration": (-12.0, 3.0), "lateral_offset": (-4.0, 4.0)}
-REFINEMENT_DIMS = tuple(REFINEMENT_BOUNDS)
 #: the backbone outputs the head (and the PPO critic) read, each [..., D]
 FEATURE_KEYS = ("h_ego_prime", "c_ego", "topk_aggregate", "ego_feature")
 LOG_STD_BOUNDS = (-5.0, 2.0)  # log of the refinement's units: entropy bonuses cannot blow σ up
@@ -82,6 +81,13 @@ SAFE_GAP = 5.0
 SAFE_REAR_TIME = 2.0  # s of the follower's closing speed: it must not have to brake hard for the ego
 SAFE_FRONT_TIME = 1.0  # s of the ego's closing speed on the car it would follow
 _MASKED_LOGIT = -1.0e4  # finite, so entropy and KL stay finite: exp() of it is exactly 0 in float32
+
+
+def policy_kl(p, q, mean_std: float | None = None) -> torch.Tensor:
+    """[...] closed-form KL(p ‖ q) of two policies of the same kind (refinement or executed segment)."""
+    if isinstance(p, ExecutedSegmentDistribution):
+        return segment_kl(p, q, mean_std)
+    return executed_kl(p, q, mean_std)
 
 
 def check_dims(dims: Sequence[str]) -> tuple[str, ...]:
@@ -239,17 +245,12 @@ class PlanRefinement(nn.Module):
     Args:
         feature_dim: D of the backbone's features (``FocalAD.feature_dim``).
         plan_modes: Kp, the number of plan modes (the head corrects their logits).
-        dims: which refinement dimensions to act on (a subset of :data:`REFINEMENT_DIMS`, in this order).
-        hidden_dim: width of the two tanh hidden layers.
-        init_std: initial σ per dimension, in that dimension's units.
-        lane_change: also choose keep / left / right (:data:`LANE_OPTIONS`); the policy's categorical is then
-            over Kp × 3 (mode, lane) pairs, index ``mode * 3 + lane``, and its inputs need :data:`LANE_KEY`.
-        lane_change_logit: the initial logit of a change against keep's 0 (−3: each change ≈ 4.5% when both exist).
-        gap_features: also read :data:`GAP_KEY`, the gaps ahead and behind in the ego's and the next lanes.
-        cut_in_features: also read :data:`CUT_IN_KEY`, whether those next-lane cars move into the ego lane.
-        reach_features: also read :data:`REACH_KEY`, which lanes exist beside the ego and where each ends (a ramp).
-        lane_safety: with ``lane_change``, also mask a change into a lane whose gaps are unsafe (:func:`safe_lanes`,
-            from :data:`GAP_KEY`): a rule beside the learned choice, as the ramp mask is.
+        spec: the head's options (:class:`~focalad_rl.model.head_spec.HeadSpec`; default: acceleration only).
+            ``refinement`` names the dimensions acted on, in order; ``lane_change`` adds keep / left / right
+            (:data:`LANE_OPTIONS`): the categorical is then over Kp × 3 (mode, lane) pairs, index
+            ``mode * 3 + lane``, and the inputs need :data:`LANE_KEY`; ``gap_features``, ``cut_in_features`` and
+            ``reach_features`` add hand-built readings (:data:`READ_OPTIONS`); ``lane_safety`` masks a change into
+            a lane whose gaps are unsafe (:func:`safe_lanes`), a rule beside the learned choice as the ramp mask is.
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
     lane_available=[..., 3] or None, and one keyword per reading the head has: lane_gaps=[..., 12],
@@ -257,45 +258,28 @@ class PlanRefinement(nn.Module):
     L = 3 with lane changes, else 1.
     """
 
-    def __init__(self, feature_dim: int, plan_modes: int, dims: Sequence[str] = ("acceleration",),
-                 hidden_dim: int = 128, init_std: Sequence[float] | None = None, lane_change: bool = False,
-                 lane_change_logit: float = -3.0, gap_features: bool = False, cut_in_features: bool = False,
-                 reach_features: bool = False, lane_safety: bool = False):
+    def __init__(self, feature_dim: int, plan_modes: int, spec: HeadSpec | None = None):
         super().__init__()
-        self.dims = check_dims(dims)
+        self.spec = spec = spec if spec is not None else HeadSpec()
+        self.dims = check_dims(spec.refinement)
         self.plan_modes = int(plan_modes)
-        self.hidden_dim = int(hidden_dim)
-        self.lane_change = bool(lane_change)
-        self.lane_change_logit = float(lane_change_logit)
+        self.hidden_dim = int(spec.hidden_dim)
+        self.lane_change = bool(spec.lane_change)
+        self.lane_change_logit = float(spec.lane_change_logit)
         self.lanes = len(LANE_OPTIONS) if self.lane_change else 1
-        if lane_safety and not self.lane_change:
-            raise ValueError("PlanRefinement: lane_safety masks lane changes, so it needs lane_change=True")
-        self.lane_safety = bool(lane_safety)
-        flags = {"gap_features": gap_features, "cut_in_features": cut_in_features, "reach_features": reach_features}
-        self.readings = tuple((flag, key, size) for flag, key, size in READ_OPTIONS if flags[flag])
+        self.lane_safety = bool(spec.lane_safety)
+        self.readings = tuple((flag, key, size) for flag, key, size in READ_OPTIONS if getattr(spec, flag))
         inputs = (feature_dim * len(FEATURE_KEYS) + self.plan_modes * S.PLAN_STEPS * 2
                   + sum(size for _, _, size in self.readings))
         outputs = len(self.dims) + self.plan_modes + (self.lanes if self.lane_change else 0)
+        hidden_dim = self.hidden_dim
         self.net = nn.Sequential(nn.Linear(inputs, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
                                  nn.Tanh(), nn.Linear(hidden_dim, outputs))
         nn.init.zeros_(self.net[-1].weight)  # start exactly at the pretrained plan and mode choice
         nn.init.zeros_(self.net[-1].bias)
-        init_std = [1.0] * len(self.dims) if init_std is None else list(init_std)
-        if len(init_std) != len(self.dims) or min(init_std) <= 0:
-            raise ValueError(f"PlanRefinement: init_std {init_std} must give one positive σ per dimension "
-                             f"{list(self.dims)}")
-        self.log_std = nn.Parameter(torch.tensor([math.log(s) for s in init_std]))
+        self.log_std = nn.Parameter(torch.tensor([math.log(s) for s in spec.init_std()]))
         self.register_buffer("lane_logit_init", torch.tensor([0.0] + [self.lane_change_logit] * (self.lanes - 1)),
                              persistent=False)
-
-    def spec(self) -> dict:
-        """What rebuilds this head (stored in a checkpoint's meta)."""
-        spec = {"dims": list(self.dims), "plan_modes": self.plan_modes, "hidden_dim": self.hidden_dim}
-        if self.lane_change:
-            spec |= {"lane_change": True, "lane_change_logit": self.lane_change_logit}
-        if self.lane_safety:
-            spec["lane_safety"] = True
-        return spec | {flag: True for flag, _, _ in self.readings}
 
     def scene_keys(self) -> tuple[str, ...]:
         """The :data:`SCENE_INPUTS` keys this head reads."""
@@ -330,17 +314,37 @@ class PlanRefinement(nn.Module):
             logits = (logits.unsqueeze(-1) + lane_logits.unsqueeze(-2)).flatten(-2)  # [..., Kp·3], mode-major
         return mean, logits, self.log_std.clamp(*LOG_STD_BOUNDS)
 
-    def distribution(self, outputs, scene=None) -> ExecutedPlanDistribution:
+    def distribution(self, outputs, scene=None) -> ExecutedPlanDistribution | ExecutedSegmentDistribution:
         """The policy at the backbone ``outputs`` (a mapping with plan_traj, plan_logits, FEATURE_KEYS and the
         :meth:`scene_keys` this head reads, or else the ``scene`` they are computed from; a head that reads none
-        never touches the scene)."""
+        never touches the scene): over the refinement (``spec.action`` refinement) or over the executed segment
+        (executed)."""
         extra = {}
         for key in self.scene_keys():
             extra[key] = outputs[key] if key in outputs else (None if scene is None else SCENE_INPUTS[key](scene))
-        mean, logits, log_std = self(outputs["plan_traj"], outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS),
-                                     **extra)
+        plan_traj = outputs["plan_traj"]
+        mean, logits, log_std = self(plan_traj, outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS), **extra)
+        if self.spec.action == "executed":
+            return ExecutedSegmentDistribution(logits, self.mean_plans(plan_traj, mean), log_std, self.dims,
+                                               self.spec.segment_std)
         low, high = refinement_bounds(self.dims)
         return ExecutedPlanDistribution(logits, mean, log_std, low, high)
+
+    def mean_plans(self, plan_traj: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        """[..., Kp·L, 6, 2] every (mode, lane) choice's plan, refined by ``mean`` [..., R] (mode-major, as the
+        logits), from plan_traj [..., Kp, 6, 2]."""
+        if not self.lane_change:
+            return refine_plan(plan_traj, mean.unsqueeze(-2), self.dims)
+        lanes = torch.arange(self.lanes, device=plan_traj.device).expand(self.plan_modes, self.lanes)
+        plans = plan_traj.unsqueeze(-3).expand(*plan_traj.shape[:-2], self.lanes, *plan_traj.shape[-2:])
+        return refine_plan(plans, mean[..., None, None, :], self.dims, lanes).flatten(-4, -3)
+
+    def action(self, dist, plan_traj: torch.Tensor, choice: torch.Tensor) -> torch.Tensor:
+        """[..., 12] the env action for ``choice`` drawn from ``dist`` (this head's distribution at plan_traj
+        [..., Kp, 6, 2])."""
+        if isinstance(dist, ExecutedSegmentDistribution):
+            return dist.waypoints(choice)
+        return self.waypoints(plan_traj, choice)
 
     def split_choice(self, choice: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor]:
         """(plan mode [...], lane [...] or None, refinement [..., R]) of ``choice`` [..., 1 + R]."""
