@@ -218,8 +218,8 @@ def test_ppo_config_bounds_and_schedules():
         load_config(PPOConfig, overrides=["head.train=[all, elai]"])
     with pytest.raises(ConfigError, match="train"):
         load_config(PPOConfig, overrides=["head.train=[decoder]"])
-    assert HeadSpec(train=["all"]).trained_backbone_parts() == ("encoder", "elai", "planner")
-    assert HeadSpec(train=["planner", "head"]).trained_parts() == ("head", "planner")
+    assert HeadSpec(train=["all"], action="executed").trained_backbone_parts() == ("encoder", "elai", "planner")
+    assert HeadSpec(train=["planner", "head"], action="executed").trained_parts() == ("head", "planner")
     assert CurriculumConfig(ramp_fraction=0.0).adversarial_share(0.0) == pytest.approx(0.9)
 
 
