@@ -6,6 +6,7 @@ Real numbers throughout: a tiny FocalAD, the fine-tuning env (``FinetuneEnvFacto
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -27,11 +28,14 @@ from focalad_rl.algos.actor import (
 from focalad_rl.algos.finetune import FinetuneConfig
 from focalad_rl.algos.finetune_env import FinetuneEnvFactory, env_factories
 from focalad_rl.algos.ppo_config import CurriculumConfig, PPOConfig
+from focalad_rl.algos.ppo_update import UpdateInputs, ppo_update
+from focalad_rl.algos.prior import RefinementPrior
+from focalad_rl.algos.training_run import FaultCounter
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.envs.tracker import STAND_DISPLACEMENT
 from focalad_rl.model import FocalAD, ModelConfig
 from focalad_rl.model.head_spec import HeadSpec
-from focalad_rl.model.refinement import FEATURE_KEYS, LANE_KEY, LANE_WIDTH
+from focalad_rl.model.refinement import FEATURE_KEYS, GAP_KEY, LANE_KEY, LANE_WIDTH, safe_lanes
 
 TINY = {"hidden_dim": 16, "heads": 2, "encoder_layers": 1, "decoder_layers": 1}
 FRAMES = 12
@@ -76,6 +80,34 @@ def test_ratio_is_one_on_the_collected_batch(collected):
     again = ac.backbone(batch.select(*SCENE_KEYS))
     for key in CACHED_KEYS:
         torch.testing.assert_close(again[key], batch[key], atol=1e-5, rtol=1e-5)
+
+
+def test_the_lane_safety_mask_keeps_the_ratio_exact_through_a_real_collection_and_update():
+    """A head with the hand-written lane mask (``lane_safety``) in a real Collector batch and a real update: the
+    mask reads the gaps cached at collection, so the update scores the stored choice with the same mask, and no
+    sampled change goes into a lane the mask closed."""
+    torch.manual_seed(0)
+    spec = HeadSpec(hidden_dim=32, lane_change=True, lane_change_logit=0.0, gap_features=True, lane_safety=True)
+    ac = make_actor_critic(FocalAD(ModelConfig(**TINY)), spec, value_hidden_dim=32)
+    env = FinetuneEnvFactory("focalad/blind-spot-v0", {"duration": 3.0, "difficulty": 1.0})()
+    env.set_seed(3)
+    collector = Collector(env, collection_policy(ac, hold_mode_decisions=2), frames_per_batch=FRAMES,
+                          total_frames=FRAMES, auto_register_policy_transforms=False)
+    batch = next(iter(collector)).clone()
+    collector.shutdown()
+    allowed = batch[LANE_KEY].bool() & safe_lanes(batch[GAP_KEY])
+    assert not allowed.all(), "the episode should close some lane change (the blind-spot car)"
+    lanes = batch[CHOICE_KEY][:, 0].long() % 3
+    assert allowed[torch.arange(FRAMES), lanes].all()
+    with torch.no_grad():
+        torch.testing.assert_close(ac.distribution(batch).log_prob(batch[CHOICE_KEY]), batch[LOG_PROB_KEY],
+                                   atol=1e-5, rtol=0)
+    batch["advantage"], batch["value_target"] = torch.randn(FRAMES), torch.randn(FRAMES)
+    ppo = PPOConfig(minibatch_size=FRAMES, frames_per_batch=FRAMES, total_frames=FRAMES)
+    optimizer = torch.optim.Adam(ac.parameters(), lr=1e-3)
+    faults = FaultCounter("test", 10, Path("/nonexistent/last"))
+    stats = ppo_update(UpdateInputs(batch, ac, RefinementPrior(ac.refinement), optimizer, ppo, 0.01, faults))
+    assert stats["gradient_steps"] == 1.0 and stats["first_ratio_max_dev"] < 1e-5
 
 
 def test_stored_action_is_what_the_env_executed(collected):

@@ -168,6 +168,29 @@ def test_lambda_one_targets_are_discounted_returns_over_the_scale():
     assert batch["state_value"].abs().max() == 0
 
 
+def test_gae_bootstraps_at_the_time_limit_and_not_at_a_crash():
+    """A non-zero critic (V ≡ c): the last step of an episode cut by the 15 s limit bootstraps γ·V(next); one that
+    crashed does not. Both are 'done'; only the crash is 'terminated'."""
+    ac = tiny_actor_critic()
+    c, gamma, lmbda = 0.7, 0.9, 0.95
+    torch.nn.init.zeros_(ac.value_head.net[-1].weight)
+    torch.nn.init.constant_(ac.value_head.net[-1].bias, c)
+    targets = {}
+    for ending, terminated in (("time limit", False), ("crash", True)):
+        batch = TensorDict(cached_outputs((1, 3)), batch_size=[1, 3])
+        batch["next"] = TensorDict(cached_outputs((1, 3), seed=1), batch_size=[1, 3])
+        batch["next", "reward"] = torch.tensor([[[1.0], [1.0], [-5.0]]])
+        batch["next", "done"] = torch.tensor([[[False], [False], [True]]])
+        batch["next", "terminated"] = torch.tensor([[[False], [False], [terminated]]])
+        estimate_advantages(batch, ac, gamma, lmbda, None)
+        targets[ending] = batch["value_target"][0]
+        last = -5.0 + (0.0 if terminated else gamma * c)
+        torch.testing.assert_close(batch["advantage"][0, 2], torch.tensor(last - c))
+        delta_1 = 1.0 + gamma * c - c
+        torch.testing.assert_close(batch["advantage"][0, 1], torch.tensor(delta_1 + gamma * lmbda * (last - c)))
+    assert float(targets["time limit"][2] - targets["crash"][2]) == pytest.approx(gamma * c)
+
+
 def test_explained_variance():
     target = torch.tensor([1.0, 2.0, 3.0, 4.0])
     assert explained_variance(TensorDict({"value_target": target, "state_value": target}, [4])) == 1.0
