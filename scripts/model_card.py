@@ -58,7 +58,7 @@ def main() -> None:
     for key, label, scale in ROWS:
         lines.append(f"| {label} | " + " | ".join(f"{scale * scored[s][key]:.3f}" for s in splits) + " |")
     lines += ["", "Samples: " + ", ".join(f"{s} {int(scored[s]['samples'])}" for s in splits) + ". One training "
-              "seed: see `docs/results/ablation.md` for the spread over seeds.", ""]
+              "seed: see `experiments/ablation/ablation.md` for the spread over seeds.", ""]
     for path in args.closed_loop:
         block = json.loads(path.read_text())["closed_loop"]
         proto = block["protocol"]

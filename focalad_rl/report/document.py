@@ -112,7 +112,7 @@ def _findings(m: dict[str, Any]) -> dict[str, Any]:
             f"{SIGNIFICANCE:g}; the driving score: exact sign test on the same pairs (changes under "
             f"{100 * SCORE_TIE:g} pp are ties). Open-loop metrics: beyond "
             "the seed spread when several training seeds are given, otherwise beyond a practical threshold "
-            f"({thresholds}; about one to two seed standard deviations in docs/results/ablation.md). Rates "
+            f"({thresholds}; about one to two training-seed standard deviations of the pretraining recipes). Rates "
             "carry 95% Wilson intervals; pp = percentage points.")
     seeds = [n for n in m["order"] if m["policies"][n]["role"] == "after-seed"]
     if seeds:

@@ -70,7 +70,7 @@ class Threshold:
         return delta > 0 and delta >= self.absolute and relative >= self.relative
 
 
-#: Practical thresholds, chosen from the 3-training-seed ablation (docs/results/ablation.md): seed-to-seed std of
+#: Practical thresholds, from the spread of the pretraining recipes over 3 training seeds: seed-to-seed std of
 #: L2 avg is 3–5 % of its mean and of minADE 2–5 %, so 5 % relative is about one to two seed stds; planning
 #: collision (a fraction of sample-steps, ~0.1–0.2 %) varies 7–19 % between seeds, so it needs 20 % relative and
 #: at least 0.05 pp absolute (below that it is a handful of sample-steps).

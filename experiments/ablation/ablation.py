@@ -1,7 +1,7 @@
 """The paper's ablation table on our data: ELAI on/off, FLA on/off, k = 3/5/7, several seeds per row.
 
-    .venv/bin/python scripts/ablation.py --data data/highway --seeds 0 1 2 --epochs 2 \
-        --max-train-samples 12000 --out runs/ablation --results docs/results/ablation
+    .venv/bin/python experiments/ablation/ablation.py --data data/highway --seeds 0 1 2 --epochs 2 \
+        --max-train-samples 12000 --out runs/ablation --results experiments/ablation/ablation
 
 Each row is ``focalad-rl pretrain --config configs/ablations/<row>.yaml`` with the given seed and budget, scored
 open loop on nominal-val and adversarial-val by the training run's final validation pass (the same code as
@@ -70,7 +70,7 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=2)
     parser.add_argument("--max-train-samples", type=int, default=12000)
     parser.add_argument("--out", type=Path, default=Path("runs/ablation"))
-    parser.add_argument("--results", type=Path, default=Path("docs/results/ablation"))
+    parser.add_argument("--results", type=Path, default=Path("experiments/ablation/ablation"))
     args = parser.parse_args()
     runs = []
     for seed in args.seeds:  # seed-major, so an interrupted sweep still has every row for the first seeds
