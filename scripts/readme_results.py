@@ -1,5 +1,6 @@
-"""The generated result tables of docs/results/summary.md, from committed files under docs/results/ (no number
-typed by hand); the README's short summary quotes the same functions' numbers (tests/test_readme_results.py).
+"""The generated result tables of docs/results/summary.md, from committed files under docs/results/ and
+experiments/ (no number typed by hand); the README's short summary quotes the same functions' numbers
+(tests/test_readme_results.py).
 
     .venv/bin/python scripts/readme_results.py            # print the blocks
     .venv/bin/python scripts/readme_results.py --write    # replace them in docs/results/summary.md
@@ -17,6 +18,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
+EXPERIMENTS = ROOT / "experiments"  # the studies whose results the summary quotes
 SUMMARY = RESULTS / "summary.md"
 #: row order of the closed-loop table: the shipped planners, then the references (best first)
 ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "sb3-discrete", "sb3-trajectory",
@@ -69,8 +71,9 @@ def asr_block() -> str:
 
 
 def ablation_block() -> str:
-    """FocalAD vs the no-ELAI baseline per training seed (docs/results/planner_ablation_d0.5.json)."""
-    policies = json.loads((RESULTS / "planner_ablation_d0.5.json").read_text())["closed_loop"]["policies"]
+    """FocalAD vs the no-ELAI baseline per training seed (experiments/planner_ablation/planner_ablation_d0.5.json)."""
+    path = EXPERIMENTS / "planner_ablation" / "planner_ablation_d0.5.json"
+    policies = json.loads(path.read_text())["closed_loop"]["policies"]
     lines = ["| training seed | FocalAD adversarial | no-ELAI adversarial | FocalAD nominal | no-ELAI nominal |",
              "|---|---:|---:|---:|---:|"]
     for seed in range(3):

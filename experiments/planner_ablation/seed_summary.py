@@ -1,9 +1,11 @@
 """Across-seed summary of closed-loop evaluations: mean, range and pooled Wilson interval per policy group.
 
-    .venv/bin/python scripts/seed_summary.py BEFORE.json AFTER_SEEDS.json SB3.json:s0 SB3_S1.json:s1 \
-        --reference focalad-highway --out docs/results/finetune_seeds.md
+    .venv/bin/python experiments/planner_ablation/seed_summary.py \
+        experiments/planner_ablation/planner_ablation_d0.5.json --reference noelai \
+        --out experiments/planner_ablation/planner_ablation_seeds.md
 
-(the last use, on results measured before the tracker fix: docs/results/superseded-2026-12-15/finetune_seeds.md)
+(also BEFORE.json AFTER_SEEDS.json SB3.json:s0 SB3_S1.json:s1 --reference focalad-highway, as for
+experiments/superseded-2026-12-15/finetune_seeds.md)
 
 Inputs are ``focalad-rl evaluate --closed-loop`` (or ``baseline-sb3``) metrics.json files whose policies played
 the same held-out seeds (checked). A policy named ``<group>-s<k>`` is training seed k of ``<group>``; any other
