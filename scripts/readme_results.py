@@ -88,8 +88,9 @@ def ablation_block() -> str:
 
 
 def leader_block() -> str:
-    """Issue #13's guard (docs/results/leader_sensitivity.jsonl, scripts/leader_sensitivity.py)."""
-    rows = [json.loads(x) for x in (RESULTS / "leader_sensitivity.jsonl").read_text().splitlines() if x.strip()]
+    """Does the plan respond to its leader (experiments/leader_sensitivity/leader_sensitivity.jsonl)."""
+    path = EXPERIMENTS / "leader_sensitivity" / "leader_sensitivity.jsonl"
+    rows = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
     lines = ["| checkpoint | plan shortening, leader 40 → 10 m (m) | expert's labels (m) | ELAI recall of the leader |",
              "|---|---:|---:|---:|"]
     for row in rows:

@@ -29,7 +29,7 @@ def test_shipped_checkpoint_loads_and_card_matches_results(name, use_elai):
 def _leader_script():
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("leader_sensitivity", ROOT / "scripts" / "leader_sensitivity.py")
+    spec = importlib.util.spec_from_file_location("leader_sensitivity", ROOT / "experiments" / "leader_sensitivity" / "leader_sensitivity.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -37,7 +37,7 @@ def _leader_script():
 
 def test_shipped_planner_brakes_for_its_leader_and_elai_selects_it():
     """Issue #13's guard: a leader closing at 5 m/s moved from 40 m to 10 m ahead shortens the shipped plan's 3 s
-    point by at least half of what the expert's labels do (docs/results/leader_sensitivity.jsonl), and ELAI's
+    point by at least half of what the expert's labels do (experiments/leader_sensitivity/), and ELAI's
     top-k holds that leader."""
     import gymnasium as gym
     import torch
@@ -46,7 +46,8 @@ def test_shipped_planner_brakes_for_its_leader_and_elai_selects_it():
     from focalad_rl.scene import scene_from_observation
 
     script = _leader_script()
-    lines = [json.loads(x) for x in (ROOT / "docs" / "results" / "leader_sensitivity.jsonl").read_text().splitlines()]
+    measured = ROOT / "experiments" / "leader_sensitivity" / "leader_sensitivity.jsonl"
+    lines = [json.loads(x) for x in measured.read_text().splitlines()]
     expert = next(x for x in lines if x["checkpoint"] == "pretrained/focalad-highway" and "revision" not in x)
     model, _, _ = load_checkpoint(ROOT / "pretrained" / "focalad-highway")
     scenes = []

@@ -1,6 +1,6 @@
 """Does the plan respond to its leader? Issue #13's guard, as one JSON line.
 
-    .venv/bin/python scripts/leader_sensitivity.py --checkpoint pretrained/focalad-highway \
+    .venv/bin/python experiments/leader_sensitivity/leader_sensitivity.py --checkpoint pretrained/focalad-highway \
         --data data/highway-lapses [--split nominal-val] [--scenes 200]
 
 Three numbers:
