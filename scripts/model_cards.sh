@@ -14,7 +14,7 @@ $PY scripts/model_card.py pretrained/focalad-highway --title "FocalAD (ELAI + FL
   --train $R/pretrain_focalad-highway.json --eval $R/open_loop_focalad-highway.json --data-dir data/highway-lapses \
   --train-command "focalad-rl pretrain --config configs/pretrain.yaml --out runs/pretrain/leader-C $RECIPE --set loss.score=1.0 --set loss.score_target=critical_or_leader" \
   --data-command "$DATA" "${CLOSED[@]}" \
-  --notes "$VERDICT ELAI's interaction scores are supervised with the criticality labels plus the in-lane leader (loss.score=1, loss.score_target=critical_or_leader): without it ELAI had no signal to select the car the expert follows. Seed 0 of three (seed fixed before evaluation); the previous checkpoint's open-loop scores on the same data: docs/results/open_loop_focalad-highway-previous.json."
+  --notes "$VERDICT ELAI's interaction scores are supervised with the criticality labels plus the in-lane leader (loss.score=1, loss.score_target=critical_or_leader): without it ELAI had no signal to select the car the expert follows. Seed 0 of three (seed fixed before evaluation); the previous checkpoint's open-loop scores on the same data: experiments/planner_that_drives/open_loop_focalad-highway-previous.json."
 
 $PY scripts/model_card.py pretrained/sparsedrive-highway --title "SparseDrive-style baseline (no ELAI, no FLA), highway" \
   --train $R/pretrain_sparsedrive-highway.json --eval $R/open_loop_sparsedrive-highway.json --data-dir data/highway-lapses \
