@@ -1,6 +1,6 @@
 """Print the old → new adversary ranges and where the old difficulty scale lands on the new one (markdown).
 
-    .venv/bin/python scripts/difficulty_map.py > docs/results/difficulty_map.md
+    .venv/bin/python experiments/adversary_ranges/difficulty_map.py > experiments/adversary_ranges/difficulty_map.md
 
 For every parameter: the range before issue 14 (``PARAMS_BEFORE_14``) and now (``PARAMS``), both written
 mild → severe, and for old difficulty 0.5 and 1.0 the new difficulty whose *centre* value is the same
