@@ -66,8 +66,8 @@ def test_the_documented_yaw_difference_is_the_measured_one():
 
 
 def test_reliability_md_quotes_the_measured_resume_bound():
-    """Issue #17.6: the bound in reliability.md is the one docs/results/resume_bound/summary.md computed."""
-    results = ROOT / "docs" / "results" / "resume_bound"
+    """Issue #17.6: the bound in reliability.md is the one experiments/resume_bound/summary.md computed."""
+    results = ROOT / "experiments" / "resume_bound"
     bound = next(line for line in (results / "summary.md").read_text().splitlines() if line.startswith("Bound"))
     failure, score, ret, spread_failure, spread_return = re.findall(r"[-+]?\d+\.?\d*", bound.split(":", 1)[1])
     text = " ".join((ROOT / "docs" / "reliability.md").read_text().split())

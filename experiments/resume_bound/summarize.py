@@ -1,6 +1,6 @@
-"""Summarise docs/results/resume_bound (written by run.sh beside it): resumed vs uninterrupted fine-tunes.
+"""Summarise experiments/resume_bound (written by run.sh beside it): resumed vs uninterrupted fine-tunes.
 
-    .venv/bin/python docs/results/resume_bound/summarize.py docs/results/resume_bound > summary.md
+    .venv/bin/python experiments/resume_bound/summarize.py experiments/resume_bound > summary.md
 """
 
 from __future__ import annotations

@@ -2,15 +2,15 @@
 # Fine-tune resume bound (docs/reliability.md, issue #17.6): for seeds 0 1 2, an uninterrupted tiny fine-tune
 # and the same fine-tune stopped by SIGINT after its 2nd of 4 PPO iterations and resumed with the printed
 # command; then all six final checkpoints and the init play the same 20 held-out adversarial episodes.
-# Run from the repository root:  bash docs/results/resume_bound/run.sh   (about 7 minutes on the 2-core box)
+# Run from the repository root:  bash experiments/resume_bound/run.sh   (about 7 minutes on the 2-core box)
 # The committed outputs came from a frozen snapshot of commit 8ef709d, since others edit the working tree:
 #   git archive 8ef709d | tar -x -C /tmp/frozen && cd /tmp/frozen && ln -s /work/main/.venv .venv
 #   ln -s ../envs focalad_rl/envs && ln -s ../algos focalad_rl/algos      # the package-dir mapping
-#   cp /work/main/docs/results/resume_bound/{run.sh,summarize.py} docs/results/resume_bound/
-#   PYTHONPATH=$PWD CODE=8ef709d bash docs/results/resume_bound/run.sh
+#   mkdir -p experiments/resume_bound && cp /work/main/experiments/resume_bound/{run.sh,summarize.py} experiments/resume_bound/
+#   PYTHONPATH=$PWD CODE=8ef709d bash experiments/resume_bound/run.sh
 set -euo pipefail
 W=runs/resume_bound                 # scratch (git-ignored); the outputs kept are copied beside this script
-OUT=docs/results/resume_bound
+OUT=experiments/resume_bound
 NICE="nice -n 15"
 FT=".venv/bin/focalad-rl finetune"
 rm -rf "$W"; mkdir -p "$W"
