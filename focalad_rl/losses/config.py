@@ -19,7 +19,7 @@ class LossConfig:
     plan_cls: float = param(0.5, low=0.0, doc="weight of the plan mode classification")
     plan_cls_temperature: float = param(0.0, low=0.0, high=100.0,
                                         doc="m; 0 = plan-mode CE to the winner, > 0 = CE to softmax(-ADE / T) "
-                                            "over the modes (docs/results/superseded-2026-12-15/copycat.md)")
+                                            "over the modes (a soft target: near-winner modes share the label)")
     score: float = param(0.0, low=0.0, doc="weight of the BCE of sigmoid(scores) vs the critical labels (0 = off)")
     score_target: str = param("critical", choices=("critical", "critical_or_leader"),
                               doc="score supervision target: the criticality labels, or those plus the in-lane leader")

@@ -26,7 +26,7 @@ class ModelConfig:
     ffn_mult: int = param(2, low=1, high=8, doc="feed-forward width as a multiple of hidden_dim")
     dropout: float = param(0.1, low=0.0, high=0.9, doc="dropout on residual branches (off in eval mode)")
     # false against the copycat failure: with the past ego frames and the measured acceleration the planner learns
-    # to continue its own motion, which in closed loop feeds back on itself (docs/results/superseded-2026-12-15/copycat.md)
+    # to continue its own motion, which in closed loop feeds back on itself
     ego_history: bool = param(True, doc="feed the ego's past frames and measured acceleration/yaw rate; false = "
                                         "current speed, lane offset/heading and speed limit only")
     use_elai: bool = param(True, doc="Ego-Local-Agents Interactor on; false gives the no-ELAI baseline")

@@ -1,8 +1,8 @@
 """Trace one closed-loop episode decision by decision: ego speed and measured acceleration, the lead vehicle, and
-what the policy planned. The diagnosis tool behind docs/results/superseded-2026-12-15/copycat.md.
+what the policy planned. The diagnosis tool behind experiments/superseded-2026-12-15/copycat.md.
 
-    .venv/bin/python scripts/closed_loop_trace.py --policy pretrained/focalad-highway --scenario nominal --seed 500000
-    .venv/bin/python scripts/closed_loop_trace.py --policy expert --scenario nominal --seed 500000
+    .venv/bin/python experiments/superseded-2026-12-15/closed_loop_trace.py --policy pretrained/focalad-highway --scenario nominal --seed 500000
+    .venv/bin/python experiments/superseded-2026-12-15/closed_loop_trace.py --policy expert --scenario nominal --seed 500000
 
 ``--policy`` is anything ``focalad-rl evaluate`` accepts (a checkpoint directory, ``expert``,
 ``constant-velocity``). The lead is the nearest agent ahead whose centre is within 2 m of the ego's lane axis

@@ -1,7 +1,7 @@
 """How much of a training split shows the expert close behind a leader or braking: the coverage that decides
-whether an imitation planner can learn car following (docs/results/superseded-2026-12-15/copycat.md).
+whether an imitation planner can learn car following (experiments/superseded-2026-12-15/copycat.md).
 
-    .venv/bin/python scripts/data_coverage.py data/highway data/highway-mixed --split nominal-train
+    .venv/bin/python experiments/superseded-2026-12-15/data_coverage.py data/highway data/highway-mixed --split nominal-train
 
 Per dataset, one JSON line: samples; percentiles of ``brake_m`` = (3 s of constant velocity) - (the expert's
 3 s ego future), in m (positive = the expert slowed down); the share of samples with ``brake_m`` > 2 m and > 5 m;

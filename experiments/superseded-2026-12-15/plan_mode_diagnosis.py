@@ -1,7 +1,7 @@
 """Does a planner brake for a close leader on its own training data, and which part fails: the modes or the
-mode classifier? (docs/results/superseded-2026-12-15/copycat.md)
+mode classifier? (experiments/superseded-2026-12-15/copycat.md)
 
-    .venv/bin/python scripts/plan_mode_diagnosis.py pretrained/focalad-highway data/highway-lapses
+    .venv/bin/python experiments/superseded-2026-12-15/plan_mode_diagnosis.py pretrained/focalad-highway data/highway-lapses
 
 Takes the training samples whose nearest in-lane agent ahead is closer than ``--gap`` m (the first ``--limit``)
 and prints one JSON line with ``brake_m`` = 3 s of constant velocity minus the 3 s plan point (m, positive =
