@@ -1,8 +1,8 @@
 """Do two closed-loop results hold the same episodes? Per policy pair: records that differ, outcomes that differ.
 
-    git show fb77603:docs/results/finetune/closed_loop_d1.0.json > /tmp/before.json
-    .venv/bin/python scripts/compare_records.py /tmp/before.json docs/results/finetune/closed_loop_d1.0.json \
-        ppo-s0:accel-s0 ppo-s1:accel-s1 ppo-s2:accel-s2 focalad-highway:focalad-highway
+    git show 765a46d:docs/results/closed_loop_d1.0.json > /tmp/before.json
+    .venv/bin/python scripts/compare_records.py /tmp/before.json docs/results/closed_loop_d1.0.json \
+        focalad-highway:focalad-highway idm-planner:idm-planner
 
 Reads two ``focalad-rl evaluate`` metrics files (or ``compare_closed_loop`` results) and, for each ``OLD:NEW``
 label pair, compares each episode of the new file with the old file's episode of the same scenario and seed (the

@@ -148,10 +148,10 @@ def test_a_gap_reading_lane_head_round_trips_and_a_mismatched_resume_is_refused(
     moved["agents_valid"][:] = False  # no traffic: every gap reads empty
     assert not torch.equal(tuned._refinement.distribution(out, scene).mean,
                            tuned._refinement.distribution(out, moved).mean)
-    # scripts/with_lane_safety.py: the same weights, the spec gains the mask, and the copy loads and acts
+    # experiments/finetune_recipes/with_lane_safety.py: same weights, the spec gains the mask; the copy acts
     safe = tmp_path / "safe" / "checkpoints" / "last"
-    subprocess.run([sys.executable, str(ROOT / "scripts" / "with_lane_safety.py"), str(checkpoint), str(safe)],
-                   check=True, capture_output=True)
+    script = ROOT / "experiments" / "finetune_recipes" / "with_lane_safety.py"
+    subprocess.run([sys.executable, str(script), str(checkpoint), str(safe)], check=True, capture_output=True)
     assert load_checkpoint(safe)[1]["meta"]["refinement"]["lane_safety"] is True
     assert FocalADPolicy(safe).act(_observations(1)[0]).shape == (12,)
     code = main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, "--set", "ppo.lane_change=true",
