@@ -34,7 +34,7 @@ demo: $(STAMP)
 	$(BIN)/focalad-rl demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check focalad_rl envs algos tests benchmarks scripts
+	$(BIN)/ruff check focalad_rl envs algos tests benchmarks scripts experiments
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -126,7 +126,8 @@ def test_a_damaged_export_gives_one_line_naming_the_file(tmp_path):
 def test_nothing_in_the_repo_unpickles():
     """A grep of our sources: no torch.load without weights_only=True, no pickle.load, no allow_pickle=True,
     and PPO.load only in SB3Policy's --trust-pickle branch (checked to be that branch below)."""
-    sources = [p for d in ("focalad_rl", "algos", "envs", "benchmarks", "scripts") for p in (ROOT / d).rglob("*.py")]
+    sources = [p for d in ("focalad_rl", "algos", "envs", "benchmarks", "scripts", "experiments")
+               for p in (ROOT / d).rglob("*.py")]
     offenders = []
     for path in sources:
         for number, line in enumerate(path.read_text().splitlines(), start=1):
