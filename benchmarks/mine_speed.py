@@ -6,7 +6,7 @@ mines ``--seeds`` held-out base seeds of each of the five adversarial scenarios 
 against ``--policy`` with :func:`focalad_rl.evaluation.mining.mine` (random search, the lookahead-expert
 certificate on every failing draw, the search of a base stopping at its first certified failure) and prints one
 JSON line: wall time, base episodes, draws and certificates played, the pooled attack success rate, and whether
-the issue's target (100 base episodes at B = 8 in <= 600 s on the 2 cores) is met. ``--out FILE`` also writes
+the target (100 base episodes at B = 8 in <= 600 s on the 2 cores) is met. ``--out FILE`` also writes
 the mined scenario file. Writes nothing else.
 """
 
@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 SCENARIOS = ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
-TARGET_S = 600.0  # 100 base episodes at B = 8 (issue 14)
+TARGET_S = 600.0  # 100 base episodes at B = 8
 TARGET_BASES = 100
 
 

@@ -11,8 +11,8 @@ in this process (so they share the machine's state), each timed over collection 
 
     .venv/bin/python benchmarks/ppo_speed.py --frames 8192 --envs 4 --json
 
-Prints one JSON line per run and a summary line with ``ratio_vs_sb3_fast`` of the faster FocalAD run (issue #15
-target >= 1.0, and >= 150 frames/s). Medians over ``--repeats`` runs. The FocalAD runs use the shipped batch
+Prints one JSON line per run and a summary line with ``ratio_vs_sb3_fast`` of the faster FocalAD run (target
+>= 1.0, and >= 150 frames/s). Medians over ``--repeats`` runs. The FocalAD runs use the shipped batch
 (4096 frames, minibatch 256) when ``--frames`` allows two batches; their frames/s is the loop's own, without the
 held-out evaluation fine-tuning runs at its end (not PPO throughput).
 """

@@ -8,7 +8,7 @@ the scenario is solvable), with 95% Wilson intervals, plus the per-episode recor
     python benchmarks/scenario_bite.py --seeds 50 --out docs/results/scenario_bite.json
 
 Prints one JSON line per scenario and a summary line; ``--out`` keeps the raw per-episode records.
-Targets (issue 3, now on failures): constant velocity fails >= 50% of cut-in and sudden-brake episodes; the
+Targets (on failures): constant velocity fails >= 50% of cut-in and sudden-brake episodes; the
 expert fails <= 10% of every adversarial scenario's episodes.
 """
 

@@ -32,7 +32,7 @@ class ParamRange:
         return min(self.mild, self.severe), max(self.mild, self.severe)
 
 
-#: Ranges re-mapped in issue 14 (docs/adversaries.md: old → new): the mild ends are the old ones, the severe
+#: Widened ranges (docs/adversaries.md: old → new): the mild ends are the old ones, the severe
 #: ends reach draws a rule-based lane keeper cannot survive while the lookahead expert still can.
 PARAMS: dict[str, dict[str, ParamRange]] = {
     "cut-in": {
@@ -76,7 +76,7 @@ PARAMS: dict[str, dict[str, ParamRange]] = {
     },
 }
 
-#: the ranges before issue 14, for the old → new difficulty table (scripts/difficulty_map.py)
+#: the ranges before they were widened, for the old → new difficulty table (docs/adversaries.md)
 PARAMS_BEFORE_14: dict[str, dict[str, tuple[float, float]]] = {
     "cut-in": {"time_gap": (1.2, 0.4), "trigger_time": (3.0, 1.0), "lateral_time": (3.0, 1.2),
                "brake_decel": (2.0, 6.0), "brake_duration": (1.0, 3.0)},

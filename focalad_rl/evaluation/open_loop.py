@@ -77,8 +77,8 @@ def evaluate_open_loop(model: FocalAD, data, batch_size: int = 256, device: str 
         result[f"motion.{key}"] = float(value)
     result["topk_recall"] = hits / critical if critical > 0 else float("nan")
     result["critical_agents"] = critical
-    # ELAI's top-k recall of the in-lane leader within 60 m (issue #13's guard; nan for the no-ELAI baseline's
-    # placeholder picks would be misleading, so it reads 0 there: topk_valid is all false)
+    # ELAI's top-k recall of the in-lane leader within 60 m: does it select the car the ego follows (nan for the
+    # no-ELAI baseline's placeholder picks would be misleading, so it reads 0 there: topk_valid is all false)
     result["leader_recall"] = leader_hits / leaders if leaders > 0 else float("nan")
     result["leaders"] = leaders
     return result

@@ -33,7 +33,7 @@ class ModelConfig:
     top_k: int = param(5, low=1, high=NUM_AGENTS, doc="number of critical neighbours ELAI selects")
     gamma: float = param(1.0, low=0.0, high=100.0, doc="scale of the top-k refinement of the motion queries")
     beta: float = param(1.0, low=0.0, high=100.0, doc="scale of the h_ego' refinement of the plan queries")
-    # off by default so checkpoints trained without them load unchanged; on in configs/pretrain.yaml (issue #13)
+    # off by default so checkpoints trained without them load unchanged; on in configs/pretrain.yaml
     lane_features: bool = param(False, doc="feed each agent's relation to the ego's lane (lateral offset, same-lane "
                                            "flag, gap, relative speed, inverse TTC: focalad_rl/lane_relation.py) to "
                                            "the agent encoder and to ELAI's edges")
