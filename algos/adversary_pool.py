@@ -2,7 +2,7 @@
 
 :class:`AdversaryPool` owns one pool file under the run directory (``<run>/pool/pool.json``, format in
 ``envs/adversary_pool.py``). ``refresh(model, iteration)`` snapshots the current weights
-(``<run>/pool/policy``), mines ``base_seeds`` fresh base episodes of each scenario at budget ``budget`` with
+(``<run>/pool/policy-<refresh>``), mines ``base_seeds`` fresh base episodes of each scenario at budget ``budget`` with
 :func:`focalad_rl.evaluation.mining.mine` (the deterministic policy: argmax plan mode, mean refinement, the lookahead-expert
 certificate), puts the certified failures first in the pool (kept up to ``max_entries``, newest first) and
 rewrites the file atomically; every mixture env copy re-reads it at its next reset (``env_config()`` points the
@@ -16,7 +16,10 @@ build the pool, refresh when ``due(iteration)``, log ``stats()``.
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import shutil
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +50,10 @@ class PoolConfig:
                                  doc="adversarial scenarios mined (leave one out for a held-out type)")
     max_entries: int = param(64, low=1, doc="pool size: newest certified failures first")
     workers: int = param(1, low=1, high=64, doc="mining processes (1: in the training process)")
+    background: bool = param(False, doc="refresh in a spawned process while training goes on, off the critical "
+                                        "path (the pool then lags by the refresh's duration; a refresh due while "
+                                        "one is in flight is skipped and counted); false: training waits for "
+                                        "each refresh")
 
 
 class AdversaryPool:
@@ -62,6 +69,9 @@ class AdversaryPool:
         self.duration = float(duration)
         self.entries: list[dict[str, Any]] = []
         self.refreshes: list[dict[str, Any]] = []
+        self.skipped = 0  # background refreshes skipped because the previous one was still mining
+        self._executor: ProcessPoolExecutor | None = None
+        self._pending = None  # (future, iteration, start time, blocking seconds) of a background refresh
 
     def env_config(self) -> dict[str, Any]:
         """The env config keys that point the mixture envs at this pool."""
@@ -82,12 +92,60 @@ class AdversaryPool:
         """Mine against ``model``'s current weights (with ``extra_modules``, e.g. the fine-tuned refinement head,
         and the ``meta`` that rebuilds them), update and rewrite the pool; returns this refresh's stats."""
         start = time.perf_counter()
-        snapshot = save_checkpoint(self.directory / "policy", model, meta={**(meta or {}), "pool_iteration": iteration},
-                                   extra_modules=extra_modules)
-        policy = FocalADPolicy(snapshot, name="current", threads=torch.get_num_threads())
+        snapshot = self._snapshot(model, iteration, extra_modules, meta)
+        result = mine_snapshot(snapshot, self.config.scenarios, self.base_seeds(len(self.refreshes)),
+                               self.config.budget, self.duration, self.config.workers, torch.get_num_threads())
+        return self._integrate(result, iteration, time.perf_counter() - start, time.perf_counter() - start)
+
+    def refresh_in_background(self, model, iteration: int, extra_modules: dict | None = None,
+                              meta: dict | None = None) -> bool:
+        """Snapshot the weights now and mine them in a spawned process; False (and counted) when a refresh is
+        still in flight. :meth:`poll` folds a finished one into the pool."""
+        self.poll()
+        if self._pending is not None:
+            self.skipped += 1
+            return False
+        if self._executor is None:  # spawn: a fork of a process running torch threads can deadlock
+            self._executor = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+        start = time.perf_counter()
+        snapshot = self._snapshot(model, iteration, extra_modules, meta)
+        future = self._executor.submit(mine_snapshot, snapshot, self.config.scenarios,
+                                       self.base_seeds(len(self.refreshes)), self.config.budget, self.duration,
+                                       self.config.workers, 1)
+        self._pending = (future, iteration, start, time.perf_counter() - start)
+        return True
+
+    def poll(self, wait: bool = False) -> dict[str, Any] | None:
+        """Fold a finished background refresh into the pool (``wait``: block until it finishes); its stats or
+        None."""
+        if self._pending is None:
+            return None
+        future, iteration, start, blocking = self._pending
+        if not (wait or future.done()):
+            return None
+        self._pending = None
+        result = future.result()  # a worker's exception surfaces here, in the training process
+        return self._integrate(result, iteration, time.perf_counter() - start, blocking)
+
+    def close(self) -> None:
+        """Stop the background worker (a refresh in flight is abandoned)."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor = None
+        self._pending = None
+
+    def _snapshot(self, model, iteration: int, extra_modules: dict | None, meta: dict | None) -> Path:
+        """The current weights under ``<run>/pool/policy-<refresh>`` (one per refresh: a background miner reads
+        its own); older snapshots are removed."""
+        refresh = len(self.refreshes) + int(self._pending is not None)
+        for old in self.directory.glob("policy-*"):
+            if old.name != f"policy-{refresh - 1}":
+                shutil.rmtree(old, ignore_errors=True)
+        return save_checkpoint(self.directory / f"policy-{refresh}", model,
+                               meta={**(meta or {}), "pool_iteration": iteration}, extra_modules=extra_modules)
+
+    def _integrate(self, result: dict[str, Any], iteration: int, wall: float, blocking: float) -> dict[str, Any]:
         refresh = len(self.refreshes)
-        result = mine(policy, self.config.scenarios, self.base_seeds(refresh), self.config.budget,
-                      self.duration, self.config.workers)
         found = [{"scenario": b["scenario"], "seed": b["seed"], "adversary": d["adversary"]}
                  for b in result["bases"] for d in b["draws"] if d["kept"]]
         self.entries = (found + self.entries)[:self.config.max_entries]
@@ -95,7 +153,7 @@ class AdversaryPool:
                                       "entries": self.entries})
         stats = {"refresh": refresh, "iteration": iteration, "found": len(found),
                  "bases": len(result["bases"]), "pool_size": len(self.entries),
-                 "asr": result["asr"]["pooled"]["rate"], "wall_s": time.perf_counter() - start}
+                 "asr": result["asr"]["pooled"]["rate"], "wall_s": wall, "blocking_s": blocking}
         self.refreshes.append(stats)
         return stats
 
@@ -105,4 +163,13 @@ class AdversaryPool:
             return {}
         last = self.refreshes[-1]
         return {"pool_size": float(last["pool_size"]), "pool_asr": float(last["asr"]),
-                "pool_refresh_s": float(last["wall_s"])}
+                "pool_refresh_s": float(last["wall_s"]), "pool_blocking_s": float(last["blocking_s"]),
+                "pool_skipped": float(self.skipped)}
+
+
+def mine_snapshot(snapshot: Path, scenarios, seeds, budget: int, duration: float, workers: int, threads: int
+                  ) -> dict[str, Any]:
+    """Mine the policy saved at ``snapshot`` (the worker function of a background refresh; also the in-process
+    one): :func:`focalad_rl.evaluation.mining.mine` with the deterministic policy and its certificate."""
+    policy = FocalADPolicy(snapshot, name="current", threads=threads)
+    return mine(policy, scenarios, seeds, budget, duration, workers)

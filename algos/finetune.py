@@ -272,9 +272,12 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                 frames_done += batch.numel()
                 iteration += 1
                 bar.update(batch.numel())
+                if pool is not None:
+                    pool.poll()  # a finished background refresh joins the pool for the next batch
                 if pool is not None and pool.due(iteration):
-                    pool.refresh(model, iteration, extra_modules={"refinement": actor_critic.refinement},
-                                 meta={"head": ppo.head.to_dict()})
+                    refresh = pool.refresh_in_background if config.pool.background else pool.refresh
+                    refresh(model, iteration, extra_modules={"refinement": actor_critic.refinement},
+                            meta={"head": ppo.head.to_dict()})
 
                 # 6. log, evaluate, checkpoint
                 record = {"iteration": iteration, "frames": frames_done, "warmup": warming_up,
@@ -310,6 +313,10 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
         finally:
             bar.close()
             collector.shutdown()
+            if pool is not None:
+                if not stop.requested:
+                    pool.poll(wait=True)  # the last background refresh still joins pool.json
+                pool.close()
     wall = time.perf_counter() - started
     metrics = {"command": "finetune", "frames": frames_done, "iterations": iteration, "wall_s": wall,
                "frames_per_s": history[-1]["frames_per_s"] if history else 0.0, "history": history,

@@ -145,7 +145,7 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                     bc = imitation(ac.model)
                     actor_terms["bc"] = ppo.bc_coeff * bc["total"]
                     loss = loss + actor_terms["bc"]
-                    terms.update({f"bc_{k}": bc[k] for k in ("total", "plan", "motion", "fla", "score")})
+                    terms.update({f"bc_{k}": bc[k].detach() for k in ("total", "plan", "motion", "fla", "score")})
                 if not first_step:  # which term drives the actor: gradient norm of each, once per update
                     first_step = _term_gradient_norms(actor_params, **actor_terms)
                     first_step["first_ratio_max_dev"] = float((ratio.detach() - 1).abs().max())

@@ -17,7 +17,7 @@ class ValueMLP(nn.Module):
 
     The last layer has CleanRL's critic gain 1.0, not the actor's 0.01: the returns it predicts are scaled to
     unit spread (``algos/return_scale.py``), and a near-zero output layer left the old critic predicting a
-    constant (explained variance 0.004, issue #15).
+    constant (explained variance 0.004).
     """
 
     def __init__(self, feature_dim: int, num_inputs: int, hidden_dim: int = 128):

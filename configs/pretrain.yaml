@@ -1,7 +1,7 @@
 # focalad-rl pretrain --config configs/pretrain.yaml --out runs/pretrain/focalad
 # The shipped FocalAD recipe (pretrained/focalad-highway; data: the collect command in docs/results/README.md);
 # the no-ELAI baseline (pretrained/sparsedrive-highway) adds --set model.use_elai=false --set loss.fla=0
-# --set loss.score=0. Why each leader-aware switch: docs/results/planner_ablation.md (issue #13).
+# --set loss.score=0. Why each leader-aware switch: experiments/planner_ablation/README.md.
 data: data/highway-lapses
 train_split: nominal-train
 val_splits: [nominal-val, adversarial-val]
@@ -11,7 +11,7 @@ model:
   encoder_layers: 2
   decoder_layers: 0
   dropout: 0.1
-  ego_history: false     # current ego state only: with its past the planner copies its own motion (docs/results/superseded-2026-12-15/copycat.md)
+  ego_history: false     # current ego state only: with its past the planner copies its own motion (experiments/superseded-2026-12-15/copycat.md)
   use_elai: true
   top_k: 5
   gamma: 1.0

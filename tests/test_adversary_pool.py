@@ -81,7 +81,8 @@ def test_bad_pool_files_get_one_line(tmp_path, content, expect):
         gym.make("focalad/adversarial-v0", config={"adversary_pool": {"file": str(path), "share": 1.5}})
 
 
-def test_tiny_finetune_refreshes_its_pool_against_the_current_policy(tmp_path):
+@pytest.mark.parametrize("background", [False, True])
+def test_tiny_finetune_refreshes_its_pool_against_the_current_policy(tmp_path, background):
     torch.manual_seed(0)
     init = save_checkpoint(tmp_path / "pretrained", FocalAD(TINY), meta={"command": "test"})
     run = tmp_path / "ft"
@@ -91,7 +92,7 @@ def test_tiny_finetune_refreshes_its_pool_against_the_current_policy(tmp_path):
             "--set", "ppo.critic_warmup_iters=1", "--set", "ppo.eval_episodes=1", "--set", "progress=false",
             "--set", "threads=1", "--set", "ppo.total_frames=32", "--set", "pool.enabled=true",
             "--set", "pool.refresh_every=1", "--set", "pool.base_seeds=1", "--set", "pool.budget=1",
-            "--set", "pool.scenarios=[sudden-brake]"]
+            "--set", "pool.scenarios=[sudden-brake]", "--set", f"pool.background={str(background).lower()}"]
     assert main(args) == 0
     history = json.loads((run / "metrics.json").read_text())["history"]
     assert len(history) == 2 and all("pool_size" in h and "pool_refresh_s" in h for h in history)
@@ -101,4 +102,6 @@ def test_tiny_finetune_refreshes_its_pool_against_the_current_policy(tmp_path):
     assert len(seeds) == history[-1]["pool_size"] >= 1 and set(seeds) <= {SEED, SEED + 1, SEED + 2}
     for entry in pool["entries"]:  # each a certified failure of the snapshot it was mined against
         assert entry["scenario"] == "sudden-brake"
-    assert (run / "pool" / "policy" / "model.safetensors").is_file()
+    assert (run / "pool" / "policy-2" / "model.safetensors").is_file()
+    if background:  # the refreshes after each batch mined in a spawned process: training waited only to snapshot
+        assert all(h["pool_blocking_s"] < h["pool_refresh_s"] for h in history[1:])
