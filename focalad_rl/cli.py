@@ -1,4 +1,5 @@
-"""The ``focalad-rl`` command: ``collect | pretrain | dagger | finetune | evaluate | mine | report | demo | bench``.
+"""The ``focalad-rl`` command: ``collect | pretrain | dagger | finetune | evaluate | attention | mine | report | demo |
+bench``.
 
 Each subcommand lives in its own module exposing ``CONFIG`` (a config dataclass, optional),
 ``add_arguments(parser)`` (optional), ``REMOVED_FLAGS`` ({flag: what to write instead}, optional: the flag is
@@ -39,6 +40,8 @@ COMMANDS: dict[str, Command] = {
                       "expert, retrain", 13),
     "finetune": Command("focalad_rl.algos.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior", 5),
     "evaluate": Command("focalad_rl.evaluate_command", "open-loop and closed-loop metrics of a checkpoint", 4),
+    "attention": Command("focalad_rl.attention_command", "where a checkpoint's ELAI looks in closed loop (alpha "
+                         "share and top-k recall of the adversary and the target lane's follower)", 26),
     "mine": Command("focalad_rl.mine", "search adversary parameters for certified failures of a policy", 14),
     "report": Command("focalad_rl.report.build", "before-and-after robustness report", 6),
     "demo": Command("focalad_rl.demo", "the main job on the shipped defaults (what `make demo` runs)", 6),

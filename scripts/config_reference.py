@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from focalad_rl.algos.dagger import DaggerConfig
+from focalad_rl.attention_command import AttentionConfig
 from focalad_rl.algos.finetune import FinetuneConfig
 from focalad_rl.algos.pretrain import PretrainConfig
 from focalad_rl.algos.sb3_baseline import SB3BaselineConfig
@@ -23,7 +24,7 @@ from focalad_rl.report.build import ReportConfig
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "config.md"
 SCHEMAS = {"collect": CollectConfig, "pretrain": PretrainConfig, "finetune": FinetuneConfig,
-           "evaluate": EvaluateConfig, "mine": MineConfig, "dagger": DaggerConfig, "baseline-sb3": SB3BaselineConfig,
+           "evaluate": EvaluateConfig, "attention": AttentionConfig, "mine": MineConfig, "dagger": DaggerConfig, "baseline-sb3": SB3BaselineConfig,
            "report": ReportConfig, "demo": DemoConfig}
 #: the paragraph on the env section every env-building command shares
 ENV_SECTION = (

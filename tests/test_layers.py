@@ -38,6 +38,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("algos", ("focalad_rl.algos",)),
     ("application", (
         "focalad_rl.report", "focalad_rl.demo", "focalad_rl.cli", "focalad_rl.launch", "focalad_rl.evaluate_command",
+        "focalad_rl.attention_command",
         "focalad_rl.mine",
         "focalad_rl.bench",
         "focalad_rl.__main__",

@@ -38,7 +38,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -193,7 +193,18 @@ def _env(scenario: str, config: dict[str, Any]):
 
 def run_episode(job: EpisodeJob) -> EpisodeRecord:
     """Play one episode with ``_POLICIES[job.policy]`` and measure it (the pool's worker function)."""
-    policy = _POLICIES[job.policy]
+    return play_episode(_POLICIES[job.policy], job)
+
+
+#: called at every decision, before the action is applied: (obs, info, action, env); info is the one that came
+#: with obs (reset's or the last step's: ``info["agent_ids"]`` maps obs's agent slots to vehicle ids)
+DecisionObserver = Callable[[dict, dict, Any, Any], None]
+
+
+def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: DecisionObserver | None = None
+                 ) -> EpisodeRecord:
+    """Play ``job``'s episode with ``policy`` (``job.policy`` is not read) and measure it; ``on_decision`` sees
+    every decision (e.g. a measurement of where the policy looks) and changes nothing."""
     config = {**policy.env_config, "difficulty": job.difficulty, "duration": job.duration, **job.env}
     env = _env(job.scenario, config)
     start = time.perf_counter()
@@ -206,6 +217,8 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
     privileged = getattr(policy, "privileged", False)  # e.g. the lookahead expert copies the simulator
     while not (terminated or truncated):
         action = policy.act(obs, env) if privileged else policy.act(obs)
+        if on_decision is not None:
+            on_decision(obs, info, action, env)
         obs, _, terminated, truncated, info = env.step(action)
         speeds.append(float(info["speed"]))
         traffic.append(float(info["traffic_speed"]))

@@ -94,7 +94,9 @@ class FocalADPolicy:
     then refined by the head's mean (and the mode is the argmax of its corrected logits), exactly what
     fine-tuning's deterministic evaluation executes. ``stochastic=True`` samples mode and refinement instead
     (the policy PPO collected with; a pretrained checkpoint has no refinement, so only its mode is sampled).
-    The value head in a fine-tuned checkpoint is ignored.
+    The value head in a fine-tuned checkpoint is ignored. After every ``act``, ``last_output`` holds the network's
+    output TensorDict for that scene (batch [1], keys of :data:`focalad_rl.model.focalad.OUTPUT_KEYS`: e.g. ELAI's
+    ``topk_index``, ``topk_valid``, ``alpha``), for measurements of what the acting network saw.
 
     Args:
         checkpoint: checkpoint directory (model.safetensors + config.json).
@@ -118,6 +120,7 @@ class FocalADPolicy:
         self._model = None
         self._refinement = None
         self._generator = None
+        self.last_output = None
 
     @classmethod
     def from_modules(cls, model, refinement, name: str, stochastic: bool = False, seed: int = 0) -> FocalADPolicy:
@@ -128,7 +131,7 @@ class FocalADPolicy:
 
     def __getstate__(self) -> dict[str, Any]:
         # workers reload from the path instead of unpickling weights
-        return {**self.__dict__, "_model": None, "_refinement": None, "_generator": None}
+        return {**self.__dict__, "_model": None, "_refinement": None, "_generator": None, "last_output": None}
 
     @property
     def model(self):
@@ -145,6 +148,7 @@ class FocalADPolicy:
             out = model(scene)
             # a NaN plan would be clipped into the box and driven: refuse it, naming the checkpoint
             check_finite_outputs(out, ("plan_traj", "plan_logits"), f"{self.checkpoint} (closed loop)")
+            self.last_output = out
             if self._refinement is None:
                 logits = out["plan_logits"][0]
                 best = int(torch.multinomial(logits.softmax(-1), 1, generator=self._rng())) if self.stochastic \

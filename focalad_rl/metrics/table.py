@@ -1,5 +1,6 @@
 """Plain-text and markdown tables shaped like the paper's: planning (L2 / collision at 1/2/3 s + Avg), motion
-(minADE / minFDE / MR / EPA) and closed loop per scenario with 95 % intervals.
+(minADE / minFDE / MR / EPA), closed loop per scenario with 95 % intervals, and where ELAI looks (α share and
+top-k recall of the threats).
 
 Inputs are the metric dicts of :mod:`focalad_rl.metrics` (fractions); the tables print rates in percent, as the
 paper does. ``None`` / nan print as "–".
@@ -69,6 +70,44 @@ def format_closed_loop_table(table: Mapping[str, Any], style: str = "markdown", 
               f"{_factor(table.get('collision_increase_factor'))}; mean ability: "
               f"{_number(_percent(ability), digits)}{' %' if _finite(ability) else ''}")
     return _render(header, body, style) + "\n\n" + footer
+
+
+def format_attention_table(rows: Mapping[str, Mapping[str, Any]], style: str = "markdown", digits: int = 1) -> str:
+    """Where ELAI looks, per policy and scenario (:func:`focalad_rl.evaluation.attention.summarise` entries).
+
+    Args:
+        rows: policy → {scenario or "pooled" → summary with "adversary" and "rear" parts
+            (:func:`focalad_rl.metrics.attention.attention_summary`) and "lane_change_decisions"}.
+
+    Columns per target (the adversary; the car behind in the target lane): decisions measured, mean α share (%)
+    with its 95 % episode-bootstrap interval, the share a uniform α over the valid top-k would give, and top-k
+    recall (%) with its 95 % Wilson interval. A policy without ELAI prints "no ELAI" in place of shares and recalls.
+    """
+    header = ["Policy", "Scenario", "adv. n", "adv. α share (%) [95% CI]", "adv. uniform (%)",
+              "adv. top-k recall (%) [95% CI]", "lane-change n", "rear n", "rear α share (%) [95% CI]",
+              "rear uniform (%)", "rear top-k recall (%) [95% CI]"]
+    body = []
+    for policy, scenarios in rows.items():
+        for scenario, s in scenarios.items():
+            cells = [policy, scenario]
+            for target in ("adversary", "rear"):
+                t = s[target]
+                if target == "rear":
+                    cells.append(str(s["lane_change_decisions"]))
+                cells.append(str(t["decisions"]))
+                if t["alpha_share"] is None:
+                    cells += ["no ELAI" if t["decisions"] else MISSING, MISSING, MISSING]
+                    continue
+                cells += [_interval(t["alpha_share"], t["alpha_share_ci"], digits),
+                          _number(_percent(t["uniform_share"]), digits),
+                          _interval(t["topk_recall"], t["topk_recall_ci"], digits)]
+            body.append(cells)
+    return _render(header, body, style)
+
+
+def _interval(value: float, ci: Sequence[float], digits: int) -> str:
+    return f"{_number(_percent(value), digits)} [{_number(_percent(ci[0]), digits)}, " \
+           f"{_number(_percent(ci[1]), digits)}]"
 
 
 def _factor(value: float | None) -> str:
