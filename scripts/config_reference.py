@@ -10,10 +10,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from focalad_rl.algos.dagger import DaggerConfig
-from focalad_rl.attention_command import AttentionConfig
 from focalad_rl.algos.finetune import FinetuneConfig
 from focalad_rl.algos.pretrain import PretrainConfig
 from focalad_rl.algos.sb3_baseline import SB3BaselineConfig
+from focalad_rl.attention_command import AttentionConfig
 from focalad_rl.config import describe
 from focalad_rl.data.config import CollectConfig
 from focalad_rl.demo import DemoConfig
