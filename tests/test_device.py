@@ -10,6 +10,7 @@ COMMANDS = {
     "pretrain": [],
     "finetune": [],
     "evaluate": ["--checkpoint", "no-such-checkpoint", "--open-loop", "nominal-val"],
+    "attention": ["--checkpoint", "no-such-checkpoint"],
     "baseline-sb3": [],
     "demo": [],
     "report": ["--before", "no-such-before", "--after", "no-such-after"],
