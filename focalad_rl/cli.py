@@ -30,23 +30,22 @@ LAUNCHER = "focalad_rl.launch"
 class Command:
     module: str
     help: str
-    issue: int  # where the work is tracked, for the "not implemented yet" message
 
 
 COMMANDS: dict[str, Command] = {
-    "collect": Command("focalad_rl.data.collect", "roll out the expert and write dataset shards", 4),
-    "pretrain": Command("focalad_rl.algos.pretrain", "imitation pretraining of FocalAD (motion + FLA + plan)", 4),
+    "collect": Command("focalad_rl.data.collect", "roll out the expert and write dataset shards"),
+    "pretrain": Command("focalad_rl.algos.pretrain", "imitation pretraining of FocalAD (motion + FLA + plan)"),
     "dagger": Command("focalad_rl.algos.dagger", "on-policy imitation: roll out, relabel with the lookahead "
-                      "expert, retrain", 13),
-    "finetune": Command("focalad_rl.algos.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior", 5),
-    "evaluate": Command("focalad_rl.evaluate_command", "open-loop and closed-loop metrics of a checkpoint", 4),
+                      "expert, retrain"),
+    "finetune": Command("focalad_rl.algos.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior"),
+    "evaluate": Command("focalad_rl.evaluate_command", "open-loop and closed-loop metrics of a checkpoint"),
     "attention": Command("focalad_rl.attention_command", "where a checkpoint's ELAI looks in closed loop (alpha "
-                         "share and top-k recall of the adversary and the target lane's follower)", 26),
-    "mine": Command("focalad_rl.mine", "search adversary parameters for certified failures of a policy", 14),
-    "report": Command("focalad_rl.report.build", "before-and-after robustness report", 6),
-    "demo": Command("focalad_rl.demo", "the main job on the shipped defaults (what `make demo` runs)", 6),
-    "bench": Command("focalad_rl.bench", "run the speed benchmarks under benchmarks/", 3),
-    "baseline-sb3": Command("focalad_rl.algos.sb3_baseline", "stable-baselines3 PPO baseline from scratch", 5),
+                         "share and top-k recall of the adversary and the target lane's follower)"),
+    "mine": Command("focalad_rl.mine", "search adversary parameters for certified failures of a policy"),
+    "report": Command("focalad_rl.report.build", "before-and-after robustness report"),
+    "demo": Command("focalad_rl.demo", "the main job on the shipped defaults (what `make demo` runs)"),
+    "bench": Command("focalad_rl.bench", "run the speed benchmarks under benchmarks/"),
+    "baseline-sb3": Command("focalad_rl.algos.sb3_baseline", "stable-baselines3 PPO baseline from scratch"),
 }
 
 
@@ -61,7 +60,7 @@ def _load(name: str):
     except ModuleNotFoundError as err:
         if err.name is not None and command.module.startswith(err.name):
             raise NotImplementedYet(
-                f"focalad-rl {name}: not implemented yet (tracked in issue {command.issue})") from None
+                f"focalad-rl {name}: not available in this install (module {err.name} is missing)") from None
         raise
 
 
