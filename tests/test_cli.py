@@ -63,6 +63,6 @@ def test_every_input_error_is_one_line_and_exit_2(error, monkeypatch, tmp_path, 
 
     fake.run = run
     monkeypatch.setitem(sys.modules, "fake_command", fake)
-    monkeypatch.setitem(cli.COMMANDS, "fake", cli.Command("fake_command", "a command that gets bad input", 0))
+    monkeypatch.setitem(cli.COMMANDS, "fake", cli.Command("fake_command", "a command that gets bad input"))
     assert cli.main(["fake", "--out", str(tmp_path / "run")]) == 2
     assert capsys.readouterr().err == "error: bad.json: key 'x' = 3 is out of range [0, 1]\n"
