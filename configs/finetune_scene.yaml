@@ -12,3 +12,5 @@ ppo:
     cut_in_features: false
     reach_features: false
     lane_safety: false
+pool:
+  background: true              # mine the current policy in a spawned process while training goes on
