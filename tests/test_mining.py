@@ -5,6 +5,7 @@ line."""
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 
 import pytest
@@ -116,8 +117,10 @@ def test_mining_seeds_are_reserved_and_disjoint_from_evaluation():
         with pytest.raises(ValueError) as err:
             parse_seed_range(text)
         assert "\n" not in str(err.value)
-    for name, (low, high) in SEED_RANGES.items():
-        assert any((a, b) == (low, high) for a, b in RESERVED_SEEDS.values()), name
+    for name, (low, high) in SEED_RANGES.items():  # each mining range is tiled by reserved mining ranges
+        pieces = sorted(r for what, r in RESERVED_SEEDS.items() if "mining" in what and low <= r[0] < high)
+        assert pieces and pieces[0][0] == low and pieces[-1][1] == high, name
+        assert all(p[1] == q[0] for p, q in itertools.pairwise(pieces)), name
     with pytest.raises(ValueError, match="mining"):
         held_out_seeds(100_001)  # closed-loop evaluation seeds 500_000+ would run into the mining range
 

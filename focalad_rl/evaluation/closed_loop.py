@@ -1,10 +1,10 @@
 """Closed-loop evaluation: drive each policy through the scenario suite on the same held-out episodes.
 
 Protocol. A suite is a list of scenario types ("nominal" → focalad/nominal-v0; "adversarial" → each of the five
-adversarial scenario ids separately). Episode i of every scenario uses seed ``seed_base + i`` (default 500_000:
-disjoint from training 0 … 99_999, dataset validation 100_000 … 299_999, adversary mining 600_000 … 799_999
-and the scenario benchmark 900_000+),
-and every compared policy plays exactly those (scenario, seed) pairs, so differences are paired.
+adversarial scenario ids separately). Episode i of every scenario uses seed ``seed_base + i`` (default 500_000,
+the validation block; the test block's 800_000+ only for ``evaluate --protocol test``; every range of the project
+in :mod:`focalad_rl.evaluation.protocol`), and every compared policy plays exactly those (scenario, seed) pairs,
+so differences are paired.
 
 Per episode an :class:`~focalad_rl.metrics.closed_loop.EpisodeRecord`:
 
@@ -51,6 +51,11 @@ from focalad_rl.config import param
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import EvaluablePolicy
+from focalad_rl.evaluation.protocol import (
+    BLOCKS,
+    RESERVED_SEEDS,  # noqa: F401  (its home moved; old imports still work)
+    check_evaluation_seeds,
+)
 from focalad_rl.metrics.closed_loop import EpisodeRecord, closed_loop_table
 from focalad_rl.metrics.comfort import comfort_fraction
 from focalad_rl.scene import POLICY_DT, SCENARIOS, env_id
@@ -59,11 +64,7 @@ SUITES: dict[str, tuple[str, ...]] = {
     "nominal": ("nominal",),
     "adversarial": ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge"),
 }
-HELD_OUT_SEED_BASE = 500_000
-#: seed ranges other parts of the project use; held-out evaluation seeds must avoid all of them
-RESERVED_SEEDS = {"training": (0, 100_000), "dataset validation": (100_000, 300_000),
-                  "mining (held-out)": (600_000, 700_000), "mining for training": (700_000, 800_000),
-                  "scenario benchmark": (900_000, 10**12)}
+HELD_OUT_SEED_BASE = BLOCKS["validation"].closed_loop[0]
 ROUTE = "speed_limit x duration"
 #: env keys a closed-loop episode sets itself: the protocol's (difficulty, duration), a mined draw's adversary,
 #: and the policy adapters' (ego_driver for the expert, action for the discrete SB3 policy)
@@ -109,21 +110,22 @@ def suite_scenarios(suites: Sequence[str]) -> list[str]:
     return out
 
 
-def held_out_seeds(episodes_per_scenario: int, seed_base: int = HELD_OUT_SEED_BASE) -> list[int]:
-    """``[seed_base, …, seed_base + n - 1]``; raises if the range touches a reserved (training …) range."""
+def held_out_seeds(episodes_per_scenario: int, seed_base: int = HELD_OUT_SEED_BASE,
+                   allow_test: bool = False) -> list[int]:
+    """``[seed_base, …, seed_base + n - 1]``; raises unless the range lies inside one protocol block's
+    closed-loop seeds (the test block's only with ``allow_test``) or touches no reserved range
+    (:func:`~focalad_rl.evaluation.protocol.check_evaluation_seeds`)."""
     low, high = seed_base, seed_base + episodes_per_scenario
-    for what, (a, b) in RESERVED_SEEDS.items():
-        if low < b and a < high:
-            raise ValueError(f"closed-loop seeds {low} … {high - 1} overlap the {what} seeds {a} … {b - 1}")
+    check_evaluation_seeds(low, high, allow_test)
     return list(range(low, high))
 
 
 def compare_closed_loop(policies: Sequence[EvaluablePolicy], suites: Sequence[str] = ("nominal", "adversarial"),
                         episodes_per_scenario: int = 20, seed_base: int = HELD_OUT_SEED_BASE,
                         difficulty: float = 0.5, duration: float = 15.0, workers: int = 1,
-                        env: dict[str, Any] | None = None) -> dict[str, Any]:
+                        env: dict[str, Any] | None = None, allow_test: bool = False) -> dict[str, Any]:
     """Run every policy on the same held-out episodes; ``env``: further env config of every episode (keys of
-    :data:`OWN_ENV_KEYS` refused).
+    :data:`OWN_ENV_KEYS` refused); ``allow_test``: the seeds may be the test block's (``evaluate --protocol test``).
 
     Returns (JSON-able):
         ``{"protocol": {suites, scenarios, episodes_per_scenario, seed_base, seeds: {scenario: [seed, …]},
@@ -136,7 +138,7 @@ def compare_closed_loop(policies: Sequence[EvaluablePolicy], suites: Sequence[st
     env = dict(env or {})
     check_env_section(env, OWN_ENV_KEYS, "closed loop")
     scenarios = suite_scenarios(suites)
-    seeds = held_out_seeds(episodes_per_scenario, seed_base)
+    seeds = held_out_seeds(episodes_per_scenario, seed_base, allow_test)
     jobs = [EpisodeJob(k, scenario, seed, i, float(difficulty), float(duration), env=env)
             for k in range(len(policies)) for scenario in scenarios for i, seed in enumerate(seeds)]
     records = _run_jobs(list(policies), jobs, workers)
@@ -203,6 +205,8 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
     obs, info = env.reset(seed=job.seed, options=options)
     speeds, traffic = [], []
     terminated = truncated = False
+    if hasattr(policy, "reset"):  # a policy with memory (the escape rule's lane change) starts afresh
+        policy.reset()
     privileged = getattr(policy, "privileged", False)  # e.g. the lookahead expert copies the simulator
     while not (terminated or truncated):
         action = policy.act(obs, env) if privileged else policy.act(obs)

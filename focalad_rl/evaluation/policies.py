@@ -43,6 +43,7 @@ from focalad_rl.envs.idm_planner import IDMPlanner
 from focalad_rl.envs.lookahead import LookaheadExpert
 from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.envs.wrappers import flatten_scene, normalised_to_waypoints
+from focalad_rl.evaluation.escape_rule import EscapeRulePolicy
 from focalad_rl.process_setup import resolve_device
 
 DISCRETE_ACTION = {"type": "DiscreteMetaAction"}
@@ -402,7 +403,7 @@ class LookaheadExpertPolicy:
 
 #: the reference rows every closed-loop table carries, by name
 REFERENCE_POLICIES = ("expert", "lookahead-expert", "idm-planner", "constant-velocity")
-BASELINE_NAMES = (*REFERENCE_POLICIES, "idm-mobil-planner")
+BASELINE_NAMES = (*REFERENCE_POLICIES, "idm-mobil-planner", "escape-rule")
 
 
 def policy_from_spec(spec: str, device: str = "cpu", trust_pickle: bool = False) -> EvaluablePolicy:
@@ -423,6 +424,8 @@ def policy_from_spec(spec: str, device: str = "cpu", trust_pickle: bool = False)
         return IDMPlannerPolicy(lane_change=spec == "idm-mobil-planner")
     if spec == "lookahead-expert":
         return LookaheadExpertPolicy()
+    if spec == "escape-rule":
+        return EscapeRulePolicy(device=device)
     path = Path(spec)
     if SB3Policy.handles(path):
         return SB3Policy(path, device=device, trust_pickle=trust_pickle)
