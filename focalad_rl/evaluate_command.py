@@ -35,9 +35,18 @@ from focalad_rl.evaluation.closed_loop import (
     held_out_seeds,
     suite_scenarios,
 )
+from focalad_rl.evaluation.escape_rule import EscapeRulePolicy
 from focalad_rl.evaluation.open_loop import evaluate_open_loop
 from focalad_rl.evaluation.policies import BASELINE_NAMES, FocalADPolicy, policy_from_spec
-from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
+from focalad_rl.evaluation.protocol import (
+    BLOCKS,
+    TEST_LOG,
+    TEST_MIN_EPISODES,
+    append_test_log,
+    check_mining_seeds,
+    log_entry,
+)
+from focalad_rl.evaluation.scenario_file import load_scenario_file, replay, weights_sha256
 from focalad_rl.metrics import format_motion_table, format_planning_table
 from focalad_rl.metrics.table import format_closed_loop_table
 from focalad_rl.process_setup import resolve_device, seed_everything
@@ -113,6 +122,12 @@ def add_arguments(parser) -> None:
                         help="also load an SB3 .zip without a safe export via PPO.load, which unpickles it: "
                              "a crafted file runs code on this machine; only for files you made yourself")
     parser.add_argument("--workers", type=int, help="closed-loop worker processes (overrides config)")
+    parser.add_argument("--protocol", choices=tuple(BLOCKS),
+                        help="play this protocol block's closed-loop seeds (evaluation/protocol.py): validation for "
+                             f"every choice; test once per shipped checkpoint, >= {TEST_MIN_EPISODES} episodes per "
+                             "scenario, logged to --test-log")
+    parser.add_argument("--test-log", default=TEST_LOG, metavar="JSONL",
+                        help="where --protocol test appends who was tested, when and on which commit")
 
 
 def evaluate_checkpoint(checkpoint: str, data: str, splits: list[str], config: EvaluateConfig) -> dict:
@@ -140,10 +155,12 @@ def print_tables(name: str, results: dict) -> None:
 
 def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: list[str],
                                 config: ClosedLoopConfig, device: str = "cpu", trust_pickle: bool = False,
-                                env: dict[str, Any] | None = None) -> dict:
+                                env: dict[str, Any] | None = None, protocol: str | None = None) -> dict:
     """The checkpoint and the baselines on the same held-out closed-loop episodes (``compare_closed_loop``);
     the networks act on ``device`` (auto, cpu or cuda); ``trust_pickle`` lets an SB3 .zip be unpickled;
-    ``env`` is the config's env section (further env config of every episode)."""
+    ``env`` is the config's env section (further env config of every episode); ``protocol``: a block of
+    :data:`~focalad_rl.evaluation.protocol.BLOCKS` whose seeds are played (``config.seed_base`` is set to them;
+    a scenario file's bases must be the block's)."""
     files = [s for s in suites if s.endswith(".json")]  # a mined scenario file (focalad-rl mine) is replayed
     try:  # bad words on the command line: one line, not a traceback; errors while driving stay tracebacks
         if config.episodes_per_scenario < 1 or config.workers < 1:
@@ -151,9 +168,11 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
         if files and len(suites) > 1:
             raise ValueError(f"--closed-loop {files[0]}: a scenario file is replayed alone, not with other suites")
         mined = load_scenario_file(files[0]) if files else None
+        if protocol is not None:
+            _check_protocol(protocol, config, mined, files)
         if not files:
             suite_scenarios(suites)
-            held_out_seeds(config.episodes_per_scenario, config.seed_base)
+            held_out_seeds(config.episodes_per_scenario, config.seed_base, protocol == "test")
         read_checkpoint_info(checkpoint)  # the policy loads lazily; a wrong path should fail before any episode
         policy = FocalADPolicy(checkpoint, device=device)
         policies = [policy] + [p for _, p in parse_baselines(baselines, device, trust_pickle, taken={policy.name: "--checkpoint"})]
@@ -162,7 +181,21 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
     if mined is not None:
         return replay(policies, mined, config.workers, source=files[0], env=env)
     return compare_closed_loop(policies, suites, config.episodes_per_scenario, config.seed_base,
-                               config.difficulty, config.duration, config.workers, env=env)
+                               config.difficulty, config.duration, config.workers, env=env,
+                               allow_test=protocol == "test")
+
+
+def _check_protocol(protocol: str, config: ClosedLoopConfig, mined: dict | None, files: list[str]) -> None:
+    """Point ``config`` at the block's closed-loop seeds; refuse a test run that is too small, or a scenario
+    file mined on another block's bases (ValueError, one line)."""
+    if mined is not None:
+        low, high = mined["search"]["base_seeds"]
+        check_mining_seeds(protocol, [low, high - 1])
+        return
+    config.seed_base = BLOCKS[protocol].closed_loop[0]
+    if protocol == "test" and config.episodes_per_scenario < TEST_MIN_EPISODES:
+        raise ValueError(f"--protocol test needs --episodes >= {TEST_MIN_EPISODES} per scenario, got "
+                         f"{config.episodes_per_scenario}: the test block is played once, so play it in full")
 
 
 def run(args, config: EvaluateConfig, run_dir) -> int:
@@ -180,8 +213,11 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
     if args.closed_loop:
         closed = evaluate_closed_loop_suites(args.checkpoint, args.closed_loop, args.baselines,
                                              config.closed_loop, config.device,
-                                             trust_pickle=getattr(args, "trust_pickle", False), env=config.env)
+                                             trust_pickle=getattr(args, "trust_pickle", False), env=config.env,
+                                             protocol=getattr(args, "protocol", None))
         metrics["closed_loop"] = closed
+        if getattr(args, "protocol", None):
+            closed["protocol"]["block"] = args.protocol
         p = closed["protocol"]
         for name, result in closed["policies"].items():
             if "scenario_file" in p:
@@ -196,4 +232,25 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
             print(format_closed_loop_table(result["table"]))
     run_dir.write_metrics(metrics)
     print(f"\nmetrics: {run_dir.metrics_path}")
+    if args.closed_loop and getattr(args, "protocol", None) == "test":
+        p = metrics["closed_loop"]["protocol"]
+        seeds = p.get("seeds") and next(iter(p["seeds"].values()))
+        tested = [("--checkpoint", args.checkpoint, FocalADPolicy(args.checkpoint)),
+                  *(("--baselines", item, policy) for item, (_, policy) in
+                    zip(args.baselines, parse_baselines(args.baselines)))]
+        who = [{"spec": f"{flag} {spec}", "name": policy.name, "weights_sha256": tested_weights(policy)}
+               for flag, spec, policy in tested]
+        low, high = p["search"]["base_seeds"] if "search" in p else (seeds[0], seeds[-1] + 1)
+        entry = log_entry("evaluate", who, args.closed_loop, p.get("difficulty"),
+                               p.get("episodes_per_scenario", p.get("episodes")), run_dir.metrics_path,
+                               [low, high - 1])
+        print(f"test log: {append_test_log(args.test_log, entry)}")
     return 0
+
+
+def tested_weights(policy) -> str | None:
+    """SHA-256 of the weights ``policy`` acts with (a FocalAD or SB3 policy, or a rule on a checkpoint's plan
+    such as the escape rule); ``None`` for a rule or a privileged planner."""
+    if isinstance(policy, EscapeRulePolicy):
+        return weights_sha256(FocalADPolicy(policy.checkpoint))
+    return weights_sha256(policy)

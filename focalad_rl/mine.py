@@ -6,7 +6,10 @@
 ``--policy`` is anything ``evaluate --baselines`` accepts (a name such as ``idm-planner``, a checkpoint directory,
 an SB3 run directory). ``--scenarios`` takes suite words (``adversarial``) or scenario names. ``--base-seeds A:B``
 plays seeds A … B-1 of every scenario; they must lie in a mining range (held-out 600000:700000 for evaluation
-sets, training 700000:800000 for fine-tuning pools). ``--out`` is the scenario file (JSON, format in
+sets, training 700000:800000 for fine-tuning pools). The held-out range is two protocol blocks
+(:mod:`focalad_rl.evaluation.protocol`): validation 600000:650000 for every choice, test 650000:700000, mined only
+with ``--protocol test`` (which appends the run to the test log); ``--protocol BLOCK`` alone mines the block's
+first 10 bases. ``--out`` is the scenario file (JSON, format in
 :mod:`focalad_rl.evaluation.scenario_file`); the run directory (``runs/mine/<name>``) gets a copy as
 ``metrics.json``. Prints the attack success rate per scenario with 95 % Wilson intervals.
 
@@ -28,12 +31,20 @@ from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, suite_scenarios
 from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
 from focalad_rl.evaluation.policies import policy_from_spec
-from focalad_rl.evaluation.scenario_file import scenario_file
+from focalad_rl.evaluation.protocol import (
+    BLOCKS,
+    TEST_LOG,
+    append_test_log,
+    check_mining_seeds,
+    log_entry,
+)
+from focalad_rl.evaluation.scenario_file import scenario_file, weights_sha256
 from focalad_rl.runs import write_json_atomic
 from focalad_rl.scene import SCENARIOS
 
 #: ``--out`` names the scenario file, not the run directory (see focalad_rl/cli.py)
 OUT_IS_FILE = True
+PROTOCOL_BASES = 10  # base seeds per scenario that --protocol alone mines
 
 
 @dataclass
@@ -61,7 +72,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--policy", required=True, help="policy to attack: a name, checkpoint or SB3 run directory")
     parser.add_argument("--scenarios", nargs="+", default=["adversarial"], metavar="SCENARIO",
                         help="adversarial scenarios to mine ('adversarial' = all five)")
-    parser.add_argument("--base-seeds", required=True, metavar="A:B", help="base seeds A … B-1 per scenario")
+    parser.add_argument("--base-seeds", metavar="A:B",
+                        help="base seeds A … B-1 per scenario (default with --protocol: the block's first "
+                             f"{PROTOCOL_BASES})")
+    parser.add_argument("--protocol", choices=tuple(BLOCKS),
+                        help="mine this protocol block's bases (evaluation/protocol.py); test bases only with "
+                             "--protocol test, which appends the run to --test-log")
+    parser.add_argument("--test-log", default=TEST_LOG, metavar="JSONL",
+                        help="where --protocol test appends who was tested, when and on which commit")
     parser.add_argument("--budget", type=int, default=8, help="candidate draws per base episode (B)")
     parser.add_argument("--workers", type=int, default=1, help="processes (one base episode per task)")
     parser.add_argument("--certify-all", action="store_true",
@@ -85,7 +103,7 @@ def run(args, config: MineConfig, run_dir) -> int:
         if "nominal" in scenarios:
             raise ValueError("--scenarios: nominal has no adversary to mine (use adversarial or "
                              f"{', '.join(s for s in SCENARIOS if s != 'nominal')})")
-        seeds = parse_seed_range(args.base_seeds)
+        seeds = _base_seeds(args)
         if args.budget < 1 or args.workers < 1:
             raise ValueError(f"--budget ({args.budget}) and --workers ({args.workers}) must be at least 1")
         policy = policy_from_spec(args.policy, config.device)
@@ -104,4 +122,26 @@ def run(args, config: MineConfig, run_dir) -> int:
           f"scenario, {data['search']['seed_range']} range, certificate {data['certificate']})\n")
     print(format_asr_table(data["asr"]))
     print(f"\n{len(data['scenarios'])} certified scenarios in {out} ({result['wall_s']:.0f} s)")
+    if getattr(args, "protocol", None) == "test":
+        who = [{"spec": f"--policy {args.policy}", "name": policy.name, "weights_sha256": weights_sha256(policy)}]
+        entry = log_entry("mine", who, scenarios, None, len(seeds), out, seeds)
+        print(f"test log: {append_test_log(args.test_log, entry)}")
     return 0
+
+
+def _base_seeds(args) -> list[int]:
+    """The base seeds of ``--base-seeds`` / ``--protocol`` (ValueError, one line, when they disagree)."""
+    protocol = getattr(args, "protocol", None)
+    if args.base_seeds is None:
+        if protocol is None:
+            raise ValueError("give --base-seeds A:B or --protocol validation|test")
+        low = BLOCKS[protocol].mining[0]
+        return list(range(low, low + PROTOCOL_BASES))
+    seeds = parse_seed_range(args.base_seeds)
+    if protocol is not None:
+        check_mining_seeds(protocol, seeds)
+    elif BLOCKS["test"].mining[0] <= seeds[-1] and seeds[0] < BLOCKS["test"].mining[1]:
+        raise ValueError(f"--base-seeds {args.base_seeds} reach the test block's bases "
+                         f"{BLOCKS['test'].mining[0]}:{BLOCKS['test'].mining[1]}: mine them with --protocol test, "
+                         "which logs the run")
+    return seeds

@@ -22,6 +22,7 @@ from focalad_rl.evaluation.closed_loop import (
     suite_scenarios,
 )
 from focalad_rl.evaluation.policies import ConstantVelocity, ExpertPolicy, FocalADPolicy, policy_from_spec
+from focalad_rl.evaluation.protocol import BLOCKS
 from focalad_rl.metrics.closed_loop import EpisodeRecord
 from focalad_rl.model import FocalAD, ModelConfig
 
@@ -110,6 +111,20 @@ def test_suites_and_seed_ranges():
         held_out_seeds(10, seed_base=899_995)
     with pytest.raises(ValueError, match="mining"):
         held_out_seeds(500_000)  # evaluation seeds never reach the adversary-mining ranges
+    # the protocol blocks: inside one block's closed-loop seeds, or clear of every reserved range
+    assert held_out_seeds(100, BLOCKS["validation"].closed_loop[0])[-1] == 500_099
+    with pytest.raises(ValueError, match="validation mining"):
+        held_out_seeds(10, seed_base=599_995)  # past the validation block into its mining bases
+    with pytest.raises(ValueError, match="validation mining seeds 600000 … 649999 and the test mining"):
+        held_out_seeds(10, seed_base=649_995)  # both blocks' mining bases
+    with pytest.raises(ValueError, match="mining for training seeds .* and the test closed-loop"):
+        held_out_seeds(10, seed_base=799_995)  # the fine-tuning pool's bases and the test block
+    with pytest.raises(ValueError, match="test block's"):
+        held_out_seeds(100, seed_base=BLOCKS["test"].closed_loop[0])  # only evaluate --protocol test plays it
+    assert held_out_seeds(100, BLOCKS["test"].closed_loop[0], allow_test=True)[0] == 800_000
+    with pytest.raises(ValueError, match="validation closed-loop"):
+        held_out_seeds(200_000, seed_base=450_000)  # a free range that runs into the validation block
+    assert held_out_seeds(20, seed_base=400_000)[0] == 400_000  # free: fine-tuning's in-training validation
     with pytest.raises(ValueError, match="unique"):
         compare_closed_loop([ExpertPolicy(), ExpertPolicy()], episodes_per_scenario=1)
 

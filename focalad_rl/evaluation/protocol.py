@@ -25,12 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from focalad_rl.data.shards import sha256_file
-
 TEST_MIN_EPISODES = 100  # per scenario: a 10 % rate then has a Wilson interval about ±6 pp wide
 TEST_LOG = "docs/results/test_log.jsonl"
-#: files whose sha256 identifies a policy's weights (FocalAD checkpoints, SB3 safe exports and zips)
-WEIGHT_SUFFIXES = (".safetensors", ".zip")
 
 
 @dataclass(frozen=True)
@@ -94,19 +90,6 @@ def check_mining_seeds(name: str, seeds: Sequence[int]) -> None:
         raise ValueError(f"--base-seeds {low}:{high} lie outside the {name} block's mining bases {a}:{b}")
 
 
-def weights_sha256(spec: str) -> dict[str, str] | None:
-    """``{file name: sha256}`` of the weight files (:data:`WEIGHT_SUFFIXES`) a policy spec names: the file itself
-    or those in the directory (a checkpoint, an SB3 run); ``None`` for a policy named by word (a reference).
-    ``LABEL=PATH`` reads PATH."""
-    _, sep, rest = spec.partition("=")
-    path = Path(spec if Path(spec).exists() or not sep else rest)
-    if path.is_file():
-        return {path.name: sha256_file(path)}
-    if path.is_dir():
-        return {p.name: sha256_file(p) for p in sorted(path.iterdir()) if p.suffix in WEIGHT_SUFFIXES and p.is_file()}
-    return None
-
-
 def git_state(root: str | Path = ".") -> dict[str, Any]:
     """``{"commit": HEAD's sha or None, "dirty": whether tracked or untracked files differ from it, or None}``."""
     def git(*args: str) -> str | None:
@@ -121,15 +104,15 @@ def git_state(root: str | Path = ".") -> dict[str, Any]:
             else None}
 
 
-def test_log_entry(command: str, policies: Sequence[str], suites: Sequence[str], difficulty: float | None,
-                   episodes_per_scenario: int | None, output: str | Path, seeds: Sequence[int],
-                   root: str | Path = ".") -> dict[str, Any]:
-    """One test-log line: who was tested (each policy spec and its weights' sha256), when (UTC, ISO 8601), on
-    which commit (and whether the tree was dirty), what was played (command, suites, difficulty, episodes per
-    scenario, the seed range [low, high)) and where the result went."""
+def log_entry(command: str, policies: Sequence[dict[str, Any]], suites: Sequence[str],
+                   difficulty: float | None, episodes_per_scenario: int | None, output: str | Path,
+                   seeds: Sequence[int], root: str | Path = ".") -> dict[str, Any]:
+    """One test-log line: who was tested (``policies``: per policy ``{"spec": the command-line word, "name": its
+    row, "weights_sha256": of its weights, None for a rule}``), when (UTC, ISO 8601), on which commit (and
+    whether the tree was dirty), what was played (command, suites, difficulty, episodes per scenario, the seed
+    range [low, high)) and where the result went."""
     return {"utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            **git_state(root), "command": command,
-            "policies": [{"spec": spec, "weights_sha256": weights_sha256(spec)} for spec in policies],
+            **git_state(root), "command": command, "policies": [dict(p) for p in policies],
             "suites": list(suites), "difficulty": difficulty, "episodes_per_scenario": episodes_per_scenario,
             "seeds": [int(min(seeds)), int(max(seeds)) + 1], "output": str(output)}
 
