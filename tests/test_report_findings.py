@@ -15,6 +15,8 @@ from focalad_rl.report.findings import (
     exact_binomial_p,
     headline_sentence,
     open_loop_findings,
+    paired_outcomes,
+    rate_finding,
 )
 
 
@@ -43,12 +45,13 @@ def test_one_episode_out_of_forty_is_no_significant_change():
     before, after = records([]), records([7])
     f = findings(before, after)["closed_loop.adversarial.failure"]
     assert (f["before"], f["after"]) == (0.0, 0.025)
-    assert f["test"] == {"name": "exact McNemar", "episodes": 40, "fixed": 0, "broken": 1, "p_value": 1.0}
+    assert f["test"] == {"name": "exact McNemar", "episodes": 40, "fixed": 0, "broken": 1, "p_value": 1.0,
+                         "holm_p": 1.0, "comparisons": 9}
     assert f["significant"] is False and f["change"] == "no significant change"
     low, high = f["after_ci"]
     assert f["text"] == (f"No significant change in the adversarial failure rate (0% [0, 9] → 2% [{100 * low:.0f}, "
                          f"{100 * high:.0f}], +2 pp; paired over 40 episodes: 0 no longer fail, 1 newly fail, "
-                         "exact McNemar p = 1).")
+                         "exact McNemar p = 1, Holm-corrected over 9 comparisons p = 1).")
     assert not f["text"].startswith("Regression")
 
 
@@ -59,22 +62,34 @@ def test_zero_of_forty_against_twenty_of_forty_is_significant_both_ways():
     assert worse["significant"] is True and worse["change"] == "regression"
     assert worse["text"].startswith("Regression: Adversarial failure rate rose from 0% [0, 9] to 50% [35, 65] "
                                     "(+50 pp; paired over 40 episodes: 0 no longer fail, 20 newly fail, exact "
-                                    "McNemar p = 1.9e-06).")
+                                    "McNemar p = 1.9e-06, Holm-corrected over 9 comparisons p = 1.7e-05).")
+    # the family: failure of pooled adversarial, nominal and cut-in, collision and off-road of the two groups,
+    # their driving scores; the smallest of 9 p-values is multiplied by 9 (three tie at 2 / 2^20 here)
+    assert worse["test"]["holm_p"] == pytest.approx(9 * 2 / 2 ** 20) and worse["test"]["comparisons"] == 9
     better = findings(half, none)["closed_loop.cut-in.failure"]
     assert better["change"] == "improvement" and better["test"]["fixed"] == 20
     assert better["text"].startswith("Cut-in failure rate fell from 50% [35, 65] to 0% [0, 9] (\u221250 pp, "
                                      "\u2212100%; paired over 40 episodes")
 
 
+def one_rate(before: list[dict], after: list[dict]) -> dict:
+    """The adversarial failure finding as a single test (no family to correct over)."""
+    tables = [closed_loop_table(r)["adversarial"]["failure"] for r in (before, after)]
+    adversarial = [[r for r in side if r["scenario"] != "nominal"] for side in (before, after)]
+    return rate_finding("closed_loop.adversarial.failure", "adversarial failure rate", *tables,
+                        paired_outcomes(*adversarial, "failure"))
+
+
 def test_pairing_decides_not_interval_overlap():
     # 10/40 → 4/40: the Wilson intervals overlap, yet all 6 changed episodes went one way (p = 2/64 < 0.05)
     before, after = records(list(range(10))), records(list(range(4)))
-    f = findings(before, after)["closed_loop.adversarial.failure"]
+    f = one_rate(before, after)
     assert f["before_ci"][0] < f["after_ci"][1], "the intervals overlap"
     assert f["test"]["p_value"] == pytest.approx(2 / 2 ** 6) and f["change"] == "improvement"
+    assert "Holm" not in f["text"]
     # the same two rates, but the failures swapped episodes: 8 fixed, 2 broken → p = 0.11, no change claimed
     shuffled = records(list(range(8, 12)))
-    g = findings(before, shuffled)["closed_loop.adversarial.failure"]
+    g = one_rate(before, shuffled)
     assert (g["before"], g["after"]) == (f["before"], f["after"])
     assert (g["test"]["fixed"], g["test"]["broken"]) == (8, 2)
     assert g["test"]["p_value"] == pytest.approx(2 * (1 + 10 + 45) / 2 ** 10)
@@ -100,12 +115,13 @@ def test_failure_counts_off_road_endings_that_collision_misses():
 
 def test_driving_score_uses_the_paired_sign_test():
     before = records([])
-    after = [dict(r, progress_m=360.0) if r["scenario"] == "cut-in" and r["seed"] < 500007 else r for r in before]
+    after = [dict(r, progress_m=360.0) if r["scenario"] == "cut-in" and r["seed"] < 500012 else r for r in before]
     f = findings(before, after)["closed_loop.adversarial.driving_score"]
-    assert f["test"] == {"name": "exact sign test", "episodes": 40, "better": 7, "worse": 0,
-                         "p_value": pytest.approx(2 / 2 ** 7)}
-    assert f["change"] == "improvement" and f["after"] == pytest.approx((33 * 0.75 + 7 * 0.9) / 40)
-    few = [dict(r, progress_m=360.0) if r["scenario"] == "cut-in" and r["seed"] < 500005 else r for r in before]
+    assert f["test"] == {"name": "exact sign test", "episodes": 40, "better": 12, "worse": 0,
+                         "p_value": pytest.approx(2 / 2 ** 12), "holm_p": pytest.approx(9 * 2 / 2 ** 12),
+                         "comparisons": 9}
+    assert f["change"] == "improvement" and f["after"] == pytest.approx((28 * 0.75 + 12 * 0.9) / 40)
+    few = [dict(r, progress_m=360.0) if r["scenario"] == "cut-in" and r["seed"] < 500007 else r for r in before]
     assert findings(before, few)["closed_loop.adversarial.driving_score"]["change"] == "no significant change"
 
 
@@ -151,17 +167,18 @@ def test_headline_sentence_names_only_significant_changes():
     quiet = headline_sentence(closed_loop_findings(closed_loop_table(before), closed_loop_table(after), before,
                                                    after))
     assert quiet == ("Failure rate: no significant change in any scenario (exact McNemar on the paired episodes, "
-                     "smallest p = 1, adversarial failure rate). Nothing else changed significantly (p < 0.05; "
+                     "Holm-corrected over 9 comparisons, smallest p = 1, adversarial failure rate). Nothing else changed significantly (p < 0.05; "
                      "open loop: practical thresholds).")
     loud = records(list(range(20)))
     found = closed_loop_findings(closed_loop_table(before), closed_loop_table(loud), before, loud)
     found += open_loop_findings({"nominal-val": open_loop(0.2)}, {"nominal-val": open_loop(0.3)})
     text = headline_sentence(found)
-    assert text.startswith("Failure rate changed significantly: adversarial failure rate 0% → 50% (p = 1.9e-06), "
+    assert text.startswith("Failure rate changed significantly: adversarial failure rate 0% → 50% (Holm-corrected "
+                           "p = 1.7e-05), "
                            "a regression; cut-in failure rate 0% → 50%")
     assert "nominal failure" not in text
     also = text.split("Also significant: ")[1]
-    assert also.startswith("adversarial collision rate 0% → 50% (p = 1.9e-06), a regression;")
+    assert also.startswith("adversarial collision rate 0% → 50% (Holm-corrected p = 1.7e-05), a regression;")
     assert also.endswith("open-loop planning L2 on nominal-val (stp3, avg) 0.200 m → 0.300 m (practical threshold), "
                          "a regression.")
 

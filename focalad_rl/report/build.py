@@ -67,7 +67,7 @@ from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
 from focalad_rl.report.curves import read_training_curves
 from focalad_rl.report.document import build_document
 from focalad_rl.report.figures import headline_figure, increase_rate_figure, training_curves_figure
-from focalad_rl.report.findings import closed_loop_findings, headline_sentence, open_loop_findings
+from focalad_rl.report.findings import closed_loop_findings, decisive_p, headline_sentence, open_loop_findings
 from focalad_rl.report.html import render_html
 from focalad_rl.report.markdown import render_markdown
 from focalad_rl.report.qualitative import QualitativeConfig, contrasting_episodes, write_evidence
@@ -241,7 +241,7 @@ def build_report(before: str, after: str, baselines: dict[str, str], data: str |
 
     figures = out / "figures"
     shutil.rmtree(figures, ignore_errors=True)  # a figure an earlier build drew and this one does not is stale
-    significant = {f["id"].split(".")[1]: f["test"]["p_value"] for f in findings
+    significant = {f["id"].split(".")[1]: decisive_p(f["test"]) for f in findings
                    if f["id"].startswith("closed_loop.") and f["id"].endswith(".failure") and f["significant"]}
     roles = {s.name: s.role for s in specs}
     headline_figure(closed, metrics["order"], roles, significant, figures / "headline.png")

@@ -110,7 +110,7 @@ def _findings(m: dict[str, Any]) -> dict[str, Any]:
     rule = (f"A change is called an improvement or a regression only when it is significant. Closed-loop rates: "
             f"exact McNemar test on the episodes both policies drove (paired by scenario and seed), p < "
             f"{SIGNIFICANCE:g}; the driving score: exact sign test on the same pairs (changes under "
-            f"{100 * SCORE_TIE:g} pp are ties). Open-loop metrics: beyond "
+            f"{100 * SCORE_TIE:g} pp are ties). {_family(findings)}Open-loop metrics: beyond "
             "the seed spread when several training seeds are given, otherwise beyond a practical threshold "
             f"({thresholds}; about one to two seed standard deviations in docs/results/ablation.md). Rates "
             "carry 95% Wilson intervals; pp = percentage points.")
@@ -130,6 +130,15 @@ def _findings(m: dict[str, Any]) -> dict[str, Any]:
     if rest or not significant:
         blocks.append({"type": "findings", "items": rest})
     return {"title": "Findings: before → after", "blocks": blocks}
+
+
+def _family(findings: list[dict[str, Any]]) -> str:
+    """The sentence saying how many closed-loop tests were Holm-corrected together ("" when none were)."""
+    sizes = {f["test"]["comparisons"] for f in findings if "comparisons" in f["test"]}
+    if not sizes:
+        return ""
+    return (f"These closed-loop tests are one family: each p-value is Holm-corrected over {max(sizes)} "
+            "comparisons, and the corrected p decides. ")
 
 
 def _closed_loop(m: dict[str, Any]) -> dict[str, Any]:

@@ -73,7 +73,8 @@ def headline_figure(closed_loop: dict[str, Any], order: list[str], roles: dict[s
     Args:
         closed_loop: metrics.json's ``closed_loop`` ({"protocol", "policies": {name: {"table", ...}}}).
         order: policy names in report order; roles: name → role ("before", "after", "baseline", "reference").
-        significant: group key → McNemar p of the before→after failure change, only for significant changes.
+        significant: group key → McNemar p (Holm-corrected) of the before→after failure change, only for
+            significant changes.
     """
     policies = closed_loop["policies"]
     names = [n for n in order if n in policies]

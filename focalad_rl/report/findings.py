@@ -4,10 +4,15 @@ The rules (stated in the report's text as well):
 
 * **Closed-loop rates** (failure, collision, off-road): both policies drove the same held-out episodes, so the
   records pair up by (scenario, seed). A rate *changed* only when the exact two-sided McNemar test on the
-  episodes whose outcome differs gives p < :data:`SIGNIFICANCE` (0.05). Nothing else (overlapping intervals,
-  the size of the delta) makes a change.
+  episodes whose outcome differs gives p < :data:`SIGNIFICANCE` (0.05) after the Holm correction below.
+  Nothing else (overlapping intervals, the size of the delta) makes a change.
 * **Closed-loop driving score** (a per-episode score, not a rate): the exact two-sided sign test on the paired
   episodes whose score differs by at least :data:`SCORE_TIE` (1 pp), same level.
+* **One family**: every closed-loop test of one before/after comparison (each rate of each group and scenario,
+  the scores) is Holm-corrected over the tests that have paired episodes
+  (:func:`~focalad_rl.metrics.multiple_comparisons.holm`), so the chance that any of them is called a change
+  by noise stays at 0.05; the test dict keeps the raw ``p_value`` beside ``holm_p`` and ``comparisons``, and
+  the text says "Holm-corrected over N comparisons".
 * **Open-loop metrics** (L2, planning collision, minADE; one number per checkpoint): with several training seeds
   on a side (a list of metric dicts), a change needs the two sides' seed ranges [min, max] not to overlap
   ("beyond the seed spread"); with one checkpoint per side it needs to exceed the practical threshold of
@@ -22,8 +27,8 @@ in metrics.json; the report prints its ``text`` verbatim)::
      "delta": -0.2, "relative": -0.25 | None,
      "change": "improvement" | "regression" | "no significant change" | "undefined",
      "significant": True | False | None,          # None: undefined values
-     "test": {"name": "exact McNemar", "episodes", "fixed", "broken", "p_value"}      # rates
-           | {"name": "exact sign test", "episodes", "better", "worse", "p_value"}   # driving score
+     "test": {"name": "exact McNemar", "episodes", "fixed", "broken", "p_value"[, "holm_p", "comparisons"]}
+           | {"name": "exact sign test", "episodes", "better", "worse", "p_value"[, "holm_p", "comparisons"]}
            | {"name": "seed spread", "before_range", "after_range", "seeds": [nb, na]}
            | {"name": "practical threshold", "relative", "absolute"},
      "text": "Adversarial failure rate fell from 80% [71, 87] to 60% [50, 69] (−20 pp, −25%): significant, …"}
@@ -41,6 +46,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from focalad_rl.metrics.closed_loop import EpisodeRecord
+from focalad_rl.metrics.multiple_comparisons import holm
 
 MINUS = "\u2212"  # a real minus sign: "−50%" reads better than "-50%"
 SIGNIFICANCE = 0.05  # two-sided level of every exact test here
@@ -97,23 +103,46 @@ def closed_loop_findings(before: dict[str, Any], after: dict[str, Any], before_r
     scenarios = [(name, f"{name}", lambda t, name=name: t["scenarios"][name], lambda s, name=name: s == name)
                  for name in before["scenarios"] if name != "nominal" and name in after["scenarios"]]
 
-    def rate(group, outcome: str, label: str) -> dict[str, Any]:
+    def rate(group, outcome: str, label: str):
         key, words, pick, keep = group
         mine = [[r for r in records if keep(r["scenario"])] for records in (before_records, after_records)]
-        return rate_finding(f"closed_loop.{key}.{outcome}", f"{words} {label} rate", pick(before)[outcome],
-                            pick(after)[outcome], paired_outcomes(*mine, OUTCOMES[outcome][0]),
-                            OUTCOMES[outcome][1])
+        test = paired_outcomes(*mine, OUTCOMES[outcome][0])
+        return test, lambda: rate_finding(f"closed_loop.{key}.{outcome}", f"{words} {label} rate",
+                                          pick(before)[outcome], pick(after)[outcome], test, OUTCOMES[outcome][1])
 
-    out = [rate(g, "failure", "failure") for g in groups + scenarios]
-    for group in groups:
-        out.append(rate(group, "collision", "collision"))
-        out.append(rate(group, "off_road", "off-road"))
-    for key, words, pick, keep in groups:
+    def score(group):
+        key, words, pick, keep = group
         mine = [[r for r in records if keep(r["scenario"])] for records in (before_records, after_records)]
-        out.append(score_finding(f"closed_loop.{key}.driving_score", f"{words} driving score",
-                                 pick(before)["driving_score"], pick(after)["driving_score"],
-                                 paired_scores(*mine)))
-    return out
+        test = paired_scores(*mine)
+        return test, lambda: score_finding(f"closed_loop.{key}.driving_score", f"{words} driving score",
+                                           pick(before)["driving_score"], pick(after)["driving_score"], test)
+
+    planned = [rate(g, "failure", "failure") for g in groups + scenarios]
+    for group in groups:
+        planned += [rate(group, "collision", "collision"), rate(group, "off_road", "off-road")]
+    planned += [score(group) for group in groups]
+    holm_correct([test for test, _ in planned])  # one family: every paired test of this comparison
+    return [build() for _, build in planned]
+
+
+def holm_correct(tests: Sequence[dict[str, Any]]) -> None:
+    """Add ``"holm_p"`` (Holm-adjusted p) and ``"comparisons"`` (family size) to every test in ``tests`` that
+    has paired episodes; those without are not tested and stay out of the family. Changes the dicts in place."""
+    family = [t for t in tests if t["episodes"]]
+    adjusted, _ = holm([t["p_value"] for t in family], SIGNIFICANCE)
+    for test, p in zip(family, adjusted, strict=True):
+        test["holm_p"], test["comparisons"] = p, len(family)
+
+
+def decisive_p(test: dict[str, Any]) -> float:
+    """The p-value a finding is judged by: Holm-adjusted when the test belongs to a family, else the raw one."""
+    return test.get("holm_p", test["p_value"])
+
+
+def _holm_words(test: dict[str, Any]) -> str:
+    if "holm_p" not in test:
+        return ""
+    return f", Holm-corrected over {test['comparisons']} comparisons p = {test['holm_p']:.2g}"
 
 
 def open_loop_findings(before: Mapping[str, Mapping[str, float]] | Sequence[Mapping[str, Mapping[str, float]]],
@@ -144,9 +173,11 @@ def headline_sentence(findings: list[dict[str, Any]]) -> str:
     if moved:
         text = "Failure rate changed significantly: " + "; ".join(_short(f) for f in moved) + "."
     elif tested:
-        smallest = min(tested, key=lambda f: f["test"]["p_value"])
+        smallest = min(tested, key=lambda f: decisive_p(f["test"]))
+        family = (f"Holm-corrected over {smallest['test']['comparisons']} comparisons, "
+                  if "holm_p" in smallest["test"] else "")
         text = (f"Failure rate: no significant change in any scenario (exact McNemar on the paired episodes, "
-                f"smallest p = {smallest['test']['p_value']:.2g}, {smallest['subject']}).")
+                f"{family}smallest p = {decisive_p(smallest['test']):.2g}, {smallest['subject']}).")
     else:
         text = "Failure rate: not tested, before and after share no closed-loop episode."
     if others:
@@ -197,14 +228,14 @@ def rate_finding(key: str, subject: str, before: dict[str, Any], after: dict[str
     finding = _compare(key, subject, before["rate"], after["rate"], "lower", "%", "closed loop")
     finding["before_ci"], finding["after_ci"] = list(before["ci"]), list(after["ci"])
     finding["test"] = test
-    _judge(finding, test["p_value"] < SIGNIFICANCE)
+    _judge(finding, decisive_p(test) < SIGNIFICANCE)
     if test["episodes"] == 0:
         evidence = "no paired episodes, so not tested"
     elif not (test["fixed"] or test["broken"]):
         evidence = f"paired over {test['episodes']} episodes: none changed outcome"
     else:
         evidence = (f"paired over {test['episodes']} episodes: {test['fixed']} no longer {verb}, "
-                    f"{test['broken']} newly {verb}, exact McNemar p = {test['p_value']:.2g}")
+                    f"{test['broken']} newly {verb}, exact McNemar p = {test['p_value']:.2g}{_holm_words(test)}")
     finding["text"] = _sentence(finding, 0, evidence)
     return finding
 
@@ -214,12 +245,13 @@ def score_finding(key: str, subject: str, before: float | None, after: float | N
     """A closed-loop mean score (fraction, higher is better) judged by the paired sign ``test``."""
     finding = _compare(key, subject, before, after, "higher", "%", "closed loop")
     finding["test"] = test
-    _judge(finding, test["p_value"] < SIGNIFICANCE)
+    _judge(finding, decisive_p(test) < SIGNIFICANCE)
     if test["episodes"] == 0:
         evidence = "no paired episodes, so not tested"
     else:
         evidence = (f"paired over {test['episodes']} episodes: {test['better']} scored higher, {test['worse']} "
-                    f"lower by at least {100 * SCORE_TIE:g} pp, exact sign test p = {test['p_value']:.2g}")
+                    f"lower by at least {100 * SCORE_TIE:g} pp, exact sign test p = {test['p_value']:.2g}"
+                    f"{_holm_words(test)}")
     finding["text"] = _sentence(finding, 0, evidence)
     return finding
 
@@ -320,7 +352,9 @@ def _short(f: dict[str, Any]) -> str:
     digits = 0 if f["unit"] == "%" else 3
     change = f"{f['subject']} {_value(f['before'], f['unit'], digits)} → {_value(f['after'], f['unit'], digits)}"
     test = f["test"]
-    if "p_value" in test:
+    if "holm_p" in test:
+        change += f" (Holm-corrected p = {test['holm_p']:.2g})"
+    elif "p_value" in test:
         change += f" (p = {test['p_value']:.2g})"
     else:
         change += f" ({test['name']})"
