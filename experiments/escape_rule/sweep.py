@@ -19,7 +19,7 @@ from focalad_rl.evaluation.escape_rule import EscapeRulePolicy
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.evaluation.protocol import BLOCKS
 
-SETTINGS = ((1.0, 4), (2.0, 4), (3.0, 4), (2.0, 2))  # (ttc s, hold decisions)
+SETTINGS = "1:4,2:4,3:4,2:2"  # ttc s : hold decisions, the first round
 
 
 def main() -> None:
@@ -28,13 +28,16 @@ def main() -> None:
     parser.add_argument("--difficulty", type=float, default=1.0)
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--checkpoint", default="pretrained/focalad-highway")
+    parser.add_argument("--settings", default=SETTINGS, help="TTC:HOLD,... (s : decisions)")
+    parser.add_argument("--suites", default="adversarial", help="closed-loop suites, comma-separated")
     parser.add_argument("--out", required=True)
     args = parser.parse_args()
+    settings = [(float(t), int(h)) for t, h in (item.split(":") for item in args.settings.split(","))]
     policies = [FocalADPolicy(args.checkpoint, name="pretrained-plan")]
     policies += [EscapeRulePolicy(args.checkpoint, ttc=ttc, hold=hold, name=f"escape-ttc{ttc:g}-hold{hold}")
-                 for ttc, hold in SETTINGS]
+                 for ttc, hold in settings]
     start = time.perf_counter()
-    result = compare_closed_loop(policies, ("adversarial",), args.episodes, BLOCKS["validation"].closed_loop[0],
+    result = compare_closed_loop(policies, args.suites.split(","), args.episodes, BLOCKS["validation"].closed_loop[0],
                                  args.difficulty, workers=args.workers)
     result["wall_s"] = round(time.perf_counter() - start, 1)
     result["command"] = ("experiments/escape_rule/sweep.py " + " ".join(
@@ -42,11 +45,12 @@ def main() -> None:
     with open(args.out, "w") as f:
         json.dump(result, f, indent=1, allow_nan=False)
     scenarios = result["protocol"]["scenarios"]
-    print("| policy | " + " | ".join(scenarios) + " | pooled | s/episode |")
+    print("| policy | " + " | ".join(scenarios) + " | pooled adversarial | s/episode |")
     print("|---|" + "---:|" * (len(scenarios) + 2))
     for name, p in result["policies"].items():
         table = p["table"]
-        cells = [_rate(table["scenarios"][s]["failure"]) for s in scenarios] + [_rate(table["adversarial"]["failure"])]
+        cells = [_rate(table["scenarios"][s]["failure"]) for s in scenarios]
+        cells.append(_rate(table["adversarial"]["failure"]) if table["adversarial"]["n"] else "-")
         print(f"| {name} | " + " | ".join(cells) + f" | {p['wall_s'] / len(p['records']):.2f} |")
     print(f"\n{result['wall_s']} s in all")
 
