@@ -16,6 +16,8 @@ adapter                     env_config                                   action
 :class:`LookaheadExpertPo…  ``{}``                                       [12] the expert's path in a copy of the
                                                                          simulator (privileged: act(obs, env))
 :class:`FocalADPolicy`      ``{}``                                       [12] argmax plan mode's waypoints
+:class:`EscapeRulePolicy`   ``{}``                                       [12] the pretrained plan, one lane over
+                                                                         when a car closes fast (escape_rule.py)
 :class:`SB3Policy`          ``{}`` or ``{"action": DiscreteMetaAction}``  [12] waypoints, or a meta-action index
 ==========================  ===========================================  ===========================================
 """

@@ -23,6 +23,7 @@ from focalad_rl.evaluation.closed_loop import (
     held_out_seeds,
     suite_scenarios,
 )
+from focalad_rl.evaluation.escape_rule import DEFAULT_CHECKPOINT
 from focalad_rl.evaluation.policies import BASELINE_NAMES, SB3Policy, policy_from_spec
 from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 from focalad_rl.report.cache import EvaluationCache, checkpoint_fingerprint, dataset_fingerprint, file_sha256
@@ -84,7 +85,8 @@ class PolicySpec:
             export = path if path.is_dir() else path.parent  # the safe export: weights + spec
             return {"kind": "sb3", "weights_sha256": file_sha256(export / SB3Policy.WEIGHTS_FILE),
                     "spec_sha256": file_sha256(export / SB3Policy.SPEC_FILE)}
-        return {"kind": "reference", "policy": self.source, "version": focalad_rl.__version__}
+        plan = {"plan": checkpoint_fingerprint(DEFAULT_CHECKPOINT)} if self.source == "escape-rule" else {}
+        return {"kind": "reference", "policy": self.source, "version": focalad_rl.__version__, **plan}
 
     def evaluable(self):
         """The closed-loop adapter (:mod:`focalad_rl.evaluation.policies`), named ``self.name``."""
