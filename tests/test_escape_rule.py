@@ -120,3 +120,13 @@ def test_escape_rule_and_idm_mobil_are_baselines_by_name():
     assert isinstance(mobil, IDMPlannerPolicy) and mobil.lane_change and mobil.name == "idm-mobil-planner"
     with pytest.raises(ValueError, match="ttc"):
         EscapeRulePolicy(ttc=0.0)
+
+
+def test_an_abandoned_change_may_start_again_at_once(road, checkpoint):
+    rule = EscapeRulePolicy(checkpoint, ttc=2.0, hold=3)
+    keep = LANE_OPTIONS.index("keep")
+    first = rule.decide(S.scene_from_observation(placed(road, [(-12.0, 0, 10.0), (30.0, 1, 0.0)])))
+    assert LANE_OPTIONS[first] == "right"
+    blocked = placed(road, [(-12.0, 0, 10.0), (0.0, -1, 0.0), (0.0, 1, 0.0)])  # a car moved in beside on each side
+    assert rule.decide(S.scene_from_observation(blocked)) == keep  # abandoned
+    assert rule.decide(S.scene_from_observation(placed(road, [(-12.0, 0, 10.0)]))) != keep  # no pause after that

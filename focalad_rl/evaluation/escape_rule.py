@@ -14,8 +14,9 @@ closes fast, moves that plan one lane over, exactly as a lane-changing refinemen
 
 A change is held like a real one: the same side is chosen on the following decisions until the ego crosses into
 the target lane (its lane offset jumps by more than half a lane), for at most ``hold`` decisions, and it is
-abandoned as soon as the target lane stops being available and safe. After a change ends no new one starts for
-``hold`` decisions, so the rule does not swerve back and forth.
+abandoned as soon as the target lane stops being available and safe (a new change may start at the next
+decision). After a change arrives or runs out of time no new one starts for ``hold`` decisions, so the rule does
+not swerve back and forth.
 
 Thresholds (``ttc``, ``hold``) were chosen on the validation block (experiments/escape_rule/README.md).
 """
@@ -114,8 +115,10 @@ class EscapeRulePolicy:
         gaps = lane_gaps(scene)
         allowed = lane_availability(scene["map"], scene["map_valid"], scene["ego_status"]) & safe_lanes(gaps)
         if self._lane != _KEEP:
-            if crossed or self._held >= self.hold or not bool(allowed[self._lane]):
-                self._lane, self._pause = _KEEP, self.hold  # arrived, held long enough, or the lane closed
+            if crossed or self._held >= self.hold:
+                self._lane, self._pause = _KEEP, self.hold  # arrived or held long enough: settle first
+            elif not bool(allowed[self._lane]):
+                self._lane = _KEEP  # the target lane closed: back to the plan, free to try again
             else:
                 self._held += 1
                 return self._lane
