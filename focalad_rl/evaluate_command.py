@@ -169,7 +169,7 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
             raise ValueError(f"--closed-loop {files[0]}: a scenario file is replayed alone, not with other suites")
         mined = load_scenario_file(files[0]) if files else None
         if protocol is not None:
-            _check_protocol(protocol, config, mined, files)
+            _check_protocol(protocol, config, mined)
         if not files:
             suite_scenarios(suites)
             held_out_seeds(config.episodes_per_scenario, config.seed_base, protocol == "test")
@@ -185,7 +185,7 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
                                allow_test=protocol == "test")
 
 
-def _check_protocol(protocol: str, config: ClosedLoopConfig, mined: dict | None, files: list[str]) -> None:
+def _check_protocol(protocol: str, config: ClosedLoopConfig, mined: dict | None) -> None:
     """Point ``config`` at the block's closed-loop seeds; refuse a test run that is too small, or a scenario
     file mined on another block's bases (ValueError, one line)."""
     if mined is not None:
@@ -233,19 +233,26 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
     run_dir.write_metrics(metrics)
     print(f"\nmetrics: {run_dir.metrics_path}")
     if args.closed_loop and getattr(args, "protocol", None) == "test":
-        p = metrics["closed_loop"]["protocol"]
-        seeds = p.get("seeds") and next(iter(p["seeds"].values()))
-        tested = [("--checkpoint", args.checkpoint, FocalADPolicy(args.checkpoint)),
-                  *(("--baselines", item, policy) for item, (_, policy) in
-                    zip(args.baselines, parse_baselines(args.baselines)))]
-        who = [{"spec": f"{flag} {spec}", "name": policy.name, "weights_sha256": tested_weights(policy)}
-               for flag, spec, policy in tested]
-        low, high = p["search"]["base_seeds"] if "search" in p else (seeds[0], seeds[-1] + 1)
-        entry = log_entry("evaluate", who, args.closed_loop, p.get("difficulty"),
-                               p.get("episodes_per_scenario", p.get("episodes")), run_dir.metrics_path,
-                               [low, high - 1])
-        print(f"test log: {append_test_log(args.test_log, entry)}")
+        print(f"test log: {_log_test_run(args, metrics['closed_loop']['protocol'], run_dir.metrics_path)}")
     return 0
+
+
+def _log_test_run(args, protocol: dict[str, Any], output) -> Path:
+    """Append this run of the test block to ``args.test_log``: the checkpoint and every baseline with its
+    weights' sha256, and what was played (suites, or a mined file's bases)."""
+    tested = [("--checkpoint", args.checkpoint, FocalADPolicy(args.checkpoint)),
+              *(("--baselines", item, policy) for item, (_, policy) in
+                zip(args.baselines, parse_baselines(args.baselines), strict=True))]
+    who = [{"spec": f"{flag} {spec}", "name": policy.name, "weights_sha256": tested_weights(policy)}
+           for flag, spec, policy in tested]
+    if "search" in protocol:  # a replayed scenario file: its base seeds
+        low, high = protocol["search"]["base_seeds"]
+    else:
+        seeds = next(iter(protocol["seeds"].values()))
+        low, high = seeds[0], seeds[-1] + 1
+    entry = log_entry("evaluate", who, args.closed_loop, protocol.get("difficulty"),
+                      protocol.get("episodes_per_scenario", protocol.get("episodes")), output, [low, high - 1])
+    return append_test_log(args.test_log, entry)
 
 
 def tested_weights(policy) -> str | None:

@@ -28,6 +28,7 @@ from typing import Any
 
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.evaluate_command import tested_weights
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, suite_scenarios
 from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
 from focalad_rl.evaluation.policies import policy_from_spec
@@ -38,7 +39,7 @@ from focalad_rl.evaluation.protocol import (
     check_mining_seeds,
     log_entry,
 )
-from focalad_rl.evaluation.scenario_file import scenario_file, weights_sha256
+from focalad_rl.evaluation.scenario_file import scenario_file
 from focalad_rl.runs import write_json_atomic
 from focalad_rl.scene import SCENARIOS
 
@@ -123,7 +124,7 @@ def run(args, config: MineConfig, run_dir) -> int:
     print(format_asr_table(data["asr"]))
     print(f"\n{len(data['scenarios'])} certified scenarios in {out} ({result['wall_s']:.0f} s)")
     if getattr(args, "protocol", None) == "test":
-        who = [{"spec": f"--policy {args.policy}", "name": policy.name, "weights_sha256": weights_sha256(policy)}]
+        who = [{"spec": f"--policy {args.policy}", "name": policy.name, "weights_sha256": tested_weights(policy)}]
         entry = log_entry("mine", who, scenarios, None, len(seeds), out, seeds)
         print(f"test log: {append_test_log(args.test_log, entry)}")
     return 0

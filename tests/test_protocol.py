@@ -7,6 +7,7 @@ import datetime
 import itertools
 import json
 import subprocess
+from pathlib import Path
 
 import pytest
 import torch
@@ -15,6 +16,7 @@ from focalad_rl import evaluate_command
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.data.shards import sha256_file
+from focalad_rl.evaluation.escape_rule import DEFAULT_CHECKPOINT
 from focalad_rl.evaluation.mining import SEED_RANGES
 from focalad_rl.evaluation.protocol import (
     BLOCKS,
@@ -84,7 +86,7 @@ def test_protocol_test_appends_one_log_line_per_run(tiny_checkpoint, tmp_path, m
     before = datetime.datetime.now(datetime.UTC).replace(microsecond=0)
     for run in ("a", "b"):
         assert main(["evaluate", "--checkpoint", str(tiny_checkpoint), "--closed-loop", "nominal", "--episodes",
-                     "1", "--baselines", "constant-velocity", "--protocol", "test", "--test-log", str(log),
+                     "1", "--baselines", "constant-velocity", "escape-rule", "--protocol", "test", "--test-log", str(log),
                      "--set", "closed_loop.duration=2", "--out", str(tmp_path / run)]) == 0
     lines = [json.loads(line) for line in log.read_text().splitlines()]
     assert len(lines) == 2
@@ -95,7 +97,9 @@ def test_protocol_test_appends_one_log_line_per_run(tiny_checkpoint, tmp_path, m
     assert entry["policies"] == [
         {"spec": f"--checkpoint {tiny_checkpoint}", "name": "tiny",
          "weights_sha256": sha256_file(tiny_checkpoint / "model.safetensors")},
-        {"spec": "--baselines constant-velocity", "name": "constant-velocity", "weights_sha256": None}]
+        {"spec": "--baselines constant-velocity", "name": "constant-velocity", "weights_sha256": None},
+        {"spec": "--baselines escape-rule", "name": "escape-rule",  # the rule drives this checkpoint's plan
+         "weights_sha256": sha256_file(Path(DEFAULT_CHECKPOINT) / "model.safetensors")}]
     assert entry["command"] == "evaluate" and entry["suites"] == ["nominal"]
     assert entry["difficulty"] == 0.5 and entry["episodes_per_scenario"] == 1
     assert entry["seeds"] == [800_000, 800_001] and entry["output"] == str(tmp_path / "b" / "metrics.json")
