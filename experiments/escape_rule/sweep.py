@@ -43,7 +43,7 @@ def main() -> None:
     result["command"] = ("experiments/escape_rule/sweep.py " + " ".join(
         f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()))
     with open(args.out, "w") as f:
-        json.dump(result, f, indent=1, allow_nan=False)
+        json.dump(result, f, separators=(",", ":"), allow_nan=False)
     scenarios = result["protocol"]["scenarios"]
     print("| policy | " + " | ".join(scenarios) + " | pooled adversarial | s/episode |")
     print("|---|" + "---:|" * (len(scenarios) + 2))

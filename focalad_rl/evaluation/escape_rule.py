@@ -44,7 +44,7 @@ from focalad_rl.model.refinement import (
 from focalad_rl.process_setup import resolve_device
 
 DEFAULT_CHECKPOINT = "pretrained/focalad-highway"
-DEFAULT_TTC = 2.0  # s
+DEFAULT_TTC = 6.0  # s (the validation sweep, experiments/escape_rule/README.md)
 DEFAULT_HOLD = 4  # decisions (2 s: the refinement's lane-change blend time)
 _OFFSET = S.EGO_STATUS_NAMES.index("lane_offset")
 _KEEP = LANE_OPTIONS.index("keep")
