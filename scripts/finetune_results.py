@@ -87,20 +87,27 @@ def main() -> None:
             continue
         lines.append(f"| {name} | {pct(n['failure'])} | {num(n['progress_m'], 0)} | {num(n['driving_score'])} |")
     if args.paired:
+        from focalad_rl.metrics.multiple_comparisons import holm
         from focalad_rl.report.findings import paired_outcomes
 
-        lines += ["", "## Paired failure differences (exact McNemar on the same episodes, significant at p < 0.05)",
-                  "", "| A → B | episodes | A failed, B not | B failed, A not | p | significant |", "|---|---:|---:|---:|---:|---|"]
+        rows = []  # (label, test): every pair and group of this file is one family
         for pair in args.paired:
             a, b = pair.split(":")
             for group, keep in (("adversarial", lambda r: r["scenario"] != "nominal"),
                                 ("nominal", lambda r: r["scenario"] == "nominal")):
                 if not any(keep(r) for r in policies[a]["records"]):
                     continue  # e.g. no nominal episodes in a mined set
-                test = paired_outcomes([r for r in policies[a]["records"] if keep(r)],
-                                       [r for r in policies[b]["records"] if keep(r)], "failure")
-                lines.append(f"| {a} → {b}, {group} | {test['episodes']} | {test['fixed']} | {test['broken']} | "
-                             f"{test['p_value']:.3g} | {'yes' if test['p_value'] < 0.05 else 'no'} |")
+                rows.append((f"{a} → {b}, {group}",
+                             paired_outcomes([r for r in policies[a]["records"] if keep(r)],
+                                             [r for r in policies[b]["records"] if keep(r)], "failure")))
+        adjusted, significant = holm([test["p_value"] for _, test in rows])
+        lines += ["", (f"## Paired failure differences (exact McNemar on the same episodes; Holm-corrected over the "
+                      f"{len(rows)} comparisons of this table, significant at corrected p < 0.05)"), "",
+                  "| A → B | episodes | A failed, B not | B failed, A not | p | Holm p | significant |",
+                  "|---|---:|---:|---:|---:|---:|---|"]
+        for (label, test), p_holm, yes in zip(rows, adjusted, significant, strict=True):
+            lines.append(f"| {label} | {test['episodes']} | {test['fixed']} | {test['broken']} | "
+                         f"{test['p_value']:.3g} | {p_holm:.3g} | {'yes' if yes else 'no'} |")
     for path in args.ppo:
         run = json.loads(path.read_text())
         last = run["history"][-1]
