@@ -52,8 +52,8 @@ class PoolConfig:
     workers: int = param(1, low=1, high=64, doc="mining processes (1: in the training process)")
     background: bool = param(False, doc="refresh in a spawned process while training goes on, off the critical "
                                         "path (the pool then lags by the refresh's duration; a refresh due while "
-                                        "one is in flight is skipped and counted); false: training waits for "
-                                        "each refresh")
+                                        "the last is still mining waits for it, and the wait is logged as "
+                                        "pool_blocking_s); false: training waits for each refresh")
 
 
 class AdversaryPool:
@@ -69,7 +69,6 @@ class AdversaryPool:
         self.duration = float(duration)
         self.entries: list[dict[str, Any]] = []
         self.refreshes: list[dict[str, Any]] = []
-        self.skipped = 0  # background refreshes skipped because the previous one was still mining
         self._executor: ProcessPoolExecutor | None = None
         self._pending = None  # (future, iteration, start time, blocking seconds) of a background refresh
 
@@ -98,13 +97,10 @@ class AdversaryPool:
         return self._integrate(result, iteration, time.perf_counter() - start, time.perf_counter() - start)
 
     def refresh_in_background(self, model, iteration: int, extra_modules: dict | None = None,
-                              meta: dict | None = None) -> bool:
-        """Snapshot the weights now and mine them in a spawned process; False (and counted) when a refresh is
-        still in flight. :meth:`poll` folds a finished one into the pool."""
-        self.poll()
-        if self._pending is not None:
-            self.skipped += 1
-            return False
+                              meta: dict | None = None) -> None:
+        """Snapshot the weights now and mine them in a spawned process (after the previous refresh, waited for if
+        it is still mining); :meth:`poll` folds a finished one into the pool."""
+        self.poll(wait=True)
         if self._executor is None:  # spawn: a fork of a process running torch threads can deadlock
             self._executor = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
         start = time.perf_counter()
@@ -113,7 +109,6 @@ class AdversaryPool:
                                        self.base_seeds(len(self.refreshes)), self.config.budget, self.duration,
                                        self.config.workers, 1)
         self._pending = (future, iteration, start, time.perf_counter() - start)
-        return True
 
     def poll(self, wait: bool = False) -> dict[str, Any] | None:
         """Fold a finished background refresh into the pool (``wait``: block until it finishes); its stats or
@@ -124,7 +119,9 @@ class AdversaryPool:
         if not (wait or future.done()):
             return None
         self._pending = None
+        waiting = time.perf_counter()
         result = future.result()  # a worker's exception surfaces here, in the training process
+        blocking += time.perf_counter() - waiting
         return self._integrate(result, iteration, time.perf_counter() - start, blocking)
 
     def close(self) -> None:
@@ -163,8 +160,7 @@ class AdversaryPool:
             return {}
         last = self.refreshes[-1]
         return {"pool_size": float(last["pool_size"]), "pool_asr": float(last["asr"]),
-                "pool_refresh_s": float(last["wall_s"]), "pool_blocking_s": float(last["blocking_s"]),
-                "pool_skipped": float(self.skipped)}
+                "pool_refresh_s": float(last["wall_s"]), "pool_blocking_s": float(last["blocking_s"])}
 
 
 def mine_snapshot(snapshot: Path, scenarios, seeds, budget: int, duration: float, workers: int, threads: int

@@ -287,8 +287,9 @@ def test_difficulties_give_each_training_env_its_own_difficulty():
     assert shipped.ppo == dataclasses.replace(pooled.ppo, head=dataclasses.replace(pooled.ppo.head, **readings))
     assert shipped.pool == pooled.pool
     scene = load_config(FinetuneConfig, "configs/finetune_scene.yaml")  # the same recipe, reading only FocalAD
-    assert scene.ppo.head.scene_only() and scene.ppo.head.lane_change and scene.pool == shipped.pool
-    assert dataclasses.replace(scene.ppo, head=shipped.ppo.head) == shipped.ppo
+    assert scene.ppo.head.scene_only() and scene.ppo.head.lane_change and scene.pool.background
+    assert dataclasses.replace(scene.pool, background=False) == shipped.pool
+    assert dataclasses.replace(scene.ppo, head=shipped.ppo.head) == shipped.ppo and scene.ppo.head.action == "executed"
     e2e = load_config(FinetuneConfig, "configs/finetune_e2e.yaml")  # ... and FocalAD itself learning
     assert e2e.ppo.head.trained_backbone_parts() == ("encoder", "elai", "planner") and e2e.ppo.bc_coeff > 0
     assert dataclasses.replace(e2e.ppo.head, train=["head"]) == scene.ppo.head and e2e.env == scene.env
