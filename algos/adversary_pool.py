@@ -28,11 +28,11 @@ import torch
 
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.config import ConfigError, param
+from focalad_rl.envs.registry import ADVERSARIAL
 from focalad_rl.evaluation.mining import SEED_RANGES, mine
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.runs import write_json_atomic
 
-ADVERSARIAL = ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
 POOL_FORMAT = {"format": "focalad-adversary-pool", "version": 1}
 
 

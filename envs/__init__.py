@@ -2,7 +2,8 @@
 
 This folder sits at the repository's top level but is installed as ``focalad_rl.envs`` through
 ``[tool.setuptools.package-dir]`` in pyproject.toml; ``import envs`` is deliberately not possible, since that
-name belongs to an unrelated PyPI package. Importing it registers the ``focalad/*`` gymnasium ids::
+name belongs to an unrelated PyPI package. Importing it registers every scenario of ``envs/scenarios/`` and its
+``focalad/<name>-v0`` gymnasium id (the registry: envs/registry.py)::
 
     import gymnasium as gym
     import focalad_rl.envs
@@ -13,26 +14,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from focalad_rl import scene as S
+from focalad_rl.envs import scenarios  # noqa: F401  (registers every scenario and its focalad/* id)
+from focalad_rl.envs.registry import ADVERSARIAL, SCENARIOS, SUITE_IDS
 
-#: env class (in envs/scenarios.py) of each registered scenario; the names come from the registry in scene.py
-_CLASS_NAMES = {
-    "nominal": "NominalEnv",
-    "cut-in": "CutInEnv",
-    "sudden-brake": "SuddenBrakeEnv",
-    "tailgate": "TailgateEnv",
-    "blind-spot": "BlindSpotEnv",
-    "merge": "MergeEnv",
-    S.MIXTURE: "AdversarialMixtureEnv",
-}
-SUITE_IDS = S.SUITE_IDS
-_ENTRY = {S.env_id(name): _CLASS_NAMES[name] for name in (*S.SCENARIOS, S.MIXTURE)}
-
-
-def _register() -> None:
-    for env_id, cls in _ENTRY.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point=f"focalad_rl.envs.scenarios:{cls}")
+__all__ = ["ADVERSARIAL", "SCENARIOS", "SUITE_IDS", "make"]
 
 
 def make(env_id: str, **kwargs):
@@ -40,6 +25,3 @@ def make(env_id: str, **kwargs):
     if env_id not in SUITE_IDS:
         raise ValueError(f"unknown scenario id '{env_id}' (known: {', '.join(SUITE_IDS)})")
     return gym.make(env_id, **kwargs)
-
-
-_register()

@@ -20,7 +20,7 @@ import math
 import os
 from pathlib import Path
 
-from focalad_rl.envs.adversaries import PARAMS
+from focalad_rl.envs.registry import PARAMS
 
 FORMAT = "focalad-adversary-pool"
 VERSION = 1

@@ -17,21 +17,22 @@ from highway_env.envs.common.action import action_factory
 from highway_env.envs.common.observation import observation_factory
 
 from focalad_rl import scene as S
-from focalad_rl.envs import adversaries, rewards
+from focalad_rl.envs import adversaries, registry, rewards
 from focalad_rl.envs.actions import TrajectoryAction, check_trajectory
 from focalad_rl.envs.config import SECTIONS, check_config_type, check_env_config, default_env_config
 from focalad_rl.envs.ego import EgoVehicle
 from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle, velocity_xy
 from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, stock_velocity_xy, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
+from focalad_rl.envs.placement import EGO_START_X
 from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane
-from focalad_rl.envs.setups import EGO_START_X, SETUPS, ramp_for
 
 
 class FocalADEnv(AbstractEnv):
-    """Base class of the suite; subclasses set ``SCENARIO`` (its setup: ``SETUPS[SCENARIO]``, envs/setups.py)."""
+    """Base class of the suite; a scenario's class (envs/scenarios/) sets ``SCENARIO``, its
+    :class:`~focalad_rl.envs.registry.Scenario` (setup, adversary ranges)."""
 
-    SCENARIO = "nominal"
+    SCENARIO: registry.Scenario | None = None
 
     @classmethod
     def default_config(cls) -> dict:
@@ -81,14 +82,14 @@ class FocalADEnv(AbstractEnv):
         # its own stream from the seed, so turning lapses on leaves the traffic of an episode unchanged
         self.lapse_rng = np.random.default_rng([int(self._episode_seed or 0), 0x1A95E])
         self._lapse_end: float | None = None
-        scenario = self._draw_scenario(rng)
-        params = {} if scenario == "nominal" else adversaries.sample_params(
-            scenario, self.config["difficulty"], rng, self.config["adversary"].get(scenario, {})
+        setup = self._draw_scenario(rng)
+        scenario = setup.name
+        params = {} if not setup.adversarial else adversaries.sample_params(
+            setup, self.config["difficulty"], rng, self.config["adversary"].get(scenario, {})
             if _nested(self.config["adversary"]) else self.config["adversary"])
         self.scenario = scenario
-        setup = SETUPS[scenario]
         self.road = build_road(self.config["lanes_count"], self.config["speed_limit"], rng,
-                               ramp=ramp_for(self, scenario, params))
+                               ramp=setup.ramp(self, params) if setup.ramp is not None else None)
         self.road.np_random = rng
         ego_lane = setup.ego_lane(self, rng)
         self.vehicle = self._make_ego(ego_lane)
@@ -104,7 +105,7 @@ class FocalADEnv(AbstractEnv):
             enable_fast_simulation(self.road)
         self._warm_up()
 
-    def _draw_scenario(self, rng: np.random.Generator) -> str:
+    def _draw_scenario(self, rng: np.random.Generator) -> registry.Scenario:
         return self.SCENARIO
 
     def _make_ego(self, lane: int) -> EgoVehicle:
@@ -240,7 +241,7 @@ class FocalADEnv(AbstractEnv):
         info.update({
             "crashed": np.bool_(ego.crashed),  # a numpy scalar, so torchrl's info reader can store it
             "scenario": self.scenario,
-            "scenario_index": S.SCENARIOS.index(self.scenario),
+            "scenario_index": registry.SCENARIOS.index(self.scenario),
             "adversary": {"id": self.ground_truth.adversary_id, **self.ground_truth.adversary_params},
             "time": float(self.time),
             "distance": float(ego.position[0] - self._start_x),  # m along the road since the first decision

@@ -32,8 +32,9 @@ from matplotlib import font_manager
 from PIL import Image, ImageDraw, ImageFont
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
+from focalad_rl.envs.registry import SCENARIOS
 from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
-from focalad_rl.scene import SCENARIOS, env_id
+from focalad_rl.scene import env_id
 
 ADVERSARY_COLOR = (230, 40, 40)
 SUPPORT_COLOR = (240, 150, 40)  # the blocking / slowing cars that set the trap

@@ -25,12 +25,12 @@ from typing import Any
 
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.envs.registry import ADVERSARIAL
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, suite_scenarios
 from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
 from focalad_rl.evaluation.policies import policy_from_spec
 from focalad_rl.evaluation.scenario_file import scenario_file
 from focalad_rl.runs import write_json_atomic
-from focalad_rl.scene import SCENARIOS
 
 #: ``--out`` names the scenario file, not the run directory (see focalad_rl/cli.py)
 OUT_IS_FILE = True
@@ -84,7 +84,7 @@ def run(args, config: MineConfig, run_dir) -> int:
         scenarios = suite_scenarios(args.scenarios)
         if "nominal" in scenarios:
             raise ValueError("--scenarios: nominal has no adversary to mine (use adversarial or "
-                             f"{', '.join(s for s in SCENARIOS if s != 'nominal')})")
+                             f"{', '.join(ADVERSARIAL)})")
         seeds = parse_seed_range(args.base_seeds)
         if args.budget < 1 or args.workers < 1:
             raise ValueError(f"--budget ({args.budget}) and --workers ({args.workers}) must be at least 1")

@@ -61,11 +61,10 @@ FUTURE_FEATURES = 5
 AGENT_FEATURE_NAMES = ("x", "y", "cos_h", "sin_h", "vx", "vy", "length", "width")
 EGO_STATUS_NAMES = ("speed", "acceleration", "yaw_rate", "lane_offset", "lane_heading", "speed_limit")
 
-#: The scenario registry: scenario types, in a fixed order; ``meta["scenario"]`` stores the index. Everything
-#: else that names scenarios derives from it or is checked against it (tests/test_scene.py): the gymnasium ids
-#: (``envs.SUITE_IDS``), their env classes (``envs/scenarios.ENV_CLASSES``) and setups (``envs/setups.SETUPS``).
+#: The shipped scenarios, in a fixed order: ``meta["scenario"]`` of a stored sample is the index. The scenario
+#: registry (envs/registry.py) registers these first, in this order, and checks it; a scenario added there takes
+#: the next index. Everything that lists scenarios reads the registry.
 SCENARIOS = ("nominal", "cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
-ADVERSARIAL_SCENARIOS = SCENARIOS[1:]
 #: the per-episode mixture: nominal, or one of the adversarial scenarios (``focalad/adversarial-v0``)
 MIXTURE = "adversarial"
 
@@ -73,10 +72,6 @@ MIXTURE = "adversarial"
 def env_id(scenario: str) -> str:
     """The registered gymnasium id of a scenario type or the mixture, e.g. ``cut-in`` → ``focalad/cut-in-v0``."""
     return f"focalad/{scenario}-v0"
-
-
-#: every registered id, the mixture last
-SUITE_IDS = tuple(env_id(name) for name in (*SCENARIOS, MIXTURE))
 
 
 @dataclass(frozen=True)

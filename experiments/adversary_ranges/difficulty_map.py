@@ -10,7 +10,21 @@ maps d → d.
 
 from __future__ import annotations
 
-from focalad_rl.envs.adversaries import PARAMS, PARAMS_BEFORE_14
+from focalad_rl.envs.adversaries import PARAMS
+
+#: the ranges before they were widened (mild, severe), kept here: only this table reads them
+PARAMS_BEFORE_14: dict[str, dict[str, tuple[float, float]]] = {
+    "cut-in": {"time_gap": (1.2, 0.4), "trigger_time": (3.0, 1.0), "lateral_time": (3.0, 1.2),
+               "brake_decel": (2.0, 6.0), "brake_duration": (1.0, 3.0)},
+    "sudden-brake": {"headway": (2.2, 1.0), "trigger_time": (5.0, 1.0), "brake_decel": (6.0, 9.0),
+                     "final_speed": (12.0, 0.0)},
+    "tailgate": {"headway": (0.8, 0.3), "max_brake": (6.0, 3.5), "trigger_time": (4.0, 1.0),
+                 "slow_decel": (2.0, 4.0), "slow_speed": (18.0, 8.0)},
+    "blind-spot": {"offset": (-8.0, -3.0), "block_distance": (90.0, 55.0), "block_speed": (10.0, 0.0),
+                   "attack_accel": (2.0, 5.0)},
+    "merge": {"merge_time": (5.0, 3.0), "time_gap": (1.2, 0.3), "speed_deficit": (2.0, 7.0),
+              "lateral_time": (3.0, 1.5)},
+}
 
 
 def equivalent_difficulty(old: tuple[float, float], new: tuple[float, float], d: float) -> float:

@@ -34,8 +34,8 @@ from typing import Any
 from focalad_rl import scene as S
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.envs.registry import ADVERSARIAL, SCENARIOS
 
-ADVERSARIAL_SCENARIOS = [s for s in S.SCENARIOS if s != "nominal"]
 FUTURE_HORIZON = S.MOTION_STEPS * S.POLICY_DT  # s of agent future every sample needs (6 s)
 #: env keys collection sets itself: the expert drives, episode_duration, each split's difficulty and lapse rate
 OWN_ENV_KEYS = ("ego_driver", "duration", "difficulty", "expert_lapses")
@@ -47,7 +47,7 @@ class SplitConfig:
 
     episodes: int = param(0, low=0, high=100_000, doc="episodes rolled out (before dropping crashed ones)")
     seed_offset: int = param(0, low=0, doc="episode i uses seed seed_offset + i")
-    scenarios: list[str] = param(default_factory=lambda: ["nominal"], choices=S.SCENARIOS,  # noqa: RUF009
+    scenarios: list[str] = param(default_factory=lambda: ["nominal"], choices=SCENARIOS,  # noqa: RUF009
                                  doc="episode i plays scenarios[i % len]")
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty (ignored by nominal)")
     survived_only: bool = param(True, doc="keep only episodes the expert finished without a crash")
@@ -63,7 +63,7 @@ class CollectConfig:
     nominal_train: SplitConfig = field(default_factory=lambda: SplitConfig(episodes=512, seed_offset=0))
     nominal_val: SplitConfig = field(default_factory=lambda: SplitConfig(episodes=64, seed_offset=100_000))
     adversarial_val: SplitConfig = field(default_factory=lambda: SplitConfig(
-        episodes=100, seed_offset=200_000, scenarios=list(ADVERSARIAL_SCENARIOS)))
+        episodes=100, seed_offset=200_000, scenarios=list(ADVERSARIAL)))
     episode_duration: float = param(21.0, low=FUTURE_HORIZON + S.POLICY_DT, high=300.0,
                                     doc="s per episode; samples come from t <= duration - 6 s so each has its "
                                         "full 6 s future")

@@ -18,6 +18,7 @@ import numpy as np
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl import scene as S
 from focalad_rl.data.samples import episode_samples
+from focalad_rl.envs.registry import SCENARIOS
 from focalad_rl.envs.simple_plans import null_action
 
 _ENVS: dict[tuple, object] = {}  # per-process env cache: building the road network is not free
@@ -49,8 +50,8 @@ class EpisodeResult:
 
 def env_id(scenario: str) -> str:
     """The registered gymnasium id of a scenario name, e.g. ``cut-in`` → ``focalad/cut-in-v0``."""
-    if scenario not in S.SCENARIOS:
-        raise ValueError(f"unknown scenario '{scenario}' (known: {', '.join(S.SCENARIOS)})")
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario '{scenario}' (known: {', '.join(SCENARIOS)})")
     return S.env_id(scenario)
 
 
@@ -107,7 +108,7 @@ def collect_episode(job: EpisodeJob) -> EpisodeResult:
     """Roll out ``job`` and build its samples (the pool's worker function)."""
     observations, slot_ids, log, summary = run_expert_episode(job)
     samples = episode_samples(observations, slot_ids, log, steps=job.steps,
-                              scenario=S.SCENARIOS.index(job.scenario), seed=job.seed, episode=job.episode)
+                              scenario=SCENARIOS.index(job.scenario), seed=job.seed, episode=job.episode)
     # the env section is the same for every episode: the manifest's env_config records it once
     job_fields = {k: v for k, v in asdict(job).items() if k != "env"}
     summary = {**job_fields, **summary, "num_samples": int(samples["critical"].shape[0])}

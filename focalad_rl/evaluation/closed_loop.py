@@ -49,16 +49,15 @@ import numpy as np
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.config import param
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.envs.registry import ADVERSARIAL, SCENARIOS
 from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import EvaluablePolicy
 from focalad_rl.metrics.closed_loop import EpisodeRecord, closed_loop_table
 from focalad_rl.metrics.comfort import comfort_fraction
-from focalad_rl.scene import POLICY_DT, SCENARIOS, env_id
+from focalad_rl.scene import POLICY_DT, env_id
 
-SUITES: dict[str, tuple[str, ...]] = {
-    "nominal": ("nominal",),
-    "adversarial": ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge"),
-}
+#: the adversarial suite is every registered scenario with an adversary (envs/registry.py)
+SUITES: dict[str, Sequence[str]] = {"nominal": ("nominal",), "adversarial": ADVERSARIAL}
 HELD_OUT_SEED_BASE = 500_000
 #: seed ranges other parts of the project use; held-out evaluation seeds must avoid all of them
 RESERVED_SEEDS = {"training": (0, 100_000), "dataset validation": (100_000, 300_000),

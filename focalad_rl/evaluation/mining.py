@@ -2,7 +2,7 @@
 driver exists (CAT / Challenger style), and the attack success rate (ASR) at a fixed budget.
 
 A *base episode* is (scenario, seed): the seed fixes the road, the ego's lane and the background traffic. A
-*draw* fixes every adversary parameter of that scenario by name (``envs/adversaries.py`` ranges), so replaying
+*draw* fixes every adversary parameter of that scenario by name (its ranges in its file under ``envs/scenarios/``), so replaying
 (scenario, seed, parameters) reproduces the episode exactly: the env draws the same random numbers whatever the
 parameter values (``sample_params`` always consumes its RNG), and ``reset(seed)`` rebuilds the simulator, which
 is what "search in copies of the simulator" needs. Search: severity-stratified random search
@@ -32,13 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from focalad_rl.envs.adversaries import PARAMS
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.envs.registry import PARAMS, SCENARIOS
 from focalad_rl.evaluation import closed_loop
 from focalad_rl.evaluation.closed_loop import EpisodeJob, _init_worker, run_episode
 from focalad_rl.evaluation.policies import EvaluablePolicy, LookaheadExpertPolicy
 from focalad_rl.metrics.intervals import wilson_interval
-from focalad_rl.scene import SCENARIOS
 
 SEED_RANGES = {"held-out": (600_000, 700_000), "training": (700_000, 800_000)}  # [low, high)
 SALT = 0x5EA6C4  # separates the candidate stream from every other use of the base seed

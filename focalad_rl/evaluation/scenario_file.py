@@ -30,8 +30,8 @@ from typing import Any
 
 from focalad_rl.config import InputError
 from focalad_rl.data.shards import sha256_file
-from focalad_rl.envs.adversaries import PARAMS
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.envs.registry import PARAMS
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, EpisodeJob, _record_dict, _run_jobs
 from focalad_rl.evaluation.mining import CERTIFICATE
 from focalad_rl.evaluation.policies import FocalADPolicy, SB3Policy

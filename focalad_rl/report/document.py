@@ -19,6 +19,7 @@ import json
 import math
 from typing import Any
 
+from focalad_rl.envs.registry import LABELS
 from focalad_rl.metrics.table import format_closed_loop_table, format_motion_table, format_planning_table
 from focalad_rl.report.curves import missing_curves, plotted_curves
 from focalad_rl.report.figures import empty_panel
@@ -29,10 +30,8 @@ from focalad_rl.report.qualitative import KINDS
 CONVENTIONS = {"stp3": "ST-P3 / VAD / SparseDrive and the FocalAD paper: the value at T averages the steps "
                        "up to T",
                "uniad": "UniAD: the value at T is the value of the step at T"}
-#: what each adversarial scenario tests (the multi-ability table's column names)
-ABILITIES = {"cut-in": "yield to a cut-in", "sudden-brake": "emergency brake",
-             "tailgate": "tailgater ahead-slowing", "blind-spot": "blind-spot lane change",
-             "merge": "merge without yielding"}
+#: what each scenario tests (the multi-ability table's column names): each scenario file's label
+ABILITIES = LABELS
 
 
 def build_document(m: dict[str, Any]) -> list[dict[str, Any]]:

@@ -1,57 +1,14 @@
-"""The suite's registered env classes: one per scenario (its setup is in envs/setups.py) and the mixture.
-
-Every class is a :class:`FocalADEnv` that names its ``SCENARIO``; the mixture draws the scenario per episode
-(with a curriculum and a pool of mined adversaries). ``focalad_rl.envs`` registers them as ``focalad/*-v0``.
-"""
+"""The mixture ``focalad/adversarial-v0``: a :class:`FocalADEnv` that draws the scenario per episode from the
+registry (envs/registry.py), with a curriculum and a pool of mined adversaries."""
 
 from __future__ import annotations
 
 import numpy as np
 from gymnasium.utils import seeding
 
-from focalad_rl import scene as S
+from focalad_rl.envs import registry
 from focalad_rl.envs.adversary_pool import PoolReader
 from focalad_rl.envs.base_env import FocalADEnv
-
-ADVERSARIAL = tuple(s for s in S.SCENARIOS if s != "nominal")
-
-
-class NominalEnv(FocalADEnv):
-    """Multi-lane highway, IDM/MOBIL traffic in a window that travels with the ego."""
-
-    SCENARIO = "nominal"
-
-
-class CutInEnv(FocalADEnv):
-    """An adversary in the next lane holds a small gap ahead of the ego, cuts in and brakes, while a weak-braking
-    follower sits behind the ego (the combination scenario)."""
-
-    SCENARIO = "cut-in"
-
-
-class SuddenBrakeEnv(FocalADEnv):
-    """The lead vehicle brakes hard (6-9 m/s²) at a random time (0.5-5 s), speed clamped at >= 0."""
-
-    SCENARIO = "sudden-brake"
-
-
-class TailgateEnv(FocalADEnv):
-    """An aggressive, weak-braking follower sits at a very short headway while traffic ahead slows."""
-
-    SCENARIO = "tailgate"
-
-
-class BlindSpotEnv(FocalADEnv):
-    """A car holds the ego's blind spot while the ego lane is blocked; it speeds up if the ego moves over and
-    squeezes in ahead of an ego that keeps its lane."""
-
-    SCENARIO = "blind-spot"
-
-
-class MergeEnv(FocalADEnv):
-    """An on-ramp car, slower than the ego, merges into the ego lane without yielding."""
-
-    SCENARIO = "merge"
 
 
 class AdversarialMixtureEnv(FocalADEnv):
@@ -70,7 +27,6 @@ class AdversarialMixtureEnv(FocalADEnv):
     stream continues after a pool episode as if it had not happened.
     """
 
-    SCENARIO = "nominal"
     POOL_SALT = 0x9001  # the pool's choices get their own stream from the first seed
 
     def configure(self, config: dict | None) -> None:
@@ -82,11 +38,11 @@ class AdversarialMixtureEnv(FocalADEnv):
         self._pool_rng = np.random.default_rng(self.POOL_SALT)
         self._forced: dict | None = None  # the pool entry this episode replays
         self._resume_state = None  # the mixture stream's state to continue from after a pool episode
-        weights = self.config.get("scenario_weights") or {name: 1.0 for name in ADVERSARIAL}
+        weights = self.config.get("scenario_weights") or {name: 1.0 for name in registry.ADVERSARIAL}
         for name, weight in weights.items():
-            if name not in ADVERSARIAL:
+            if name not in registry.ADVERSARIAL:
                 raise ValueError(f"env config 'scenario_weights.{name}' is not an adversarial scenario "
-                                 f"(known: {', '.join(ADVERSARIAL)})")
+                                 f"(known: {', '.join(registry.ADVERSARIAL)})")
             if not isinstance(weight, (int, float)) or not np.isfinite(weight) or weight < 0:
                 raise ValueError(f"env config 'scenario_weights.{name}' = {weight!r} must be a number >= 0")
         if sum(weights.values()) <= 0:
@@ -137,14 +93,14 @@ class AdversarialMixtureEnv(FocalADEnv):
         ramp = min(self._frames / c["ramp_frames"], 1.0) if c["ramp_frames"] > 0 else 1.0
         return c["start"] + ramp * (c["end"] - c["start"])
 
-    def _draw_scenario(self, rng: np.random.Generator) -> str:
+    def _draw_scenario(self, rng: np.random.Generator) -> registry.Scenario:
         if self._forced is not None:
-            return self._forced["scenario"]  # draws nothing, as the scenario's own env does
+            return registry.get(self._forced["scenario"])  # draws nothing, as the scenario's own env does
         adversarial = rng.random() < self._unpooled_probability()
         names = list(self._weights)
         probs = np.array([self._weights[n] for n in names], dtype=np.float64)
         choice = names[int(rng.choice(len(names), p=probs / probs.sum()))]  # always drawn: stable RNG stream
-        return choice if adversarial else "nominal"
+        return registry.get(choice if adversarial else "nominal")
 
 
 def _check_curriculum(curriculum) -> dict | None:
@@ -160,14 +116,3 @@ def _check_curriculum(curriculum) -> dict | None:
         if not isinstance(curriculum[key], int) or curriculum[key] < 0:
             raise ValueError(f"env config 'curriculum.{key}' = {curriculum[key]!r} must be an integer >= 0")
     return dict(curriculum)
-
-
-ENV_CLASSES = {S.env_id(name): cls for name, cls in {
-    "nominal": NominalEnv,
-    "cut-in": CutInEnv,
-    "sudden-brake": SuddenBrakeEnv,
-    "tailgate": TailgateEnv,
-    "blind-spot": BlindSpotEnv,
-    "merge": MergeEnv,
-    S.MIXTURE: AdversarialMixtureEnv,
-}.items()}
