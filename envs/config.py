@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from focalad_rl.config import ConfigError, param, to_dict
+from focalad_rl.constants import SPEED_LIMIT
 from focalad_rl.scene import POLICY_FREQUENCY, SIMULATION_FREQUENCY
 
 
@@ -92,7 +93,7 @@ class EnvParams:
     duration: float = param(15.0, low=1.0, high=300.0, doc="s of an episode (after warm-up)")
     warmup: float = param(1.5, low=1.5, high=10.0, doc="s simulated before the first decision, to fill the history")
     ego_speed: float = param(25.0, low=5.0, high=35.0, doc="initial ego speed, m/s")
-    speed_limit: float = param(30.0, low=10.0, high=40.0, doc="m/s")
+    speed_limit: float = param(SPEED_LIMIT, low=10.0, high=40.0, doc="m/s")
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="0 = mild adversary, 1 = the hardest within the ranges")
     ego_driver: str = param("policy", choices=("policy", "expert"),
                             doc="'policy' executes the action; 'expert' lets the privileged expert drive")

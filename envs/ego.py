@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
+from focalad_rl.constants import MAX_BRAKING
 from focalad_rl.envs import expert
 from focalad_rl.envs.numeric import clip_value
 from focalad_rl.envs.road import TrafficVehicle
@@ -93,6 +94,6 @@ class EgoVehicle(TrafficVehicle):
             idm = self.acceleration(ego_vehicle=self, front_vehicle=leader)
             emergency = expert.emergency_acceleration(self, leader, gap)
             acceleration = min(acceleration, idm, emergency if emergency is not None else np.inf)
-        acceleration = float(clip_value(acceleration, -expert.MAX_BRAKING, self.COMFORT_ACC_MAX))
+        acceleration = float(clip_value(acceleration, -MAX_BRAKING, self.COMFORT_ACC_MAX))
         Vehicle.act(self, {"steering": steering, "acceleration": acceleration})
 

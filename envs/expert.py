@@ -17,11 +17,10 @@ import math
 import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
+from focalad_rl.constants import CORRIDOR_MARGIN, MAX_BRAKING, STOP_MARGIN
+
 CUT_IN_HORIZON = 1.2  # s of lateral extrapolation when deciding whether a neighbour enters the corridor
-CORRIDOR_MARGIN = 0.2  # m added to the ego's half lane when testing overlap
-STOP_MARGIN = 4.0  # m kept to the leader's stopping point
 EMERGENCY_THRESHOLD = 1.0  # m/s²: below this required deceleration IDM alone is left in charge
-MAX_BRAKING = 9.0  # m/s²
 MIN_REAR_GAP = 6.0  # m between the ego's rear and the target lane follower's front before it aborts
 
 

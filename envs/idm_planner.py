@@ -14,7 +14,7 @@ one. At each decision, from the observation only (ego frame, :mod:`focalad_rl.sc
    deceleration; the leader is predicted at constant acceleration (never reversing).
 4. **Lateral**: back to the lane centre within ``LANE_RETURN_TIME``; with ``lane_change=True`` MOBIL
    (Kesting et al., 2007) may pick an adjacent lane from the observed neighbours (safe braking for the new
-   follower, an incentive threshold, politeness), and the move takes ``LANE_CHANGE_TIME``.
+   follower, an incentive threshold, politeness), and the move takes ``IDM_LANE_CHANGE_TIME``.
 
 The result is the ordinary [12] ego-frame action: 6 waypoints 0.5 s apart.
 """
@@ -26,17 +26,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from focalad_rl import scene as S
+from focalad_rl.constants import CORRIDOR_MARGIN, LANE_WIDTH, MAX_BRAKING, STOP_MARGIN
 from focalad_rl.envs.actions import trajectory_space
-from focalad_rl.envs.road import LANE_WIDTH
 from focalad_rl.envs.simple_plans import LANE_RETURN_TIME  # s to steer back to the lane centre
-from focalad_rl.envs.tracker import MAX_BRAKING  # m/s², what the ego can execute
 
 LANE_LOOKAHEAD = 60.0  # m a lane must continue ahead to count (the merge ramp ends)
 CUT_IN_HORIZON = 1.0  # s of lateral extrapolation of neighbours
-CORRIDOR_MARGIN = 0.2  # m added to the half lane when testing overlap
-LANE_CHANGE_TIME = 3.0  # s for a lane change
-SUBSTEP = 0.1  # s, the simulator's step
-STOP_MARGIN = 4.0  # m kept to the leader's stopping point
+IDM_LANE_CHANGE_TIME = 3.0  # s this planner's lane change takes (its plan's lateral move)
+SUBSTEP = 1.0 / S.SIMULATION_FREQUENCY  # s, the simulator's step
 
 
 @dataclass(frozen=True)
@@ -148,7 +145,7 @@ class IDMPlanner:
         if self.lane_change:
             choice = self._mobil(own, speed, target, neighbours, ego_length, lane_centres(obs), lane_angle)
             if choice is not None:
-                lane_y, duration = choice, LANE_CHANGE_TIME
+                lane_y, duration = choice, IDM_LANE_CHANGE_TIME
         leader, gap = leader_in(lane_y, neighbours, ego_length)
         if lane_y != own:  # while moving over, the current lane's leader still binds
             old, old_gap = leader_in(own, neighbours, ego_length)

@@ -14,6 +14,7 @@ from highway_env.envs.common.observation import ObservationType
 from highway_env.road.lane import StraightLane
 
 from focalad_rl import scene as S
+from focalad_rl.constants import SPEED_LIMIT
 from focalad_rl.episode_log import HEADING, LENGTH, SPEED, VX, VY, WIDTH, Snapshot, X, Y
 
 MAP_BEHIND = 30.0  # m of lane centre line sampled behind the ego
@@ -105,7 +106,7 @@ def _ego_status(frames: list[Snapshot], road, ego) -> np.ndarray:
     lane = road.network.get_lane(ego.lane_index)
     s, r = lane.local_coordinates(ego.position)
     lane_heading = -float(S.wrap_angle(ego.heading - lane.heading_at(s)))
-    limit = lane.speed_limit if lane.speed_limit is not None else 30.0
+    limit = lane.speed_limit if lane.speed_limit is not None else SPEED_LIMIT
     # measured over the last decision, never the controller's current command: feeding the command lets an
     # imitation policy copy the expert's braking instead of learning when to brake (causal confusion)
     acceleration = 0.0

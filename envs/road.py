@@ -19,9 +19,8 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
-from focalad_rl.envs.tracker import MAX_BRAKING
+from focalad_rl.constants import LANE_WIDTH, MAX_BRAKING
 
-LANE_WIDTH = StraightLane.DEFAULT_WIDTH  # 4 m
 ROAD_LENGTH = 10_000.0  # m
 MAIN_EDGE = ("0", "1")
 RAMP_EDGE = ("r0", "r1")
@@ -77,11 +76,11 @@ def build_road(lanes_count: int, speed_limit: float, np_random: np.random.Genera
         y = lane * LANE_WIDTH
         left = LineType.CONTINUOUS_LINE if lane == 0 else LineType.STRIPED
         right = LineType.CONTINUOUS_LINE if lane == lanes_count - 1 and ramp is None else LineType.NONE
-        network.add_lane(*MAIN_EDGE, StraightLane([0.0, y], [ROAD_LENGTH, y], line_types=(left, right),
-                                                  speed_limit=speed_limit))
+        network.add_lane(*MAIN_EDGE, StraightLane([0.0, y], [ROAD_LENGTH, y], width=LANE_WIDTH,
+                                                  line_types=(left, right), speed_limit=speed_limit))
     if ramp is not None:
         y = lanes_count * LANE_WIDTH
-        network.add_lane(*RAMP_EDGE, StraightLane([ramp.start, y], [ramp.end, y],
+        network.add_lane(*RAMP_EDGE, StraightLane([ramp.start, y], [ramp.end, y], width=LANE_WIDTH,
                                                   line_types=(LineType.STRIPED, LineType.CONTINUOUS_LINE),
                                                   forbidden=False, speed_limit=speed_limit))
     return Road(network=network, np_random=np_random, record_history=False)

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from focalad_rl.constants import MAX_BRAKING
 from focalad_rl.scene import POLICY_DT
 
 KP_SPEED = 2.0  # 1/s: speed error → acceleration
@@ -25,7 +26,6 @@ KP_HEADING = 5.0  # 1/s: heading error → yaw rate (highway-env's controllers u
 KP_LATERAL = 1.2  # 1/s: cross-track error → lateral speed command
 MAX_STEERING = math.pi / 3  # rad, as highway-env's ControlledVehicle
 MAX_ACCELERATION = 6.0  # m/s²
-MAX_BRAKING = 9.0  # m/s², a hard but physical emergency stop
 STAND_DISPLACEMENT = 0.5  # m: a plan whose end lies less than this far ahead means "stop here"
 
 

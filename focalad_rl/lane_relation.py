@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import torch
 
+from focalad_rl.constants import LANE_WIDTH
 from focalad_rl.scene import EGO_STATUS_NAMES
 
-LANE_HALF_WIDTH = 2.0  # m
+LANE_HALF_WIDTH = LANE_WIDTH / 2  # m
 GAP_SCALE = 30.0  # m
-SPEED_SCALE = 10.0  # m/s
+RELATIVE_SPEED_SCALE = 10.0  # m/s: speeds relative to the ego (relative vx, closing, lateral) enter divided by it
 MAX_INVERSE_TTC = 2.0  # 1/s (a TTC of 0.5 s or less)
 LEADER_RANGE = 60.0  # m of bumper gap within which the in-lane leader counts
 FEATURES = ("lane_dy", "same_lane", "gap", "relative_vx", "inverse_ttc")
@@ -53,7 +54,7 @@ def lane_relation(agents_now: torch.Tensor, present: torch.Tensor, ego_status: t
     closing = torch.where(gap >= 0, -relative, relative).clamp(min=0.0)
     inverse_ttc = (closing / gap.abs().clamp(min=1.0)).clamp(max=MAX_INVERSE_TTC)
     features = torch.stack([dy / LANE_HALF_WIDTH, same_lane, (gap / GAP_SCALE).clamp(-3.0, 3.0),
-                            relative / SPEED_SCALE, inverse_ttc], dim=-1)
+                            relative / RELATIVE_SPEED_SCALE, inverse_ttc], dim=-1)
     return features * present.unsqueeze(-1).to(features.dtype)
 
 
@@ -89,8 +90,8 @@ def side_lane_gaps(agents_now: torch.Tensor, present: torch.Tensor, ego_status: 
     """[..., 12] the nearest car ahead and behind in the ego's lane and in each neighbouring lane (:data:`GAP_NAMES`).
 
     Per lane and side: bumper gap / :data:`GAP_SCALE` (in [0, :data:`MAX_GAP`]; ``MAX_GAP`` when the side is
-    empty) and closing speed / :data:`SPEED_SCALE` (ego faster than the car ahead, or the car behind faster than
-    the ego, is positive; 0 when empty). Whether a lane change is safe is a question about the car behind in the
+    empty) and closing speed / :data:`RELATIVE_SPEED_SCALE` (ego faster than the car ahead, or the car behind
+    faster than the ego, is positive; 0 when empty). Whether a lane change is safe is a question about the car behind in the
     next lane, which the planner's ELAI features (the agents that matter to the current plan) need not contain.
 
     Args:
@@ -99,7 +100,7 @@ def side_lane_gaps(agents_now: torch.Tensor, present: torch.Tensor, ego_status: 
     dy, gap, relative = lane_geometry(agents_now, ego_status, ego_length)
     ahead = agents_now[..., 0] >= 0
     empty = torch.full_like(gap, MAX_GAP)
-    closing = torch.where(ahead, -relative, relative) / SPEED_SCALE  # [..., N] > 0: the gap shrinks
+    closing = torch.where(ahead, -relative, relative) / RELATIVE_SPEED_SCALE  # [..., N] > 0: the gap shrinks
     features = []
     for _, member in _lane_sides(dy, present, ahead, GAP_LANES):
         distance = torch.where(member, (gap.abs() / GAP_SCALE).clamp(max=MAX_GAP), empty)
@@ -124,8 +125,8 @@ def side_lane_cut_ins(agents_now: torch.Tensor, present: torch.Tensor, ego_statu
     The nearest car by bumper gap per lane and side, as in :func:`side_lane_gaps`. Per car: drift, how far its
     centre sits from its own lane's centre toward the ego lane / :data:`LANE_HALF_WIDTH` (0 centred, 1 on the
     boundary, negative away), and approach, its lane-frame lateral speed toward the ego lane /
-    :data:`SPEED_SCALE` (a 4 m merge over 1 s reads 0.4); both 0 when the side is empty. A car that merges into the
-    ego lane starts as a next-lane car, and a gap alone says nothing about it until it is in the lane.
+    :data:`RELATIVE_SPEED_SCALE` (a 4 m merge over 1 s reads 0.4); both 0 when the side is empty. A car that
+    merges into the ego lane starts as a next-lane car, and a gap alone says nothing about it until it is in the lane.
 
     Args:
         agents_now: [..., N, 8]. present: [..., N] bool. ego_status: [..., 6]. ego_length: [...] m.
@@ -141,7 +142,7 @@ def side_lane_cut_ins(agents_now: torch.Tensor, present: torch.Tensor, ego_statu
         nearest = distance.argmin(dim=-1, keepdim=True)
         found = member.gather(-1, nearest).squeeze(-1).to(gap.dtype)
         drift = toward * (dy - centre) / LANE_HALF_WIDTH
-        approach = toward * lateral_speed / SPEED_SCALE
+        approach = toward * lateral_speed / RELATIVE_SPEED_SCALE
         features.append(drift.gather(-1, nearest).squeeze(-1) * found)
         features.append(approach.gather(-1, nearest).squeeze(-1) * found)
     return torch.stack(features, dim=-1)

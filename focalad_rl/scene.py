@@ -43,10 +43,8 @@ import torch
 from tensordict import TensorDict
 
 from focalad_rl.config import InputError
+from focalad_rl.constants import POLICY_DT, POLICY_FREQUENCY, SIMULATION_FREQUENCY  # noqa: F401  (the timing)
 
-POLICY_DT = 0.5  # s between ego decisions
-SIMULATION_FREQUENCY = 10  # Hz
-POLICY_FREQUENCY = 2  # Hz
 NUM_AGENTS = 16
 HISTORY_FRAMES = 4
 AGENT_FEATURES = 8

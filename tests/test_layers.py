@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: Layers, lowest first. A module belongs to the first prefix it matches, longest prefix first.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("contract", (
-        "focalad_rl.scene", "focalad_rl.action", "focalad_rl.episode_log", "focalad_rl.lane_relation",
+        "focalad_rl.scene", "focalad_rl.constants", "focalad_rl.action", "focalad_rl.episode_log", "focalad_rl.lane_relation",
         # plumbing with no domain knowledge: typed configs, run directories, devices, signals, DDP
         "focalad_rl.config", "focalad_rl.runs", "focalad_rl.run_logs", "focalad_rl.process_setup",
         "focalad_rl.signals",

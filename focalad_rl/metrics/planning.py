@@ -49,8 +49,8 @@ import numpy as np
 
 from focalad_rl.metrics.boxes import boxes_intersect
 from focalad_rl.metrics.inputs import as_bool_array, as_float_array
+from focalad_rl.scene import POLICY_DT  # s between plan steps
 
-STEP_S = 0.5  # s between plan steps (scene.POLICY_DT)
 HORIZONS_S = (1, 2, 3)
 #: SparseDrive's ego box: nuScenes' Renault Zoe, metres.
 EGO_LENGTH_M = 4.084
@@ -206,7 +206,7 @@ class PlanningSums:
             raise ValueError(f"convention must be one of {CONVENTIONS}, got {convention!r}")
         out: dict[str, float] = {}
         for name, (per_step, counts) in self._per_step_counted(collision_denominator).items():
-            values = [_at_horizon(per_step, counts, round(h / STEP_S), convention) for h in HORIZONS_S]
+            values = [_at_horizon(per_step, counts, round(h / POLICY_DT), convention) for h in HORIZONS_S]
             for horizon, value in zip(HORIZONS_S, values):
                 out[f"{name}_{horizon}s"] = value
             out[f"{name}_avg"] = float(np.mean(values))  # nan if any horizon has no sample

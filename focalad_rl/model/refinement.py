@@ -42,12 +42,13 @@ from torch import nn
 
 from focalad_rl import scene as S
 from focalad_rl.action import X_RANGE, Y_RANGE
+from focalad_rl.constants import LANE_WIDTH
 from focalad_rl.lane_relation import (
     GAP_LANES,
     GAP_SCALE,
     NUM_CUT_IN_FEATURES,
     NUM_GAP_FEATURES,
-    SPEED_SCALE,
+    RELATIVE_SPEED_SCALE,
     side_lane_cut_ins,
     side_lane_gaps,
 )
@@ -66,7 +67,6 @@ EXECUTED_HORIZON = 2 * S.POLICY_DT
 #: the lane choices of a head with ``lane_change=True``, and their lateral direction (ego frame, y left)
 LANE_OPTIONS = ("keep", "left", "right")
 _LANE_DIRECTION = (0.0, 1.0, -1.0)
-LANE_WIDTH = 4.0  # m: highway-env's lane width (every scenario of envs/ uses straight 4 m lanes)
 LANE_CHANGE_TIME = 2.0  # s over which a lane change's lateral shift is blended in (smoothstep)
 LANE_KEY = "lane_available"  # [..., 3] bool: which of LANE_OPTIONS exists beside the ego (keep always does)
 GAP_KEY = "lane_gaps"  # [..., 12] nearest car ahead / behind in the ego's and each next lane (lane_relation.py)
@@ -186,9 +186,10 @@ def safe_lanes(lane_gaps: torch.Tensor) -> torch.Tensor:
     """[..., 3] bool: keep (always), left, right — whether the target lane's nearest cars ahead and behind leave
     :data:`SAFE_GAP` plus :data:`SAFE_FRONT_TIME` / :data:`SAFE_REAR_TIME` seconds of their closing speed, from
     ``lane_gaps`` [..., 12] (:func:`focalad_rl.lane_relation.side_lane_gaps`: per lane own, left, right and side
-    front, rear: gap / GAP_SCALE, closing / SPEED_SCALE). A car in the ego's blind spot makes that side unsafe."""
+    front, rear: gap / GAP_SCALE, closing / RELATIVE_SPEED_SCALE). A car in the ego's blind spot makes that side
+    unsafe."""
     gaps = lane_gaps.unflatten(-1, (len(GAP_LANES), 2, 2))  # [..., lane (own, left, right), side, (gap, closing)]
-    gap_m, closing = gaps[..., 0] * GAP_SCALE, gaps[..., 1].clamp_min(0.0) * SPEED_SCALE  # [..., 3, 2]
+    gap_m, closing = gaps[..., 0] * GAP_SCALE, gaps[..., 1].clamp_min(0.0) * RELATIVE_SPEED_SCALE  # [..., 3, 2]
     needed = SAFE_GAP + closing * closing.new_tensor([SAFE_FRONT_TIME, SAFE_REAR_TIME])
     safe = (gap_m >= needed).all(-1)  # [..., 3]
     return torch.cat([torch.ones_like(safe[..., :1]), safe[..., 1:]], dim=-1)
