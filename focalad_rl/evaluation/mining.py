@@ -2,7 +2,7 @@
 driver exists (CAT / Challenger style), and the attack success rate (ASR) at a fixed budget.
 
 A *base episode* is (scenario, seed): the seed fixes the road, the ego's lane and the background traffic. A
-*draw* fixes every adversary parameter of that scenario by name (its ranges in its file under ``envs/scenarios/``), so replaying
+*draw* fixes every adversary parameter of that scenario by name (``envs/adversaries.py`` ranges), so replaying
 (scenario, seed, parameters) reproduces the episode exactly: the env draws the same random numbers whatever the
 parameter values (``sample_params`` always consumes its RNG), and ``reset(seed)`` rebuilds the simulator, which
 is what "search in copies of the simulator" needs. Search: severity-stratified random search
