@@ -43,10 +43,8 @@ import torch
 from tensordict import TensorDict
 
 from focalad_rl.config import InputError
+from focalad_rl.constants import POLICY_DT, POLICY_FREQUENCY, SIMULATION_FREQUENCY  # noqa: F401  (the timing)
 
-POLICY_DT = 0.5  # s between ego decisions
-SIMULATION_FREQUENCY = 10  # Hz
-POLICY_FREQUENCY = 2  # Hz
 NUM_AGENTS = 16
 HISTORY_FRAMES = 4
 AGENT_FEATURES = 8
@@ -61,11 +59,10 @@ FUTURE_FEATURES = 5
 AGENT_FEATURE_NAMES = ("x", "y", "cos_h", "sin_h", "vx", "vy", "length", "width")
 EGO_STATUS_NAMES = ("speed", "acceleration", "yaw_rate", "lane_offset", "lane_heading", "speed_limit")
 
-#: The scenario registry: scenario types, in a fixed order; ``meta["scenario"]`` stores the index. Everything
-#: else that names scenarios derives from it or is checked against it (tests/test_scene.py): the gymnasium ids
-#: (``envs.SUITE_IDS``), their env classes (``envs/scenarios.ENV_CLASSES``) and setups (``envs/setups.SETUPS``).
+#: The shipped scenarios, in a fixed order: ``meta["scenario"]`` of a stored sample is the index. The scenario
+#: registry (envs/registry.py) registers these first, in this order, and checks it; a scenario added there takes
+#: the next index. Everything that lists scenarios reads the registry.
 SCENARIOS = ("nominal", "cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
-ADVERSARIAL_SCENARIOS = SCENARIOS[1:]
 #: the per-episode mixture: nominal, or one of the adversarial scenarios (``focalad/adversarial-v0``)
 MIXTURE = "adversarial"
 
@@ -73,10 +70,6 @@ MIXTURE = "adversarial"
 def env_id(scenario: str) -> str:
     """The registered gymnasium id of a scenario type or the mixture, e.g. ``cut-in`` → ``focalad/cut-in-v0``."""
     return f"focalad/{scenario}-v0"
-
-
-#: every registered id, the mixture last
-SUITE_IDS = tuple(env_id(name) for name in (*SCENARIOS, MIXTURE))
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 #: Layers, lowest first. A module belongs to the first prefix it matches, longest prefix first.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("contract", (
-        "focalad_rl.scene", "focalad_rl.action", "focalad_rl.episode_log", "focalad_rl.lane_relation",
+        "focalad_rl.scene", "focalad_rl.constants", "focalad_rl.action", "focalad_rl.episode_log", "focalad_rl.lane_relation",
         # plumbing with no domain knowledge: typed configs, run directories, devices, signals, DDP
         "focalad_rl.config", "focalad_rl.runs", "focalad_rl.run_logs", "focalad_rl.process_setup",
         "focalad_rl.signals",
@@ -205,7 +205,7 @@ def test_the_walk_sees_mapped_packages_and_function_level_imports():
     assert MODULES["focalad_rl.algos.finetune"] == ROOT / "algos" / "finetune.py"
     assert ("focalad_rl.run_logs", "tensorboard", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
     assert ("focalad_rl.cli", "focalad_rl.launch") in EDGES and ("focalad_rl.cli", "focalad_rl.mine") in EDGES
-    assert ("focalad_rl.envs.base_env", "focalad_rl.envs.setups") in EDGES  # `from pkg.module import name`
+    assert ("focalad_rl.envs.base_env", "focalad_rl.envs.placement") in EDGES  # `from pkg.module import name`
     assert ("focalad_rl.algos.sb3_baseline", "focalad_rl.envs.wrappers") in EDGES  # `from pkg import name`
 
 

@@ -49,6 +49,7 @@ import numpy as np
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.config import param
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.envs.registry import ADVERSARIAL, SCENARIOS
 from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import EvaluablePolicy
 from focalad_rl.evaluation.protocol import (
@@ -58,12 +59,10 @@ from focalad_rl.evaluation.protocol import (
 )
 from focalad_rl.metrics.closed_loop import EpisodeRecord, closed_loop_table
 from focalad_rl.metrics.comfort import comfort_fraction
-from focalad_rl.scene import POLICY_DT, SCENARIOS, env_id
+from focalad_rl.scene import POLICY_DT, env_id
 
-SUITES: dict[str, tuple[str, ...]] = {
-    "nominal": ("nominal",),
-    "adversarial": ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge"),
-}
+#: the adversarial suite is every registered scenario with an adversary (envs/registry.py)
+SUITES: dict[str, Sequence[str]] = {"nominal": ("nominal",), "adversarial": ADVERSARIAL}
 HELD_OUT_SEED_BASE = BLOCKS["validation"].closed_loop[0]
 ROUTE = "speed_limit x duration"
 #: env keys a closed-loop episode sets itself: the protocol's (difficulty, duration), a mined draw's adversary,
