@@ -32,7 +32,7 @@ import torch
 from focalad_rl import scene as S
 from focalad_rl.action import trajectory_space
 from focalad_rl.checkpoint import check_finite_outputs, load_checkpoint
-from focalad_rl.lane_relation import GAP_LANES, GAP_SCALE, SPEED_SCALE
+from focalad_rl.lane_relation import GAP_LANES, GAP_SCALE, RELATIVE_SPEED_SCALE
 from focalad_rl.model.refinement import (
     LANE_OPTIONS,
     LANE_WIDTH,
@@ -56,7 +56,7 @@ def ego_lane_ttc(gaps: torch.Tensor) -> tuple[float, float]:
     own = gaps.unflatten(-1, (len(GAP_LANES), 2, 2))[0]  # [side (front, rear), (gap, closing)]
     out = []
     for side in range(2):
-        gap_m, closing = float(own[side, 0]) * GAP_SCALE, float(own[side, 1]) * SPEED_SCALE
+        gap_m, closing = float(own[side, 0]) * GAP_SCALE, float(own[side, 1]) * RELATIVE_SPEED_SCALE
         out.append(gap_m / closing if closing > 0 else float("inf"))
     return out[0], out[1]
 
