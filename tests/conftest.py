@@ -31,6 +31,7 @@ SLOW_TESTS = frozenset({
     "test_hardening_docs.py::test_docs_parallel_env_snippet_runs_as_a_script",
     "test_reference_planners.py::test_lookahead_expert_survives_what_constant_velocity_crashes_into",
     "test_reference_planners.py::test_reference_rows_by_name_in_the_evaluator",
+    "test_search_expert.py::test_search_expert_survives_what_constant_velocity_crashes_into",
 })
 
 

@@ -15,6 +15,10 @@ adapter                     env_config                                   action
                                                                          observation alone
 :class:`LookaheadExpertPo…  ``{}``                                       [12] the expert's path in a copy of the
                                                                          simulator (privileged: act(obs, env))
+:class:`SearchExpertPolic…  ``{}``                                       [12] the first safe lane × acceleration
+                                                                         candidate tried in copies of the
+                                                                         simulator (privileged: act(obs, env);
+                                                                         in ``search_expert_policy.py``)
 :class:`FocalADPolicy`      ``{}``                                       [12] argmax plan mode's waypoints
 :class:`SB3Policy`          ``{}`` or ``{"action": DiscreteMetaAction}``  [12] waypoints, or a meta-action index
 ==========================  ===========================================  ===========================================
@@ -43,6 +47,7 @@ from focalad_rl.envs.idm_planner import IDMPlanner
 from focalad_rl.envs.lookahead import LookaheadExpert
 from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.envs.wrappers import flatten_scene, normalised_to_waypoints
+from focalad_rl.evaluation.search_expert_policy import SearchExpertPolicy
 from focalad_rl.process_setup import resolve_device
 
 DISCRETE_ACTION = {"type": "DiscreteMetaAction"}
@@ -402,7 +407,7 @@ class LookaheadExpertPolicy:
 
 #: the reference rows every closed-loop table carries, by name
 REFERENCE_POLICIES = ("expert", "lookahead-expert", "idm-planner", "constant-velocity")
-BASELINE_NAMES = (*REFERENCE_POLICIES, "idm-mobil-planner")
+BASELINE_NAMES = (*REFERENCE_POLICIES, "idm-mobil-planner", "search-expert")
 
 
 def policy_from_spec(spec: str, device: str = "cpu", trust_pickle: bool = False) -> EvaluablePolicy:
@@ -423,6 +428,8 @@ def policy_from_spec(spec: str, device: str = "cpu", trust_pickle: bool = False)
         return IDMPlannerPolicy(lane_change=spec == "idm-mobil-planner")
     if spec == "lookahead-expert":
         return LookaheadExpertPolicy()
+    if spec == "search-expert":
+        return SearchExpertPolicy()
     path = Path(spec)
     if SB3Policy.handles(path):
         return SB3Policy(path, device=device, trust_pickle=trust_pickle)
