@@ -10,7 +10,13 @@ sets, training 700000:800000 for fine-tuning pools). ``--out`` is the scenario f
 :mod:`focalad_rl.evaluation.scenario_file`); the run directory (``runs/mine/<name>``) gets a copy as
 ``metrics.json``. Prints the attack success rate per scenario with 95 % Wilson intervals.
 
+``--attacker`` picks the search: ``random`` (severity-stratified random search, the one fine-tuning's online pool
+uses) or ``cem`` (the cross-entropy method, held out from training); both spend at most ``--budget`` draws per
+base episode and stop at the first kept one.
+
 Its config (``--config``/``--set``): ``duration`` (s per episode, ``--set duration=15``, as finetune's),
+``certificate`` (the driver that must survive a kept draw: ``lookahead-expert``, the default, or ``search-expert``,
+which also escapes by changing lane; ``--set certificate=search-expert``),
 ``device`` (of a network policy; ``--device`` as every command's) and the ``env:`` section: further env config every
 episode (both the policy under test and the certificate) plays in, as finetune's and evaluate's; the file records it
 as ``search.env`` (only when not empty) and a replay plays it. The search itself (seeds, budget, workers) is set on
@@ -26,7 +32,14 @@ from typing import Any
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, suite_scenarios
-from focalad_rl.evaluation.mining import mine, parse_seed_range, seed_range_of
+from focalad_rl.evaluation.mining import (
+    ATTACKERS,
+    CERTIFICATE,
+    CERTIFICATES,
+    mine,
+    parse_seed_range,
+    seed_range_of,
+)
 from focalad_rl.evaluation.policies import policy_from_spec
 from focalad_rl.evaluation.scenario_file import scenario_file
 from focalad_rl.runs import write_json_atomic
@@ -41,6 +54,8 @@ class MineConfig:
     """``focalad-rl mine``: the search itself is set on the command line; the config holds the episodes' settings."""
 
     duration: float = param(15.0, low=1.0, high=300.0, doc="s per episode (written to the file as search.duration)")
+    certificate: str = param(CERTIFICATE, choices=tuple(CERTIFICATES),
+                             doc="privileged driver that must survive a kept draw (search-expert also changes lanes)")
     device: str = param("cpu", choices=("auto", "cpu", "cuda"), doc="device of a network policy")
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
                                 doc="further env config of every mined episode (envs/config.py: reward weights, "
@@ -64,6 +79,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--base-seeds", required=True, metavar="A:B", help="base seeds A … B-1 per scenario")
     parser.add_argument("--budget", type=int, default=8, help="candidate draws per base episode (B)")
     parser.add_argument("--workers", type=int, default=1, help="processes (one base episode per task)")
+    parser.add_argument("--attacker", choices=ATTACKERS, default="random",
+                        help="search: random (the training pool's) or cem (cross-entropy method, held out)")
     parser.add_argument("--certify-all", action="store_true",
                         help="play every draw with the certificate too and search the whole budget (calibration)")
 
@@ -92,8 +109,8 @@ def run(args, config: MineConfig, run_dir) -> int:
     except ValueError as err:
         raise ConfigError(f"mine: {err}") from None
     result = mine(policy, scenarios, seeds, args.budget, config.duration, args.workers, args.certify_all,
-                  env=config.env)
-    search = {"method": "random", "budget": args.budget, "seed_range": seed_range_of(seeds),
+                  env=config.env, certificate=config.certificate, attacker=args.attacker)
+    search = {"method": args.attacker, "budget": args.budget, "seed_range": seed_range_of(seeds),
               "base_seeds": [seeds[0], seeds[-1] + 1], "scenarios": scenarios, "duration": config.duration,
               "certify_all": bool(args.certify_all), **({"env": dict(config.env)} if config.env else {})}
     data = scenario_file(policy, args.policy, result, search)

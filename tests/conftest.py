@@ -19,8 +19,8 @@ def _one_thread():
 SLOW_FILES = frozenset({
     "test_adversary_pool.py", "test_collectors.py", "test_dagger.py", "test_demo.py", "test_distributed.py",
     "test_fast_sim_random.py", "test_fast_sim_suite.py", "test_finetune.py", "test_hardening_benchmarks.py",
-    "test_hardening_demo.py", "test_mining.py", "test_pretrain_pipeline.py", "test_reliability.py",
-    "test_report.py",
+    "test_hardening_demo.py", "test_mining.py", "test_mining_attackers.py", "test_pretrain_pipeline.py",
+    "test_reliability.py", "test_report.py",
 })
 SLOW_TESTS = frozenset({
     "test_bench.py::test_options_after_the_name_reach_the_script",

@@ -4,8 +4,8 @@ A scenario file is JSON (never a pickle)::
 
     {"format": "focalad-mined-scenarios", "version": 1,
      "mined_against": {"name", "spec", "weights_sha256" (null for rule-based policies)},
-     "certificate": "lookahead-expert",
-     "search": {"method": "random", "budget", "seed_range", "base_seeds": [low, high), "scenarios", "duration",
+     "certificate": "lookahead-expert" | "search-expert",
+     "search": {"method": "random" | "cem", "budget", "seed_range", "base_seeds": [low, high), "scenarios", "duration",
                 "certify_all"[, "env"]},
      "scenarios": [{"scenario", "seed", "adversary": {name: value}, "draw",
                     "policy": outcome, "certificate": outcome}, ...],   # the kept draws: what a replay plays
@@ -68,7 +68,7 @@ def scenario_file(policy, spec: str, result: dict[str, Any], search: dict[str, A
             firsts.append(entry)
     return {"format": FORMAT, "version": VERSION,
             "mined_against": {"name": policy.name, "spec": spec, "weights_sha256": weights_sha256(policy)},
-            "certificate": CERTIFICATE, "search": search, "scenarios": firsts, "asr": result["asr"],
+            "certificate": result.get("certificate", CERTIFICATE), "search": search, "scenarios": firsts, "asr": result["asr"],
             "bases": result["bases"], "wall_s": result["wall_s"]}
 
 
