@@ -32,6 +32,7 @@ SLOW_TESTS = frozenset({
     "test_reference_planners.py::test_lookahead_expert_survives_what_constant_velocity_crashes_into",
     "test_reference_planners.py::test_reference_rows_by_name_in_the_evaluator",
     "test_search_expert.py::test_search_expert_survives_what_constant_velocity_crashes_into",
+    "test_search_expert.py::test_the_evaluator_drives_it_by_name_with_the_env",
 })
 
 

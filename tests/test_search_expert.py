@@ -12,6 +12,7 @@ import focalad_rl.envs  # noqa: F401
 from focalad_rl.envs.lookahead import simulator_copy
 from focalad_rl.envs.search_expert import PREFERENCE, Candidate, SearchExpert, candidate_action, travelled
 from focalad_rl.envs.simple_plans import constant_velocity_plan
+from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import BASELINE_NAMES, policy_from_spec
 from focalad_rl.scene import env_id
 
@@ -118,3 +119,10 @@ def test_the_reference_row_by_name():
     assert PREFERENCE[0] == Candidate(0, 1.5) and math.isfinite(PREFERENCE[-1].acceleration)
     with pytest.raises(ValueError, match="horizon"):
         SearchExpert(horizon=0.1)
+
+
+def test_the_evaluator_drives_it_by_name_with_the_env():
+    result = compare_closed_loop([policy_from_spec("search-expert")], suites=["tailgate"], episodes_per_scenario=1,
+                                 difficulty=1.0, duration=8.0)
+    record = result["policies"]["search-expert"]["records"][0]
+    assert not record["failure"] and record["progress_m"] > 100.0  # survives, and does not just stop
