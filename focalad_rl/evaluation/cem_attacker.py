@@ -8,7 +8,7 @@ the certificate; the search stops at the first kept draw (the policy fails, the 
 
 The search lives in the normalised space ``t ∈ [0, 1]^D`` of the scenario's D parameters (0 = mild end, 1 = severe
 end, ``envs/adversaries.py`` :data:`~focalad_rl.envs.adversaries.PARAMS`). Round 0 samples a Gaussian around the
-middle of the ranges; after every round of ``population`` draws the Gaussian is refitted to the elites, the most
+centre of the severe half of the ranges; after every round of ``population`` draws the Gaussian is refitted to the elites, the most
 severe draws seen so far (:func:`severity_key`: kept draws first, then the policy's failures the certificate
 did not reject, then the smallest bumper gap the policy left in its path; draws the certificate rejected rank
 last, so the search backs off from what no driver survives), smoothed with the previous fit and floored at
@@ -27,8 +27,8 @@ from focalad_rl.envs.adversaries import PARAMS
 from focalad_rl.scene import SCENARIOS
 
 SALT = 0xCE3A77  # separates the CEM's stream from the random search's and every other use of the base seed
-INITIAL_MEAN = 0.5
-INITIAL_STD = 0.35
+INITIAL_MEAN = 0.75  # the centre of the severe half (difficulty 1.0 draws t in [0.75, 1]): failures live there
+INITIAL_STD = 0.25
 SMOOTHING = 0.7  # weight of the new fit against the previous one
 MIN_STD = 0.05
 NO_GAP = 1e3  # m: stands for "nothing in the ego's path" in a severity key
