@@ -99,7 +99,10 @@ def test_tiny_finetune_refreshes_its_pool_against_the_current_policy(tmp_path, b
     pool = json.loads((run / "pool" / "pool.json").read_text())
     assert pool["refresh"] == 2 and pool["iteration"] == 2  # one before training, one after each iteration
     seeds = [e["seed"] for e in pool["entries"]]
-    assert len(seeds) == history[-1]["pool_size"] >= 1 and set(seeds) <= {SEED, SEED + 1, SEED + 2}
+    # a background refresh lands after the batch it was due at is logged: the file can be one refresh ahead
+    logged = history[-1]["pool_size"]
+    assert (len(seeds) >= logged if background else len(seeds) == logged) and logged >= 1
+    assert set(seeds) <= {SEED, SEED + 1, SEED + 2}
     for entry in pool["entries"]:  # each a certified failure of the snapshot it was mined against
         assert entry["scenario"] == "sudden-brake"
     assert (run / "pool" / "policy-2" / "model.safetensors").is_file()
