@@ -16,12 +16,13 @@ import gymnasium as gym
 
 from focalad_rl.envs import scenarios  # noqa: F401  (registers every scenario and its focalad/* id)
 from focalad_rl.envs.registry import ADVERSARIAL, SCENARIOS, SUITE_IDS
+from focalad_rl.envs.stock import STOCK_IDS  # registers highway-env's own envs as focalad/stock-*
 
-__all__ = ["ADVERSARIAL", "SCENARIOS", "SUITE_IDS", "make"]
+__all__ = ["ADVERSARIAL", "SCENARIOS", "STOCK_IDS", "SUITE_IDS", "make"]
 
 
 def make(env_id: str, **kwargs):
-    """``gymnasium.make`` with a clear error for unknown ids."""
-    if env_id not in SUITE_IDS:
-        raise ValueError(f"unknown scenario id '{env_id}' (known: {', '.join(SUITE_IDS)})")
+    """``gymnasium.make`` with a clear error for unknown ids (the suite's and the stock adapters' ids)."""
+    if env_id not in SUITE_IDS and env_id not in STOCK_IDS:
+        raise ValueError(f"unknown scenario id '{env_id}' (known: {', '.join((*SUITE_IDS, *STOCK_IDS))})")
     return gym.make(env_id, **kwargs)
