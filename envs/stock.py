@@ -59,6 +59,15 @@ def scenario_name(name: str) -> str:
     return stock_env_id(name).removeprefix("focalad/").removesuffix("-v0")
 
 
+def stock_scenario(name: str) -> str | None:
+    """The scenario name of ``stock:highway-v0`` or ``stock-highway`` (``stock-highway``), None for any other
+    name; an unknown ``stock:`` id raises the one-line ``ValueError`` of :func:`stock_env_id`."""
+    if name.startswith(PREFIX):
+        return scenario_name(name)
+    known = {scenario_name(stock): stock for stock in STOCK_CLASSES}
+    return name if name in known else None
+
+
 #: every registered stock adapter id
 STOCK_IDS = tuple(stock_env_id(name) for name in STOCK_CLASSES)
 

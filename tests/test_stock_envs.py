@@ -149,3 +149,11 @@ def test_torchrl_check_env_specs():
     from focalad_rl.algos.finetune_env import FinetuneEnvFactory
     env = FinetuneEnvFactory("focalad/stock-highway-fast-v0")()
     check_env_specs(env, seed=0)
+
+
+def test_closed_loop_suites_take_stock_ids():
+    from focalad_rl.evaluation.closed_loop import suite_scenarios
+    assert suite_scenarios(["stock:highway-v0", "stock-merge", "stock:highway-v0"]) == ["stock-highway",
+                                                                                       "stock-merge"]
+    with pytest.raises(ValueError, match="racetrack"):
+        suite_scenarios(["stock:racetrack-v0"])

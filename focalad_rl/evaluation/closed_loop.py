@@ -50,6 +50,7 @@ import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.config import param
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.envs.registry import ADVERSARIAL, SCENARIOS
+from focalad_rl.envs.stock import stock_scenario
 from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import EvaluablePolicy
 from focalad_rl.evaluation.protocol import (
@@ -98,11 +99,15 @@ class EpisodeJob:
 
 
 def suite_scenarios(suites: Sequence[str]) -> list[str]:
-    """Scenario names of the given suites ("nominal", "adversarial", or one scenario name such as
-    "sudden-brake"), in the order given, without repeats."""
+    """Scenario names of the given suites ("nominal", "adversarial", one scenario name such as "sudden-brake",
+    or a stock highway-env id such as "stock:highway-v0", played as scenario "stock-highway"), in the order
+    given, without repeats."""
     out: list[str] = []
     for suite in suites:
-        if suite not in SUITES and suite not in SCENARIOS:
+        stock = stock_scenario(suite)  # highway-env's own env, e.g. stock:highway-v0
+        if stock is not None:
+            suite = stock
+        elif suite not in SUITES and suite not in SCENARIOS:
             raise ValueError(f"unknown closed-loop suite '{suite}' (known: {', '.join(SUITES)}, or one scenario "
                              f"of {', '.join(SCENARIOS)})")
         out += [s for s in SUITES.get(suite, (suite,)) if s not in out]
