@@ -34,7 +34,7 @@ from focalad_rl.envs import rewards
 from focalad_rl.envs.actions import TrajectoryAction, check_trajectory
 from focalad_rl.envs.config import DetectionNoiseParams, RewardParams
 from focalad_rl.envs.ground_truth import LANE, EpisodeLog, take_snapshot
-from focalad_rl.envs.observation import SceneObservation
+from focalad_rl.envs.observation import MAP_AHEAD, MAP_BEHIND, SceneObservation
 
 #: stock id → stock env class
 STOCK_CLASSES = {"highway-v0": HighwayEnv, "highway-fast-v0": HighwayEnvFast, "merge-v0": MergeEnv}
@@ -126,6 +126,7 @@ class StockAdapter:
         self.ground_truth = EpisodeLog(scenario=scenario_name(self.STOCK_ID), seed=getattr(self, "_episode_seed", None),
                                        adversary_id=-1, adversary_params={})
         self._warm_up()
+        self._choose_map_lanes()
 
     def _warm_up(self) -> None:
         """``warmup`` s of the stock traffic with the ego holding speed and heading (no plan yet), one snapshot
@@ -176,6 +177,24 @@ class StockAdapter:
     def _simulate(self, action=None) -> None:
         super()._simulate(action)
         self._record(self.time)
+        self._choose_map_lanes()
+
+    def _choose_map_lanes(self) -> None:
+        """On a road of more than NUM_LANES lanes (merge-v0 has 9), show the map the NUM_LANES lanes that overlap
+        the sampled stretch around the ego and lie laterally closest, in network order; the scene builder reads
+        its lane list from the road's cache (``observation.road_lanes``), so setting that cache is the choice."""
+        lanes = [lane for _, to_dict in self.road.network.graph.items() for _, lane_list in to_dict.items()
+                 for lane in lane_list]
+        if len(lanes) <= S.NUM_LANES:
+            return
+        xy = self.vehicle.position
+        rank = []
+        for m, lane in enumerate(lanes):
+            s, r = lane.local_coordinates(xy)
+            overlaps = s + MAP_AHEAD >= 0.0 and s - MAP_BEHIND <= lane.length
+            rank.append((not overlaps, abs(r), m))
+        keep = sorted(m for *_, m in sorted(rank)[: S.NUM_LANES])
+        self.road._focalad_lanes = [lanes[m] for m in keep]
 
     def _stock_action(self) -> int:
         before = getattr(self, "_lane_before", None)

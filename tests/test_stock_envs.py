@@ -157,3 +157,24 @@ def test_closed_loop_suites_take_stock_ids():
                                                                                        "stock-merge"]
     with pytest.raises(ValueError, match="racetrack"):
         suite_scenarios(["stock:racetrack-v0"])
+
+
+def test_merge_map_shows_the_lanes_around_the_ego():
+    """merge-v0 has 9 lanes, more than the map's 6: the ones with centre-line points in the sampled stretch
+    (the ramp included) are the ones drawn, at every decision."""
+    from focalad_rl.envs.observation import MAP_AHEAD, MAP_BEHIND
+    env = make_stock("merge-v0")
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    lanes = [lane for _, to in base.road.network.graph.items() for _, group in to.items() for lane in group]
+    assert len(lanes) == 9
+    for _ in range(6):
+        offsets = np.linspace(-MAP_BEHIND, MAP_AHEAD, obs["map_valid"].shape[1])
+        seen = 0
+        for lane in lanes:
+            s = lane.local_coordinates(base.vehicle.position)[0] + offsets
+            seen += bool(((s >= 0) & (s <= lane.length)).any())
+        assert 0 < seen <= 6 and int(obs["map_valid"].any(axis=1).sum()) == seen
+        obs, _, terminated, truncated, _ = env.step(constant_velocity_plan(obs))
+        if terminated or truncated:
+            break
