@@ -101,6 +101,9 @@ class StockAdapter:
             raise ValueError(f"{self.STOCK_ID}: policy_frequency must be {S.POLICY_FREQUENCY} Hz (the scene "
                              f"history is 0.5 s apart) and simulation_frequency a multiple of it, got "
                              f"{self.config['policy_frequency']} / {self.config['simulation_frequency']}")
+        if self.config.get("ego_driver", "policy") != "policy":  # the privileged expert needs our suite's road
+            raise ValueError(f"{self.STOCK_ID}: ego_driver = {self.config['ego_driver']!r} is not supported "
+                             "(only 'policy': the action drives the ego)")
         if not 0.0 <= self.config["warmup"] <= 10.0:
             raise ValueError(f"{self.STOCK_ID}: warmup = {self.config['warmup']!r} s is out of range [0, 10]")
 

@@ -37,6 +37,8 @@ def test_stock_config_kept():
     assert (stock["policy_frequency"], stock["simulation_frequency"]) == (1, 15)
     with pytest.raises(ValueError, match="policy_frequency"):
         make_stock("highway-v0", {"policy_frequency": 1}).reset(seed=0)
+    with pytest.raises(ValueError, match="ego_driver"):  # the privileged expert needs our suite's road
+        make_stock("highway-v0", {"ego_driver": "expert"})
 
 
 def _hand_built(env, others):
