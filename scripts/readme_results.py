@@ -4,6 +4,7 @@ experiments/ (no number typed by hand); the README's short summary quotes the sa
 
     .venv/bin/python scripts/readme_results.py            # print the blocks
     .venv/bin/python scripts/readme_results.py --write    # replace them in docs/results/summary.md
+    .venv/bin/python scripts/readme_results.py --figure   # docs/results/failure_by_planner.png (the README's picture)
 
 Each block sits between ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->`` in the pages of :data:`PAGES`;
 tests/test_readme_results.py checks that every page holds exactly what this script generates.
@@ -114,10 +115,49 @@ def marked(name: str, block: str) -> str:
     return f"<!-- results:{name} -->\n{block}\n<!-- /results:{name} -->"
 
 
+FIGURE = RESULTS / "failure_by_planner.png"
+
+
+def failure_figure(path: Path = FIGURE) -> Path:
+    """Adversarial failure (pooled, 95% Wilson interval) per planner at difficulty 0.5 and 1.0, from the committed
+    standard suite (docs/results/closed_loop_d*.json), as a small PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tables = {d: json.loads((RESULTS / f"closed_loop_d{d}.json").read_text())["closed_loop"] for d in ("0.5", "1.0")}
+    names = [n for n in ROWS if all(n in t["policies"] for t in tables.values())]
+    fig, ax = plt.subplots(figsize=(7.5, 3.0), dpi=100)
+    width = 0.38
+    for k, (difficulty, table) in enumerate(tables.items()):
+        rates, low, high = [], [], []
+        for name in names:
+            row = table["policies"][name]["table"]["adversarial"]["failure"]
+            rates.append(100 * row["rate"])
+            low.append(100 * (row["rate"] - row["ci"][0]))
+            high.append(100 * (row["ci"][1] - row["rate"]))
+        xs = [i + (k - 0.5) * width for i in range(len(names))]
+        ax.bar(xs, rates, width, yerr=[low, high], capsize=2, label=f"difficulty {difficulty}")
+    ax.set_xticks(range(len(names)), names, rotation=20, ha="right", fontsize=8)
+    ax.set_ylabel("adversarial failure (%)")
+    ax.set_title("Closed loop, 200 adversarial episodes per planner (validation block), 95% Wilson intervals",
+                 fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, metadata={"Software": None})  # no version stamp: the file changes only with the numbers
+    plt.close(fig)
+    return path
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", action="store_true", help="replace the blocks in docs/results/summary.md")
+    parser.add_argument("--figure", action="store_true", help=f"write {FIGURE.relative_to(ROOT)}")
     args = parser.parse_args()
+    if args.figure:
+        print(failure_figure())
+        return
     if not args.write:
         for name, make in BLOCKS.items():
             print(marked(name, make()) + "\n")
