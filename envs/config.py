@@ -186,11 +186,11 @@ def check_env_config(config: dict[str, Any], extra_keys: set[str] = frozenset())
         if low in lapses and high in lapses and lapses[low] > lapses[high]:
             raise ValueError(f"env config 'expert_lapses.{low}' = {lapses[low]} exceeds "
                              f"'expert_lapses.{high}' = {lapses[high]}")
-    frames = config.get("simulation_frequency", SIMULATION_FREQUENCY) / config.get("policy_frequency",
-                                                                                     POLICY_FREQUENCY)
-    if frames != int(frames):
-        raise ValueError(f"env config 'simulation_frequency' = {config.get('simulation_frequency')} must be a "
-                         f"multiple of 'policy_frequency' = {config.get('policy_frequency')}")
+    simulation = config.get("simulation_frequency", SIMULATION_FREQUENCY)
+    policy = config.get("policy_frequency", POLICY_FREQUENCY)
+    if simulation % policy:  # each decision runs a whole number of simulation frames
+        raise ValueError(f"env config 'simulation_frequency' = {simulation} must be a multiple of "
+                         f"'policy_frequency' = {policy}")
 
 
 def check_env_section(env: Any, own_keys: tuple[str, ...], command: str) -> None:
