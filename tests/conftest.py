@@ -1,7 +1,25 @@
-"""Shared test settings."""
+"""Shared test settings and helpers (tests/ is on sys.path: ``from conftest import TINY, Payload``)."""
+
+from pathlib import Path
 
 import pytest
 import torch
+
+from focalad_rl.model import ModelConfig
+
+#: The tiny FocalAD every test builds (hidden 16, 2 heads, one encoder and one decoder layer): seconds, not
+#: minutes, on 2 cores. A test that needs a variant derives it: ``dataclasses.replace(TINY, use_elai=False)``.
+TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
+
+
+class Payload:
+    """A pickle that creates ``marker`` when unpickled: proof that a loader ran code from the file."""
+
+    def __init__(self, marker: str | Path):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import TINY
 
 import focalad_rl.envs  # noqa: F401  (registers the ids)
 from focalad_rl.checkpoint import save_checkpoint
@@ -16,9 +17,8 @@ from focalad_rl.cli import main
 from focalad_rl.envs.adversary_pool import FORMAT, VERSION, PoolReader
 from focalad_rl.envs.simple_plans import constant_velocity_plan
 from focalad_rl.evaluation.mining import SEED_RANGES, candidate_params
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 SEED = SEED_RANGES["training"][0]
 
 

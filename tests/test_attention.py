@@ -4,11 +4,13 @@ random-init model, and ``focalad-rl attention`` end to end."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import TINY
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl import scene as S
@@ -24,9 +26,8 @@ from focalad_rl.evaluation.attention import (
 )
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.metrics.attention import attention_summary, slot_attention
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 ADVERSARIAL = ("cut-in", "sudden-brake", "tailgate", "blind-spot", "merge")
 
 
@@ -149,7 +150,7 @@ def checkpoints(tmp_path_factory):
     root = tmp_path_factory.mktemp("ckpt")
     torch.manual_seed(0)
     elai = save_checkpoint(root / "tiny", FocalAD(TINY).eval())
-    plain = save_checkpoint(root / "tiny-no-elai", FocalAD(ModelConfig(**{**TINY.__dict__, "use_elai": False})).eval())
+    plain = save_checkpoint(root / "tiny-no-elai", FocalAD(replace(TINY, use_elai=False)).eval())
     return elai, plain
 
 

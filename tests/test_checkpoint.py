@@ -5,12 +5,11 @@ import pickle
 
 import pytest
 import torch
+from conftest import TINY, Payload
 
 from focalad_rl.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.scene import empty_scene
-
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 
 
 def test_round_trip_gives_identical_outputs(tmp_path):
@@ -51,19 +50,10 @@ def test_corrupt_and_foreign_files_get_one_clear_error(tmp_path):
         load_checkpoint(tmp_path / "nowhere")
 
 
-class Payload:
-    def __reduce__(self):
-        return (open, (str(MARKER), "w"))
-
-
-MARKER = None
-
-
 def test_a_pickle_payload_is_never_executed(tmp_path):
-    global MARKER
-    MARKER = tmp_path / "pwned"
+    marker = tmp_path / "pwned"
     save_checkpoint(tmp_path / "ck", FocalAD(TINY))
-    (tmp_path / "ck" / "model.safetensors").write_bytes(pickle.dumps(Payload()))
+    (tmp_path / "ck" / "model.safetensors").write_bytes(pickle.dumps(Payload(marker)))
     with pytest.raises(CheckpointError):
         load_checkpoint(tmp_path / "ck")
-    assert not MARKER.exists()
+    assert not marker.exists()

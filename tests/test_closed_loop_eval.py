@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from conftest import TINY
 
 from focalad_rl.action import trajectory_space
 from focalad_rl.checkpoint import save_checkpoint
@@ -24,7 +25,7 @@ from focalad_rl.evaluation.closed_loop import (
 from focalad_rl.evaluation.policies import ConstantVelocity, ExpertPolicy, FocalADPolicy, policy_from_spec
 from focalad_rl.evaluation.protocol import BLOCKS
 from focalad_rl.metrics.closed_loop import EpisodeRecord
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
 RECORD_KEYS = {"scenario", "seed", "collided", "progress_m", "route_m", "mean_speed", "traffic_speed",
                "comfort_fraction", "off_road", "completed", "failure", "infractions", "episode", "extra"}
@@ -39,7 +40,7 @@ def baselines():
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory):
     torch.manual_seed(0)
-    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1))
+    model = FocalAD(TINY)
     return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny", model.eval())
 
 

@@ -7,14 +7,14 @@ import json
 from pathlib import Path
 
 import torch
+from conftest import TINY
 
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.config import load_config
 from focalad_rl.demo import DemoConfig
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)
 MINI = {"train_episodes": 1, "val_episodes": 1, "adversarial_val_episodes": 1, "episode_duration": 7.0,
         "finetune_frames": 16, "frames_per_batch": 16, "minibatch_size": 8, "epochs": 1,
         "critic_warmup_iters": 1, "finetune_duration": 3.0, "closed_loop_episodes": 1,

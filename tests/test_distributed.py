@@ -15,16 +15,18 @@ import os
 import socket
 import subprocess
 import sys
+from dataclasses import replace
 
 import pytest
 import torch
+from conftest import TINY
 from safetensors.torch import load_file
 from test_model import make_scene  # tests/ is on sys.path under pytest's default import mode
 from test_reliability import synthetic_dataset
 
 from focalad_rl.cli import main
 from focalad_rl.losses.imitation import LOSS_KEYS, imitation_loss
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
 RUN = ["--set", "model.hidden_dim=16", "--set", "model.heads=2", "--set", "model.encoder_layers=1",
        "--set", "optim.epochs=2", "--set", "optim.batch_size=8", "--set", "optim.lr=1e-3",
@@ -77,7 +79,7 @@ def test_rescaled_shard_losses_average_to_the_global_batch_loss():
     """In-process, no torchrun: the two halves of a batch with uneven valid entries, each rescaled by its
     count over the mean count, average to the whole batch's terms (their gradients then do too)."""
     torch.manual_seed(0)
-    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, dropout=0.0)).eval()
+    model = FocalAD(replace(TINY, dropout=0.0)).eval()
     scene = make_scene(6)
     scene["agents_valid"][:2, 3:] = False  # the first shard sees fewer agents than the second
     scene["ego_future_valid"][1, :] = False

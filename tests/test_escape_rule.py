@@ -7,6 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import TINY
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl import scene as S
@@ -14,7 +15,7 @@ from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.evaluation.escape_rule import EscapeRulePolicy, ego_lane_ttc
 from focalad_rl.evaluation.policies import BASELINE_NAMES, FocalADPolicy, IDMPlannerPolicy, policy_from_spec
 from focalad_rl.evaluation.protocol import BLOCKS
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.model.refinement import (
     LANE_CHANGE_TIME,
     LANE_OPTIONS,
@@ -29,7 +30,7 @@ _TIMES = np.arange(1, S.PLAN_STEPS + 1) * S.POLICY_DT
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     torch.manual_seed(0)
-    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1))
+    model = FocalAD(TINY)
     return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny", model.eval())
 
 

@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import TINY
 from safetensors.torch import load_file
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
@@ -17,10 +18,9 @@ from focalad_rl import scene as S
 from focalad_rl.checkpoint import load_checkpoint, load_training_state, save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.evaluation.policies import FocalADPolicy
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 ARGS = ["--set", "duration=3.0", "--set", "ppo.frames_per_batch=16", "--set", "ppo.minibatch_size=8",
         "--set", "ppo.num_envs=2", "--set", "ppo.critic_warmup_iters=1", "--set", "ppo.eval_episodes=1",
         "--set", "checkpoint_every=1", "--set", "progress=false", "--set", "threads=1", "--set", "device=cpu"]

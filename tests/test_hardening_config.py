@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import pickle
-from pathlib import Path
 
 import gymnasium as gym
 import pytest
 import torch
+from conftest import TINY, Payload
 from test_reliability import synthetic_dataset
 
 import focalad_rl.envs  # noqa: F401
@@ -16,9 +16,9 @@ from focalad_rl.algos.pretrain import PretrainConfig
 from focalad_rl.checkpoint import CheckpointError, load_checkpoint, load_training_state, save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.config import ConfigError, load_config, safe_load_unique
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
-TINY = ["--set", "model.hidden_dim=16", "--set", "model.heads=2", "--set", "model.encoder_layers=1",
+TINY_ARGS = ["--set", "model.hidden_dim=16", "--set", "model.heads=2", "--set", "model.encoder_layers=1",
         "--set", "optim.epochs=1", "--set", "optim.batch_size=4", "--set", "threads=1", "--set", "device=cpu",
         "--set", "progress=false"]
 
@@ -74,9 +74,9 @@ def test_env_config_must_be_a_mapping(config):
 def test_pretrain_resume_with_another_architecture_names_the_keys(tmp_path, capsys):
     data = synthetic_dataset(tmp_path / "data", n_train=8, n_val=4)
     out = tmp_path / "run"
-    assert main(["pretrain", "--set", f"data={data}", *TINY, "--out", str(out)]) == 0
+    assert main(["pretrain", "--set", f"data={data}", *TINY_ARGS, "--out", str(out)]) == 0
     capsys.readouterr()
-    code = main(["pretrain", "--set", f"data={data}", *TINY, "--set", "model.hidden_dim=32", "--set",
+    code = main(["pretrain", "--set", f"data={data}", *TINY_ARGS, "--set", "model.hidden_dim=32", "--set",
                  "model.heads=4", "--set", "optim.epochs=2", "--out", str(out), "--resume"])
     err = _one_line(capsys)
     assert code == 2
@@ -85,7 +85,7 @@ def test_pretrain_resume_with_another_architecture_names_the_keys(tmp_path, caps
 
 
 def test_wrong_kind_does_not_blame_format(tmp_path):
-    path = save_checkpoint(tmp_path / "ckpt", FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)))
+    path = save_checkpoint(tmp_path / "ckpt", FocalAD(TINY))
     info = json.loads((path / "config.json").read_text())
     (path / "config.json").write_text(json.dumps({**info, "kind": "sb3"}))
     with pytest.raises(CheckpointError) as err:
@@ -96,21 +96,13 @@ def test_wrong_kind_does_not_blame_format(tmp_path):
         load_checkpoint(path)
 
 
-class _Payload:
-    def __init__(self, marker: Path):
-        self.marker = str(marker)
-
-    def __reduce__(self):
-        return (open, (self.marker, "w"))
-
-
 def test_hostile_training_state_gets_our_own_line(tmp_path):
     marker = tmp_path / "PWNED"
-    path = save_checkpoint(tmp_path / "ckpt", FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)),
+    path = save_checkpoint(tmp_path / "ckpt", FocalAD(TINY),
                            training_state={"step": 1})
     state = path / "training_state.pt"
-    for hostile in (lambda: torch.save({"optimizer": _Payload(marker)}, state),
-                    lambda: state.write_bytes(pickle.dumps(_Payload(marker)))):
+    for hostile in (lambda: torch.save({"optimizer": Payload(marker)}, state),
+                    lambda: state.write_bytes(pickle.dumps(Payload(marker)))):
         hostile()
         with pytest.raises(CheckpointError) as err:
             load_training_state(path)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import TINY
 from safetensors.torch import load_file, save_file
 from test_reliability import synthetic_dataset
 
@@ -19,7 +20,7 @@ from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.metrics.boxes import boxes_intersect
 from focalad_rl.metrics.motion import motion_errors, motion_sums
 from focalad_rl.metrics.planning import planning_metrics
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.runs import RunDir
 
 NAN = float("nan")
@@ -95,7 +96,7 @@ def dataset(tmp_path_factory):
 
 def _tiny(path: Path) -> Path:
     torch.manual_seed(0)
-    return save_checkpoint(path, FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)).eval())
+    return save_checkpoint(path, FocalAD(TINY).eval())
 
 
 @pytest.fixture(scope="module")

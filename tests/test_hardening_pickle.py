@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import Payload
 
 from focalad_rl.algos.sb3_baseline import (
     MODEL_FILE,
@@ -26,19 +27,9 @@ TINY = {"total_steps": 64, "n_envs": 2, "n_steps": 32, "batch_size": 32, "n_epoc
         "evaluate": False}
 
 
-class _Payload:
-    """Unpickling this creates ``marker``: proof that code from the file ran."""
-
-    def __init__(self, marker: str):
-        self.marker = marker
-
-    def __reduce__(self):
-        return (open, (self.marker, "w"))
-
-
 def crafted_zip(path: Path, marker: Path) -> Path:
     """An SB3 .zip whose ``lr_schedule`` is a pickle that writes ``marker`` when ``PPO.load`` reads it."""
-    blob = base64.b64encode(pickle.dumps(_Payload(str(marker)))).decode()
+    blob = base64.b64encode(pickle.dumps(Payload(marker))).decode()
     data = {"lr_schedule": {":type:": "<class 'function'>", ":serialized:": blob}}
     with zipfile.ZipFile(path, "w") as archive:
         archive.writestr("data", json.dumps(data))

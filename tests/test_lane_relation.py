@@ -1,9 +1,11 @@
 """Lane relation features and the in-lane leader, on hand-built scenes; the model options that read them."""
 
 import math
+from dataclasses import replace
 
 import pytest
 import torch
+from conftest import TINY
 
 from focalad_rl.lane_relation import (
     CUT_IN_NAMES,
@@ -17,7 +19,7 @@ from focalad_rl.lane_relation import (
 )
 from focalad_rl.losses.config import LossConfig
 from focalad_rl.losses.imitation import imitation_loss, score_target
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.scene import AGENT_FEATURES, empty_scene
 
 
@@ -128,11 +130,10 @@ def test_in_lane_leader_is_the_nearest_car_ahead_in_the_lane_within_range():
 @pytest.mark.parametrize("use_elai", [True, False])
 def test_model_options_run_and_the_old_layout_is_the_default(use_elai):
     scene = example_scene(batch_size=3)
-    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, lane_features=True, plan_attention=True,
-                                use_elai=use_elai)).eval()
+    model = FocalAD(replace(TINY, lane_features=True, plan_attention=True, use_elai=use_elai)).eval()
     out = model(scene)
     assert out["plan_traj"].shape == (3, 6, 6, 2) and torch.isfinite(out["plan_traj"]).all()
-    default = FocalAD(ModelConfig(hidden_dim=16, heads=2))
+    default = FocalAD(TINY)
     assert default.planner.plan_attention is None
     assert default.encoder.agent_encoder.net.fc1.in_features < model.encoder.agent_encoder.net.fc1.in_features
 
@@ -140,7 +141,7 @@ def test_model_options_run_and_the_old_layout_is_the_default(use_elai):
 def test_plan_attention_lets_the_plan_depend_on_an_agent_it_did_not_see_before():
     torch.manual_seed(0)
     scene = example_scene(batch_size=1)
-    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, lane_features=True, plan_attention=True)).eval()
+    model = FocalAD(replace(TINY, lane_features=True, plan_attention=True)).eval()
     moved = scene.clone()
     moved["agents"][0, 0, -1, 0] += 10.0
     with torch.no_grad():
@@ -152,7 +153,7 @@ def test_score_target_adds_the_leader():
     target = score_target(scene, "critical_or_leader")
     assert torch.all(target >= scene["critical"]) and target[:, 0].tolist() == [1.0, 1.0]  # slot 0 leads
     assert target[:, 1].tolist() == [0.0, 0.0]
-    loss = imitation_loss(FocalAD(ModelConfig(hidden_dim=16, heads=2))(scene), scene,
+    loss = imitation_loss(FocalAD(TINY)(scene), scene,
                           LossConfig(score=1.0, score_target="critical_or_leader"))
     assert torch.isfinite(loss["total"]) and loss["score"] > 0
 

@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import TINY
 from torchrl.collectors import Collector
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
@@ -33,18 +34,17 @@ from focalad_rl.algos.prior import RefinementPrior
 from focalad_rl.algos.training_run import FaultCounter
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.envs.tracker import STAND_DISPLACEMENT
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import FEATURE_KEYS, GAP_KEY, LANE_KEY, LANE_WIDTH, safe_lanes
 
-TINY = {"hidden_dim": 16, "heads": 2, "encoder_layers": 1, "decoder_layers": 1}
 FRAMES = 12
 
 
 def tiny_actor_critic(use_elai: bool = True, seed: int = 0, dims=("acceleration",), lane_change: bool = False,
                       lane_change_logit: float = -3.0):
     torch.manual_seed(seed)
-    model = FocalAD(ModelConfig(**TINY, use_elai=use_elai))
+    model = FocalAD(dataclasses.replace(TINY, use_elai=use_elai))
     return make_actor_critic(model, HeadSpec(refinement=list(dims), hidden_dim=32, lane_change=lane_change,
                                              lane_change_logit=lane_change_logit), value_hidden_dim=32)
 
@@ -88,7 +88,7 @@ def test_the_lane_safety_mask_keeps_the_ratio_exact_through_a_real_collection_an
     sampled change goes into a lane the mask closed."""
     torch.manual_seed(0)
     spec = HeadSpec(hidden_dim=32, lane_change=True, lane_change_logit=0.0, gap_features=True, lane_safety=True)
-    ac = make_actor_critic(FocalAD(ModelConfig(**TINY)), spec, value_hidden_dim=32)
+    ac = make_actor_critic(FocalAD(TINY), spec, value_hidden_dim=32)
     env = FinetuneEnvFactory("focalad/blind-spot-v0", {"duration": 3.0, "difficulty": 1.0})()
     env.set_seed(3)
     collector = Collector(env, collection_policy(ac, hold_mode_decisions=2), frames_per_batch=FRAMES,
@@ -184,7 +184,7 @@ def test_waypoints_past_the_first_second_reach_the_simulator_only_through_the_st
 def test_a_lane_change_held_for_one_second_takes_the_ego_one_lane_over():
     # a lane-following tiny model (its fresh residuals are small: it plans "keep speed, keep lane")
     torch.manual_seed(0)
-    model = FocalAD(ModelConfig(**TINY, lane_prior=True))
+    model = FocalAD(dataclasses.replace(TINY, lane_prior=True))
     ac = make_actor_critic(model, HeadSpec(hidden_dim=32, lane_change=True), value_hidden_dim=32)
     lateral = {}
     for name, index in (("keep", 0), ("left", 1), ("right", 2)):  # choice index = mode 0 · 3 + lane

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import TINY
 from tensordict import TensorDict
 
 from focalad_rl.algos import anchor as anchor_module
@@ -19,12 +20,10 @@ from focalad_rl.algos.prior import AdaptiveKLCoefficient, RefinementPrior
 from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter
 from focalad_rl.config import ConfigError
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import CUT_IN_KEY, FEATURE_KEYS, GAP_KEY, LANE_KEY, REACH_KEY
 from focalad_rl.scene import empty_scene
-
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1)
 
 
 def tiny_actor_critic(seed: int = 0, dims=("acceleration",)):

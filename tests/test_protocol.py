@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import TINY
 
 from focalad_rl import evaluate_command
 from focalad_rl.checkpoint import save_checkpoint
@@ -27,13 +28,13 @@ from focalad_rl.evaluation.protocol import (
     git_state,
     log_entry,
 )
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
 
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory):
     torch.manual_seed(0)
-    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1))
+    model = FocalAD(TINY)
     return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "tiny", model.eval())
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import TINY, Payload
 from safetensors.torch import load_file
 
 from focalad_rl import scene as S
@@ -25,11 +26,11 @@ from focalad_rl.cli import main
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.data.dataset import open_split
 from focalad_rl.data.shards import DatasetError, write_manifest, write_shard
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 
-TINY = ["--set", "model.hidden_dim=16", "--set", "model.heads=2", "--set", "model.encoder_layers=1"]
+TINY_ARGS = ["--set", "model.hidden_dim=16", "--set", "model.heads=2", "--set", "model.encoder_layers=1"]
 # 2 epochs x 24 steps of 2 samples, a checkpoint after every step: long enough to be killed mid-epoch
-PRETRAIN = [*TINY, "--set", "optim.epochs=2", "--set", "optim.batch_size=2", "--set", "optim.warmup_steps=4",
+PRETRAIN = [*TINY_ARGS, "--set", "optim.epochs=2", "--set", "optim.batch_size=2", "--set", "optim.warmup_steps=4",
             "--set", "threads=1", "--set", "device=cpu", "--set", "progress=false",
             "--set", "checkpoint_every_steps=1"]
 FINETUNE = ["--set", "duration=3.0", "--set", "ppo.frames_per_batch=16", "--set", "ppo.minibatch_size=8",
@@ -154,7 +155,7 @@ def test_sigterm_writes_checkpoint_and_prints_resume_command(dataset, reference,
 
 def test_finetune_sigint_checkpoints_and_resumes(tmp_path):
     torch.manual_seed(0)
-    init = save_checkpoint(tmp_path / "init", FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)))
+    init = save_checkpoint(tmp_path / "init", FocalAD(TINY))
     run = tmp_path / "ft"
     proc = start_cli("finetune", "--init", str(init), "--out", str(run), *FINETUNE,
                      "--set", "ppo.critic_warmup_iters=1", "--set", "ppo.total_frames=1600")
@@ -181,7 +182,7 @@ def test_finetune_sigint_checkpoints_and_resumes(tmp_path):
 def tiny_policy():
     from focalad_rl.algos.actor import collection_policy, make_actor_critic
 
-    return collection_policy(make_actor_critic(FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1))))
+    return collection_policy(make_actor_critic(FocalAD(TINY)))
 
 
 class DyingEnvFactory(FinetuneEnvFactory):
@@ -304,7 +305,7 @@ def test_finetune_counts_and_aborts_on_nonfinite_steps(tmp_path, monkeypatch, ca
 
     monkeypatch.setattr(RefinementPrior, "kl", kl)
     torch.manual_seed(0)
-    init = save_checkpoint(tmp_path / "init", FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)))
+    init = save_checkpoint(tmp_path / "init", FocalAD(TINY))
     run = tmp_path / "ft"
     code = main(["finetune", "--init", str(init), "--out", str(run), *FINETUNE, "--set", "ppo.epochs=1",
                  "--set", "ppo.critic_warmup_iters=0", "--set", "ppo.total_frames=64", "--set", "max_bad_steps=2"])
@@ -325,19 +326,9 @@ def test_finetune_counts_and_aborts_on_nonfinite_steps(tmp_path, monkeypatch, ca
 # ---------------------------------------------------------------- hostile inputs: never executed
 
 
-class Payload:
-    """Unpickling this creates ``marker``: proof that a loader ran code from the file."""
-
-    def __init__(self, marker: Path):
-        self.marker = marker
-
-    def __reduce__(self):
-        return (open, (str(self.marker), "w"))
-
-
 @pytest.fixture()
 def checkpoint(tmp_path):
-    model = FocalAD(ModelConfig(hidden_dim=16, heads=2, encoder_layers=1))
+    model = FocalAD(TINY)
     return save_checkpoint(tmp_path / "ckpt", model, training_state={"step": 1})
 
 

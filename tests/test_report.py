@@ -11,15 +11,15 @@ import subprocess
 
 import pytest
 import torch
+from conftest import TINY
 
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.report.curves import CURVES, missing_curves, plotted_curves, read_training_curves
 from focalad_rl.report.qualitative import contrasting_episodes
 from focalad_rl.report.results import REFERENCES
 
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)
 BUDGET = ["--set", "closed_loop.episodes_per_scenario=1", "--set", "closed_loop.duration=3.0",
           "--set", "threads=1", "--set", "qualitative.pixels_per_m=4", "--set", "qualitative.strip_frames=2"]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -8,10 +8,12 @@ Real numbers: a tiny FocalAD, one Collector batch from the fine-tuning env, the 
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 import torch
+from conftest import TINY
 from test_model import make_scene  # tests/ is on sys.path under pytest's default import mode
 from torchrl.collectors import Collector
 
@@ -26,10 +28,9 @@ from focalad_rl.algos.prior import PRIOR_KEY, RefinementPrior
 from focalad_rl.algos.training_run import FaultCounter
 from focalad_rl.config import ConfigError
 from focalad_rl.losses.config import LossConfig
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.model.head_spec import TRAINABLE_PARTS, HeadSpec
 
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1, decoder_layers=1, dropout=0.1)
 FRAMES = 16
 #: the trainable choices a user writes, and the parts each must reach
 CHOICES = {("head",): {"head"}, ("head", "planner"): {"head", "planner"},
@@ -40,14 +41,10 @@ CHOICES = {("head",): {"head"}, ("head", "planner"): {"head", "planner"},
 def actor(train, seed: int = 0, lane_change: bool = True, action: str = "executed", use_elai: bool = True):
     """The same weights whatever ``train`` says (one seed), a lane-changing head that samples changes."""
     torch.manual_seed(seed)
-    model = FocalAD(dataclass_replace(TINY, use_elai=use_elai))
+    model = FocalAD(replace(TINY, use_elai=use_elai))
     spec = HeadSpec(lane_change=lane_change, lane_change_logit=-1.0, action=action, train=list(train),
                     hidden_dim=32)
     return make_actor_critic(model, spec, value_hidden_dim=32)
-
-
-def dataclass_replace(config, **changes):
-    return ModelConfig(**{**config.__dict__, **changes})
 
 
 def collect(ac, frames: int = FRAMES, seed: int = 0):
