@@ -6,7 +6,7 @@ TORCH_SPEC ?= torch==2.13.0
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-dev
 
-.PHONY: demo test test-fast install lint clean
+.PHONY: demo test test-fast install lint browser clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,8 +23,22 @@ $(STAMP): $(BIN)/python pyproject.toml Makefile
 install: $(STAMP)
 
 # ruff first (pinned in pyproject, so CI and every machine lint alike), then the whole suite
-test: lint
+test: lint browser
 	$(BIN)/pytest
+
+# the report's real-browser test needs a headless chromium: installed from the distribution's packages where it
+# is missing and apt-get can run (root), never a browser build downloaded at run time; elsewhere the test skips
+CHROMIUM_FOUND := $(shell command -v chromium || command -v chromium-browser)
+browser:
+ifeq ($(CHROMIUM_FOUND),)
+	@if command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
+		apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+	else \
+		echo "no chromium, and no apt-get as root to install it: the report's browser test will skip"; \
+	fi
+else
+	@:
+endif
 
 # the inner loop (under a minute on 2 cores): every test not marked `slow`; `make test` still runs them all
 test-fast: lint

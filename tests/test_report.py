@@ -231,8 +231,8 @@ def test_training_curves_fall_back_to_metrics_history(tmp_path):
         read_training_curves(tmp_path / "nothing")
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install -y chromium); the "
-                                              "headless-browser check of index.html needs it")
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed and `make test` could not install it "
+                                              "(it needs apt-get as root); the headless-browser check needs it")
 def test_index_html_renders_in_headless_chromium(workspace, tmp_path):
     page = workspace["out"] / "index.html"
     source = page.read_text()
