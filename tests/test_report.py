@@ -11,15 +11,15 @@ import subprocess
 
 import pytest
 import torch
+from conftest import TINY
 
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
-from focalad_rl.model import FocalAD, ModelConfig
+from focalad_rl.model import FocalAD
 from focalad_rl.report.curves import CURVES, missing_curves, plotted_curves, read_training_curves
 from focalad_rl.report.qualitative import contrasting_episodes
 from focalad_rl.report.results import REFERENCES
 
-TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)
 BUDGET = ["--set", "closed_loop.episodes_per_scenario=1", "--set", "closed_loop.duration=3.0",
           "--set", "threads=1", "--set", "qualitative.pixels_per_m=4", "--set", "qualitative.strip_frames=2"]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -231,8 +231,8 @@ def test_training_curves_fall_back_to_metrics_history(tmp_path):
         read_training_curves(tmp_path / "nothing")
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install -y chromium); the "
-                                              "headless-browser check of index.html needs it")
+@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed and `make test` could not install it "
+                                              "(it needs apt-get as root); the headless-browser check needs it")
 def test_index_html_renders_in_headless_chromium(workspace, tmp_path):
     page = workspace["out"] / "index.html"
     source = page.read_text()
