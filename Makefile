@@ -32,7 +32,8 @@ CHROMIUM_FOUND := $(shell command -v chromium || command -v chromium-browser)
 browser:
 ifeq ($(CHROMIUM_FOUND),)
 	@if command -v apt-get >/dev/null && [ "$$(id -u)" = 0 ]; then \
-		apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+		(apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium) \
+			|| echo "apt-get could not install chromium: the report's browser test will skip"; \
 	else \
 		echo "no chromium, and no apt-get as root to install it: the report's browser test will skip"; \
 	fi
