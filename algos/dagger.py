@@ -73,9 +73,6 @@ class DaggerConfig:
         check_env_section(self.env, OWN_ENV_KEYS, "dagger")
 
 
-CONFIG = DaggerConfig
-
-
 @dataclass(frozen=True)
 class RelabelJob:
     checkpoint: str
@@ -221,10 +218,3 @@ def dagger(config: DaggerConfig, run_dir: RunDir) -> dict:
     return metrics
 
 
-def run(args, config: DaggerConfig, run_dir) -> int:
-    metrics = dagger(config, run_dir)
-    for stats in metrics["rounds"]:
-        print(f"round {stats.get('round')}: {stats.get('samples')} samples, driver survived "
-              f"{100 * stats.get('driver_survival', float('nan')):.0f}%")
-    print(f"dagger: checkpoint {metrics['checkpoint']}")
-    return 0

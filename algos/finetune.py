@@ -32,7 +32,6 @@ statistics, KL coefficient, frame count and curriculum, not the simulators' mid-
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -69,7 +68,7 @@ from focalad_rl.model.head_spec import HeadSpec
 from focalad_rl.model.refinement import LANE_OPTIONS
 from focalad_rl.process_setup import resolve_device, seed_everything
 from focalad_rl.run_logs import training_logger
-from focalad_rl.signals import GracefulStop, resume_command, stop_message
+from focalad_rl.signals import GracefulStop
 
 #: seeds of the held-out episodes scored during fine-tuning: outside training, validation, mining and the
 #: standard evaluation range (500_000 …), so the suite's final numbers stay untouched by model selection
@@ -117,34 +116,6 @@ class FinetuneConfig:
     def env_config(self) -> dict[str, Any]:
         """The training envs' config (before the curriculum and the pool are added)."""
         return {**self.env, "difficulty": self.difficulty, "duration": self.duration}
-
-
-CONFIG = FinetuneConfig
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--init", default="pretrained/focalad-highway", help="pretrained checkpoint directory")
-    parser.add_argument("--resume", action="store_true", help="continue from the run's checkpoints/last")
-
-
-def run(args, config: FinetuneConfig, run_dir) -> int:
-    try:
-        metrics = finetune(config, run_dir, init=args.init, resume=args.resume)
-    except FloatingPointError as err:  # the run gave up on NaNs; the message names the intact checkpoint
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    if metrics.get("stopped"):
-        print(stop_message("finetune", metrics["stopped"], run_dir.checkpoints / "last",
-                           f"iteration {metrics['iterations']} ({metrics['frames']} frames)",
-                           resume_command("finetune", run_dir.root, "--init", str(args.init))), file=sys.stderr)
-        return metrics["exit_code"]
-    if metrics.get("already_finished"):
-        print(f"finetune: {run_dir.root} already finished {metrics['frames']} frames; nothing to resume, "
-              f"{run_dir.metrics_path} kept")
-        return 0
-    print(f"finetune: {metrics['frames']} frames in {metrics['wall_s']:.0f} s "
-          f"({metrics['frames_per_s']:.1f} frames/s); checkpoint {run_dir.checkpoints / 'last'}")
-    return 0
 
 
 def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -> dict:

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -52,7 +51,7 @@ from focalad_rl.losses.imitation import imitation_loss
 from focalad_rl.model import FocalAD, ModelConfig
 from focalad_rl.process_setup import resolve_device, seed_everything
 from focalad_rl.run_logs import training_logger
-from focalad_rl.signals import GracefulStop, resume_command, stop_message
+from focalad_rl.signals import GracefulStop
 
 
 @dataclass
@@ -92,45 +91,7 @@ class PretrainConfig:
     progress: bool = param(True, doc="show a progress bar")
 
 
-CONFIG = PretrainConfig
-DATA_PARALLEL = True  # the CLI lets torchrun start several copies of this command (see the module docstring)
 LOGGED = ("total", "motion", "fla", "plan", "plan_min_ade")  # train/ scalars: means over the global batch
-
-
-def add_arguments(parser) -> None:
-    parser.add_argument("--resume", action="store_true", help="continue from the run's checkpoints/last")
-
-
-def run(args, config: PretrainConfig, run_dir) -> int:
-    try:
-        metrics = pretrain(config, run_dir, resume=getattr(args, "resume", False))
-    except FloatingPointError as err:  # the run gave up on NaNs; the message names the intact checkpoint
-        if not distributed.is_main():
-            return 0  # see below
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    if not distributed.is_main():
-        return 0  # rank 0's code is the run's; a failing rank makes torchrun kill rank 0 before it reports
-    if metrics.get("stopped"):
-        again = resume_command("pretrain", run_dir.root)
-        if distributed.world_size() > 1:  # a data-parallel run resumes under torchrun too
-            again = again.replace("focalad-rl", f"torchrun --nproc-per-node {distributed.world_size()} -m "
-                                                "focalad_rl", 1)
-        print(stop_message("pretrain", metrics["stopped"], run_dir.checkpoints / "last",
-                           f"epoch {metrics['epoch'] + 1} batch {metrics['batch']} (step {metrics['steps']})",
-                           again), file=sys.stderr)
-        return metrics["exit_code"]
-    if metrics.get("already_finished"):
-        print(f"pretrain: {run_dir.root} already finished {metrics['epochs']} epochs; nothing to resume, "
-              f"{run_dir.metrics_path} kept")
-        return 0
-    took = f"{metrics['wall_s']:.0f} s" if metrics["wall_s"] is not None else "no new steps"
-    print(f"pretrain: done ({took}); checkpoint {run_dir.checkpoints / 'last'}")
-    for split in config.val_splits:
-        m = metrics["val"][split]
-        print(f"  {split}: L2 avg {m['planning.stp3.l2_avg']:.3f} m, collision avg "
-              f"{100 * m['planning.stp3.collision_avg']:.2f}%, minADE {m['motion.min_ade']:.3f} m")
-    return 0
 
 
 def pretrain(config: PretrainConfig, run_dir, resume: bool = False) -> dict:

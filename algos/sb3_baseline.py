@@ -46,7 +46,6 @@ from focalad_rl.envs.wrappers import (
 )
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig, compare_closed_loop
 from focalad_rl.evaluation.policies import SB3Policy
-from focalad_rl.metrics.table import format_closed_loop_table
 from focalad_rl.process_setup import resolve_device
 
 VARIANTS = ("trajectory", "discrete")
@@ -88,9 +87,6 @@ class SB3BaselineConfig:
     def __post_init__(self) -> None:
         # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
         check_env_section(self.env, SB3_ENV_KEYS, "baseline-sb3")
-
-
-CONFIG = SB3BaselineConfig
 
 
 @dataclass
@@ -173,15 +169,3 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None  # None, not nan: metrics.json stays strict JSON
 
 
-def run(args, config: SB3BaselineConfig, run_dir) -> int:
-    metrics = train_sb3_baseline(config, run_dir.root)
-    run_dir.write_metrics(metrics)
-    print(f"sb3 PPO ({config.variant}) on {config.env_id}: {metrics['timesteps']} steps in {metrics['wall_s']} s; "
-          f"mean training return {metrics['train']['mean_return']}")
-    if "closed_loop" in metrics:
-        for name, result in metrics["closed_loop"]["policies"].items():
-            print(f"\n## {name} closed loop\n")
-            print(format_closed_loop_table(result["table"]))
-    print(f"\nmodel: {metrics['model']} (evaluate it with --baselines {run_dir.root}: loads "
-          f"{Path(metrics['policy_spec']).name} + weights, no pickle)\nmetrics: {run_dir.metrics_path}")
-    return 0

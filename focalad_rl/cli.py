@@ -1,7 +1,8 @@
 """The ``focalad-rl`` command: ``collect | pretrain | dagger | finetune | evaluate | attention | mine | report | demo |
 bench``.
 
-Each subcommand lives in its own module exposing ``CONFIG`` (a config dataclass, optional),
+Each subcommand lives in its own module of :mod:`focalad_rl.commands` (the CLI layer: arguments, printing,
+exit status; the work itself is in the packages below it) exposing ``CONFIG`` (a config dataclass, optional),
 ``add_arguments(parser)`` (optional), ``REMOVED_FLAGS`` ({flag: what to write instead}, optional: the flag is
 refused in one line) and ``run(args, config, run_dir) -> int``. Every subcommand takes
 ``--config FILE``, ``--set key=value`` (repeatable), ``--out DIR`` and ``--name NAME``; its outputs go under one run
@@ -33,19 +34,19 @@ class Command:
 
 
 COMMANDS: dict[str, Command] = {
-    "collect": Command("focalad_rl.data.collect", "roll out the expert and write dataset shards"),
-    "pretrain": Command("focalad_rl.algos.pretrain", "imitation pretraining of FocalAD (motion + FLA + plan)"),
-    "dagger": Command("focalad_rl.algos.dagger", "on-policy imitation: roll out, relabel with the lookahead "
+    "collect": Command("focalad_rl.commands.collect", "roll out the expert and write dataset shards"),
+    "pretrain": Command("focalad_rl.commands.pretrain", "imitation pretraining of FocalAD (motion + FLA + plan)"),
+    "dagger": Command("focalad_rl.commands.dagger", "on-policy imitation: roll out, relabel with the lookahead "
                       "expert, retrain"),
-    "finetune": Command("focalad_rl.algos.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior"),
-    "evaluate": Command("focalad_rl.evaluate_command", "open-loop and closed-loop metrics of a checkpoint"),
-    "attention": Command("focalad_rl.attention_command", "where a checkpoint's ELAI looks in closed loop (alpha "
+    "finetune": Command("focalad_rl.commands.finetune", "PPO fine-tuning with torchrl, keeping the imitation prior"),
+    "evaluate": Command("focalad_rl.commands.evaluate", "open-loop and closed-loop metrics of a checkpoint"),
+    "attention": Command("focalad_rl.commands.attention", "where a checkpoint's ELAI looks in closed loop (alpha "
                          "share and top-k recall of the adversary and the target lane's follower)"),
-    "mine": Command("focalad_rl.mine", "search adversary parameters for certified failures of a policy"),
-    "report": Command("focalad_rl.report.build", "before-and-after robustness report"),
-    "demo": Command("focalad_rl.demo", "the main job on the shipped defaults (what `make demo` runs)"),
-    "bench": Command("focalad_rl.bench", "run the speed benchmarks under benchmarks/"),
-    "baseline-sb3": Command("focalad_rl.algos.sb3_baseline", "stable-baselines3 PPO baseline from scratch"),
+    "mine": Command("focalad_rl.commands.mine", "search adversary parameters for certified failures of a policy"),
+    "report": Command("focalad_rl.commands.report", "before-and-after robustness report"),
+    "demo": Command("focalad_rl.commands.demo", "the main job on the shipped defaults (what `make demo` runs)"),
+    "bench": Command("focalad_rl.commands.bench", "run the speed benchmarks under benchmarks/"),
+    "baseline-sb3": Command("focalad_rl.commands.baseline_sb3", "stable-baselines3 PPO baseline from scratch"),
 }
 
 

@@ -13,13 +13,13 @@ from focalad_rl.algos.dagger import DaggerConfig
 from focalad_rl.algos.finetune import FinetuneConfig
 from focalad_rl.algos.pretrain import PretrainConfig
 from focalad_rl.algos.sb3_baseline import SB3BaselineConfig
-from focalad_rl.attention_command import AttentionConfig
+from focalad_rl.commands.attention import AttentionConfig
+from focalad_rl.commands.demo import DemoConfig
+from focalad_rl.commands.evaluate import EvaluateConfig
+from focalad_rl.commands.mine import MineConfig
 from focalad_rl.config import describe
 from focalad_rl.data.config import CollectConfig
-from focalad_rl.demo import DemoConfig
 from focalad_rl.envs.config import EnvParams
-from focalad_rl.evaluate_command import EvaluateConfig
-from focalad_rl.mine import MineConfig
 from focalad_rl.report.build import ReportConfig
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "config.md"

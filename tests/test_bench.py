@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from focalad_rl import bench
 from focalad_rl.cli import main
+from focalad_rl.commands import bench
 
 
 def test_every_benchmark_word_names_a_script():

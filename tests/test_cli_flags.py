@@ -10,11 +10,11 @@ import pytest
 
 from focalad_rl import cli
 from focalad_rl.cli import main
-from focalad_rl.evaluate_command import parse_baselines
+from focalad_rl.commands import report as report_command
+from focalad_rl.commands.evaluate import parse_baselines
 from focalad_rl.evaluation.mining import SEED_RANGES
 from focalad_rl.evaluation.policies import SB3Policy
 from focalad_rl.evaluation.scenario_file import load_scenario_file
-from focalad_rl.report import build
 from focalad_rl.report.results import PolicySpec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,7 +68,7 @@ def test_report_reads_baselines_as_evaluate_does(tmp_path, monkeypatch, capsys):
         seen.update(baselines)
         return {"findings": []}
 
-    monkeypatch.setattr(build, "build_report", fake_report)
+    monkeypatch.setattr(report_command, "build_report", fake_report)
     assert main(["report", "--before", str(PRETRAINED), "--after", str(PPO), "--baselines", str(PPO),
                  "mobil=idm-mobil-planner", "--out", str(tmp_path / "r")]) == 0
     assert seen == {"focalad-highway-ppo": str(PPO), "mobil": "idm-mobil-planner"}

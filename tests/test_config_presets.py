@@ -14,9 +14,9 @@ import pytest
 import yaml
 
 from focalad_rl.algos.sb3_baseline import SB3BaselineConfig
+from focalad_rl.commands.demo import DemoConfig
 from focalad_rl.config import load_config
 from focalad_rl.data.config import CollectConfig
-from focalad_rl.demo import DemoConfig
 
 #: asdict of the presets as the subclasses NominalTrainSplit, NominalValSplit, AdversarialValSplit (collect) and
 #: FullBudget, QuickBudget (demo) defined them before issue #16 made them instances.

@@ -10,8 +10,8 @@ import torch
 
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
+from focalad_rl.commands.demo import DemoConfig
 from focalad_rl.config import load_config
-from focalad_rl.demo import DemoConfig
 from focalad_rl.model import FocalAD, ModelConfig
 
 TINY = ModelConfig(hidden_dim=16, heads=2, encoder_layers=1)

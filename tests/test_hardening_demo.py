@@ -8,8 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from focalad_rl import demo
 from focalad_rl.cli import main
+from focalad_rl.commands import demo
 
 ROOT = Path(__file__).resolve().parents[1]
 

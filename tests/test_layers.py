@@ -37,10 +37,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("evaluation", ("focalad_rl.evaluation",)),
     ("algos", ("focalad_rl.algos",)),
     ("application", (
-        "focalad_rl.report", "focalad_rl.demo", "focalad_rl.cli", "focalad_rl.launch", "focalad_rl.evaluate_command",
-        "focalad_rl.attention_command",
-        "focalad_rl.mine",
-        "focalad_rl.bench",
+        "focalad_rl.report", "focalad_rl.commands", "focalad_rl.cli", "focalad_rl.launch",
         "focalad_rl.__main__",
     )),
 )
@@ -204,7 +201,7 @@ def test_the_walk_sees_mapped_packages_and_function_level_imports():
     assert MODULES["focalad_rl.envs"] == ROOT / "envs" / "__init__.py"
     assert MODULES["focalad_rl.algos.finetune"] == ROOT / "algos" / "finetune.py"
     assert ("focalad_rl.run_logs", "tensorboard", True) in {(m, n, inside) for m, n, _, inside in IMPORTS}
-    assert ("focalad_rl.cli", "focalad_rl.launch") in EDGES and ("focalad_rl.cli", "focalad_rl.mine") in EDGES
+    assert ("focalad_rl.cli", "focalad_rl.launch") in EDGES and ("focalad_rl.cli", "focalad_rl.commands.mine") in EDGES
     assert ("focalad_rl.envs.base_env", "focalad_rl.envs.placement") in EDGES  # `from pkg.module import name`
     assert ("focalad_rl.algos.sb3_baseline", "focalad_rl.envs.wrappers") in EDGES  # `from pkg import name`
 

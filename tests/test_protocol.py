@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from focalad_rl import evaluate_command
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
+from focalad_rl.commands import evaluate as evaluate_command
 from focalad_rl.data.shards import sha256_file
 from focalad_rl.evaluation.escape_rule import DEFAULT_CHECKPOINT
 from focalad_rl.evaluation.mining import SEED_RANGES

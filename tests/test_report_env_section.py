@@ -13,9 +13,9 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
-from focalad_rl import demo
 from focalad_rl.algos.finetune import OWN_ENV_KEYS as FINETUNE_KEYS
 from focalad_rl.cli import main
+from focalad_rl.commands import demo
 from focalad_rl.data.config import OWN_ENV_KEYS as COLLECT_KEYS
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS as CLOSED_LOOP_KEYS
 from focalad_rl.evaluation.closed_loop import ClosedLoopConfig

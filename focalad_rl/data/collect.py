@@ -27,8 +27,6 @@ from focalad_rl.data.config import CollectConfig, check_collect_config, sample_s
 from focalad_rl.data.rollout import EpisodeJob, EpisodeResult, collect_episode, env_config
 from focalad_rl.data.shards import MANIFEST, DatasetError, ShardWriter, remove_stale_temp, write_manifest
 
-CONFIG = CollectConfig
-
 
 def plan_jobs(config: CollectConfig) -> list[EpisodeJob]:
     """Every episode of every split, in collection order (a pure function of the config)."""
@@ -120,24 +118,4 @@ def _progress(total: int, enabled: bool):
     return tqdm(total=total, desc="collect", unit="ep", file=sys.stderr, dynamic_ncols=True)
 
 
-def run(args, config: CollectConfig, run_dir) -> int:
-    """CLI entry: collect into the run directory and write ``metrics.json``."""
-    try:
-        out = collect(config, run_dir.root)
-    except DatasetError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    metrics = {"wall_s": round(out["wall_s"], 2), "episodes": out["episodes"], "workers": config.workers,
-               "splits": {name: {"num_samples": s["num_samples"], "num_episodes": s["num_episodes"],
-                                 "rolled_out": len(s["episodes"]),
-                                 "survived": sum(e["survived"] for e in s["episodes"])}
-                          for name, s in out["splits"].items()}}
-    run_dir.write_metrics(metrics)
-    for name, s in metrics["splits"].items():
-        print(f"{name}: {s['num_samples']} samples from {s['num_episodes']}/{s['rolled_out']} episodes "
-              f"(expert survived {s['survived']})")
-    print(f"dataset: {run_dir.root} ({out['wall_s']:.1f} s, {config.workers} workers)")
-    return 0
-
-
-__all__ = ["CONFIG", "collect", "criticality_constants", "plan_jobs", "run"]
+__all__ = ["collect", "criticality_constants", "plan_jobs"]
