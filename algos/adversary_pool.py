@@ -1,7 +1,7 @@
 """Online adversary pools for fine-tuning (CAT-style): mine against the policy being trained, every N iterations.
 
 :class:`AdversaryPool` owns one pool file under the run directory (``<run>/pool/pool.json``, format in
-``envs/adversary_pool.py``). ``refresh(model, iteration)`` snapshots the current weights
+``envs/pool_reader.py``). ``refresh(model, iteration)`` snapshots the current weights
 (``<run>/pool/policy-<refresh>``), mines ``base_seeds`` fresh base episodes of each scenario at budget ``budget`` with
 :func:`focalad_rl.evaluation.mining.mine` (the deterministic policy: argmax plan mode, mean refinement, the lookahead-expert
 certificate), puts the certified failures first in the pool (kept up to ``max_entries``, newest first) and

@@ -73,7 +73,7 @@ class ExpertLapseParams:
 
 @dataclass(frozen=True)
 class AdversaryPoolParams:
-    """Mined adversaries for training (``focalad/adversarial-v0`` only; envs/adversary_pool.py): a share of the
+    """Mined adversaries for training (``focalad/adversarial-v0`` only; envs/pool_reader.py): a share of the
     mixture's adversarial episodes replays entries of a pool file that the trainer refreshes."""
 
     file: str = param("", doc="pool file (JSON) re-read when it changes; empty = no pool")

@@ -7,8 +7,8 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from focalad_rl.envs import registry
-from focalad_rl.envs.adversary_pool import PoolReader
 from focalad_rl.envs.base_env import FocalADEnv
+from focalad_rl.envs.pool_reader import PoolReader
 
 
 class AdversarialMixtureEnv(FocalADEnv):
@@ -20,7 +20,7 @@ class AdversarialMixtureEnv(FocalADEnv):
     (counted across episodes, starting at f0 so a resumed run continues), replacing ``adversarial_probability``.
     Counting per instance keeps the schedule exact in any collector backend, with no message to the workers.
 
-    ``adversary_pool = {"file": F, "share": s}`` (envs/adversary_pool.py): with probability ``p × s`` (p the
+    ``adversary_pool = {"file": F, "share": s}`` (envs/pool_reader.py): with probability ``p × s`` (p the
     adversarial probability now) an episode replays a pool entry, chosen uniformly by the pool's own RNG, exactly
     as ``focalad/<scenario>-v0`` plays (scenario, seed, parameters); the other adversarial episodes are drawn
     as usual with the remaining probability, so the nominal share stays ``1 - p``. The mixture's own random

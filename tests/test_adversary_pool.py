@@ -13,7 +13,7 @@ import torch
 import focalad_rl.envs  # noqa: F401  (registers the ids)
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
-from focalad_rl.envs.adversary_pool import FORMAT, VERSION, PoolReader
+from focalad_rl.envs.pool_reader import FORMAT, VERSION, PoolReader
 from focalad_rl.envs.simple_plans import constant_velocity_plan
 from focalad_rl.evaluation.mining import SEED_RANGES, candidate_params
 from focalad_rl.model import FocalAD, ModelConfig

@@ -23,7 +23,7 @@ from focalad_rl.evaluation.closed_loop import (
 )
 from focalad_rl.evaluation.policies import ConstantVelocity, ExpertPolicy, FocalADPolicy, policy_from_spec
 from focalad_rl.evaluation.protocol import BLOCKS
-from focalad_rl.metrics.closed_loop import EpisodeRecord
+from focalad_rl.metrics.episode_metrics import EpisodeRecord
 from focalad_rl.model import FocalAD, ModelConfig
 
 RECORD_KEYS = {"scenario", "seed", "collided", "progress_m", "route_m", "mean_speed", "traffic_speed",

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from focalad_rl.metrics.closed_loop import closed_loop_table
+from focalad_rl.metrics.episode_metrics import closed_loop_table
 from focalad_rl.report.findings import (
     OPEN_LOOP_THRESHOLDS,
     closed_loop_findings,

@@ -10,7 +10,7 @@ import pytest
 
 import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.envs.render import ADVERSARY_COLOR, EGO_COLOR, PLAN_COLOR, EgoView, ego_view, font
-from focalad_rl.metrics.closed_loop import closed_loop_table
+from focalad_rl.metrics.episode_metrics import closed_loop_table
 from focalad_rl.metrics.table import format_closed_loop_table
 from focalad_rl.report.figures import empty_panel, increase_rate_figure
 from focalad_rl.report.overlay import LINK_COLOR, DrawnLink, StepEvidence, draw_evidence

@@ -91,7 +91,7 @@ import gymnasium as gym
 import focalad_rl.envs as suite
 from focalad_rl.algos.adversary_pool import PoolConfig
 from focalad_rl.config import load_config_dict
-from focalad_rl.envs.adversary_pool import check_pool
+from focalad_rl.envs.pool_reader import check_pool
 from focalad_rl.evaluation.closed_loop import compare_closed_loop, suite_scenarios
 from focalad_rl.evaluation.mining import SEED_RANGES, candidate_params, mine
 from focalad_rl.evaluation.policies import ConstantVelocity

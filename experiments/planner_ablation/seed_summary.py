@@ -21,7 +21,7 @@ import json
 import re
 from pathlib import Path
 
-from focalad_rl.metrics.closed_loop import EpisodeRecord
+from focalad_rl.metrics.episode_metrics import EpisodeRecord
 from focalad_rl.metrics.intervals import wilson_interval
 
 SEED_SUFFIX = re.compile(r"^(?P<group>.+)-s(?P<seed>\d+)$")

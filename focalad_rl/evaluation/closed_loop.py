@@ -6,7 +6,7 @@ the validation block; the test block's 800_000+ only for ``evaluate --protocol t
 in :mod:`focalad_rl.evaluation.protocol`), and every compared policy plays exactly those (scenario, seed) pairs,
 so differences are paired.
 
-Per episode an :class:`~focalad_rl.metrics.closed_loop.EpisodeRecord`:
+Per episode an :class:`~focalad_rl.metrics.episode_metrics.EpisodeRecord`:
 
 * collided: the ego crashed; off_road: it left the road; completed: ran to ``duration`` (truncated, not
   terminated);
@@ -21,7 +21,7 @@ Per episode an :class:`~focalad_rl.metrics.closed_loop.EpisodeRecord`:
 * comfort_fraction: :func:`~focalad_rl.metrics.comfort.comfort_fraction` of the ego's 2 Hz ground-truth trajectory
   (x, y, heading of snapshot row 0 for t >= 0), dt = 0.5 s.
 
-Aggregates come from :func:`~focalad_rl.metrics.closed_loop.closed_loop_table`: per scenario the collision and
+Aggregates come from :func:`~focalad_rl.metrics.episode_metrics.closed_loop_table`: per scenario the collision and
 success rates with 95 % Wilson intervals, route completion, progress, efficiency, comfort, driving score; the
 pooled adversarial group, per-scenario abilities and the adversarial/nominal collision increase factor.
 
@@ -57,8 +57,8 @@ from focalad_rl.evaluation.protocol import (
     RESERVED_SEEDS,  # noqa: F401  (its home moved; old imports still work)
     check_evaluation_seeds,
 )
-from focalad_rl.metrics.closed_loop import EpisodeRecord, closed_loop_table
 from focalad_rl.metrics.comfort import comfort_fraction
+from focalad_rl.metrics.episode_metrics import EpisodeRecord, closed_loop_table
 from focalad_rl.scene import POLICY_DT, env_id
 
 #: the adversarial suite is every registered scenario with an adversary (envs/registry.py)

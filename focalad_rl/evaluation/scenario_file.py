@@ -35,7 +35,7 @@ from focalad_rl.envs.registry import PARAMS
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, EpisodeJob, _record_dict, _run_jobs
 from focalad_rl.evaluation.mining import CERTIFICATE
 from focalad_rl.evaluation.policies import FocalADPolicy, SB3Policy
-from focalad_rl.metrics.closed_loop import closed_loop_table
+from focalad_rl.metrics.episode_metrics import closed_loop_table
 
 FORMAT = "focalad-mined-scenarios"
 VERSION = 1

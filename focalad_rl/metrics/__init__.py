@@ -2,12 +2,13 @@
 
 Open loop: :mod:`.planning` (L2 / collision at 1-3 s, SparseDrive protocol, "stp3" and "uniad" conventions),
 :mod:`.motion` (minADE, minFDE, MR, EPA) on :mod:`.boxes` and :mod:`.matching`. Closed loop:
-:mod:`.closed_loop` (episode records → per-scenario table), :mod:`.intervals` (Wilson), :mod:`.comfort`.
+:mod:`.episode_metrics` (episode records → per-scenario table), :mod:`.intervals` (Wilson), :mod:`.comfort`.
 :mod:`.table` prints them like the paper's tables. Rates are fractions everywhere except in printed tables.
 """
 
 from focalad_rl.metrics.boxes import box_corners, boxes_intersect
-from focalad_rl.metrics.closed_loop import (
+from focalad_rl.metrics.comfort import comfort_fraction, comfortable_steps, trajectory_kinematics
+from focalad_rl.metrics.episode_metrics import (
     INFRACTION_PENALTIES,
     EpisodeRecord,
     closed_loop_summary,
@@ -19,7 +20,6 @@ from focalad_rl.metrics.closed_loop import (
     route_completion,
     scenario_abilities,
 )
-from focalad_rl.metrics.comfort import comfort_fraction, comfortable_steps, trajectory_kinematics
 from focalad_rl.metrics.intervals import wilson_interval
 from focalad_rl.metrics.matching import greedy_match, greedy_match_batch
 from focalad_rl.metrics.motion import (

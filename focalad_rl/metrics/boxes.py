@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from focalad_rl.metrics.inputs import as_float_array
+from focalad_rl.metrics.arrays import as_float_array
 
 #: Boxes whose gap is at most this many metres count as touching, hence intersecting (float round-off).
 TOUCH_TOLERANCE_M = 1e-9

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from focalad_rl.metrics.inputs import as_float_array
+from focalad_rl.metrics.arrays import as_float_array
 
 # nuPlan ego_is_comfortable thresholds, as adopted by Bench2Drive (from memory, see module docstring)
 MIN_LONGITUDINAL_ACCELERATION = -4.05  # m/s²

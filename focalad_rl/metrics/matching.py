@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from focalad_rl.metrics.inputs import as_bool_array, as_float_array
+from focalad_rl.metrics.arrays import as_bool_array, as_float_array
 
 MATCH_THRESHOLD_M = 2.0  # centre distance, SparseDrive / ViP3D
 

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from focalad_rl.metrics.inputs import as_bool_array, as_float_array
+from focalad_rl.metrics.arrays import as_bool_array, as_float_array
 from focalad_rl.metrics.matching import MATCH_THRESHOLD_M, greedy_match_batch
 
 MISS_THRESHOLD_M = 2.0

@@ -47,8 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from focalad_rl.metrics.arrays import as_bool_array, as_float_array
 from focalad_rl.metrics.boxes import boxes_intersect
-from focalad_rl.metrics.inputs import as_bool_array, as_float_array
 from focalad_rl.scene import POLICY_DT  # s between plan steps
 
 HORIZONS_S = (1, 2, 3)

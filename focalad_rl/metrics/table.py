@@ -49,7 +49,7 @@ def format_motion_table(rows: Mapping[str, Mapping[str, float]], style: str = "m
 
 
 def format_closed_loop_table(table: Mapping[str, Any], style: str = "markdown", digits: int = 1) -> str:
-    """Per-scenario closed-loop table from :func:`focalad_rl.metrics.closed_loop_table`.
+    """Per-scenario closed-loop table from :func:`focalad_rl.metrics.episode_metrics_table`.
 
     Rows: each scenario, then "adversarial" (pooled non-nominal) and "all". Columns: failure first (the
     headline: any ending but the time limit), then its parts collision and off-road, each in percent with a 95 %

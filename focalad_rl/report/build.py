@@ -61,7 +61,7 @@ from focalad_rl.data.shards import DatasetError
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig
 from focalad_rl.evaluation.scenario_file import load_scenario_file
-from focalad_rl.metrics.closed_loop import collision_increase_factor
+from focalad_rl.metrics.episode_metrics import collision_increase_factor
 from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
 from focalad_rl.report.curves import read_training_curves
 from focalad_rl.report.document import build_document

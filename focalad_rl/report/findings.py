@@ -45,7 +45,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from focalad_rl.metrics.closed_loop import EpisodeRecord
+from focalad_rl.metrics.episode_metrics import EpisodeRecord
 from focalad_rl.metrics.multiple_comparisons import holm
 
 MINUS = "\u2212"  # a real minus sign: "−50%" reads better than "-50%"
@@ -90,7 +90,7 @@ OPEN_LOOP_METRICS = (  # (threshold key, metric key in the flat open-loop dict, 
 
 def closed_loop_findings(before: dict[str, Any], after: dict[str, Any], before_records: list[dict[str, Any]],
                          after_records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Findings from two :func:`focalad_rl.metrics.closed_loop_table` dicts and their episode records.
+    """Findings from two :func:`focalad_rl.metrics.episode_metrics_table` dicts and their episode records.
 
     Order: the failure rate of the pooled adversarial episodes, of nominal, of each adversarial scenario; then
     collision and off-road rates and the driving score of pooled adversarial and nominal.

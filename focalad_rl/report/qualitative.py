@@ -32,7 +32,7 @@ from focalad_rl.config import param
 from focalad_rl.envs.render import EgoView, ego_view, font, role_color
 from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import FocalADPolicy
-from focalad_rl.metrics.closed_loop import EpisodeRecord
+from focalad_rl.metrics.episode_metrics import EpisodeRecord
 from focalad_rl.report.overlay import draw_evidence, step_evidence
 from focalad_rl.scene import POLICY_DT, env_id, scene_from_observation
 
