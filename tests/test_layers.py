@@ -68,9 +68,14 @@ LAZY_ALLOWED: dict[str, str] = {}
 EDGE_ALLOWED: dict[tuple[str, str], str] = {}
 
 
+#: Mapped folders that ship in the wheel but are not imported by the package: scripts that `focalad-rl bench`
+#: runs as their own processes, importing the package from outside as any user script does.
+SCRIPTS_ONLY = ("focalad_rl.benchmarks",)
+
+
 def _package_dirs() -> dict[str, Path]:
     mapping = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
-    return {package: ROOT / folder for package, folder in mapping.items()}
+    return {package: ROOT / folder for package, folder in mapping.items() if package not in SCRIPTS_ONLY}
 
 
 def _modules() -> dict[str, Path]:

@@ -5,7 +5,11 @@ go to stdout as they come, and everything after the benchmark's name is passed o
 ``focalad-rl bench env --json --episodes 2`` is ``python benchmarks/env_speed.py --json --episodes 2``
 (``focalad-rl bench env --help`` shows the script's options; the common options, ``--out`` and ``--name``, go
 before the benchmark's name). The run directory records the command and its exit
-status in ``metrics.json``. The scripts live in the source checkout, beside the package (``pip install -e .``).
+status in ``metrics.json``.
+
+The scripts are ``benchmarks/`` of the source checkout; a wheel ships that folder as ``focalad_rl/benchmarks/``
+(pyproject's package-dir), so an installed package runs the same files. Shipped paths they default to
+(``configs/``, ``pretrained/``) are read from the working directory there (benchmarks/_common.py).
 """
 
 from __future__ import annotations
@@ -17,7 +21,9 @@ from pathlib import Path
 
 from focalad_rl.config import ConfigError
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+PACKAGE = Path(__file__).resolve().parents[1]
+#: where the scripts are, first found wins: inside an installed package, then the source checkout's benchmarks/
+PLACES = (PACKAGE / "benchmarks", PACKAGE.parent / "benchmarks")
 #: subcommand word → script in benchmarks/
 SCRIPTS = {
     "env": "env_speed.py",  # env.step of the suite, fast layer vs stock highway-env
@@ -36,9 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def command(benchmark: str, script_args: list[str]) -> list[str]:
     """The command line that runs ``benchmark`` with ``script_args``."""
-    script = BENCHMARKS / SCRIPTS[benchmark]
-    if not script.is_file():
-        raise ConfigError(f"bench {benchmark}: {script} not found (the benchmarks ship with the source checkout)")
+    script = next((place / SCRIPTS[benchmark] for place in PLACES if (place / SCRIPTS[benchmark]).is_file()), None)
+    if script is None:
+        raise ConfigError(f"bench {benchmark}: {SCRIPTS[benchmark]} is in none of "
+                          f"{', '.join(str(place) for place in PLACES)} (a broken install?)")
     return [sys.executable, str(script), *script_args]
 
 
