@@ -1,4 +1,4 @@
-# focalad-rl demo (make demo). Every key is optional; these are the defaults (focalad_rl/demo.py, DemoConfig).
+# focalad-rl demo (make demo). Every key is optional; these are the defaults (focalad_rl/commands/demo.py, DemoConfig).
 # Run: focalad-rl demo --config configs/demo.yaml [--quick] [--set budgets.quick.finetune_frames=64]
 quick: false                            # --quick: use budgets.quick
 seed: 0                                 # PPO seed; closed-loop episodes use seeds 500000 + seed ..
