@@ -1,4 +1,6 @@
-"""``focalad-rl dagger``: on-policy imitation (DAgger, Ross et al. 2011) with the lookahead expert as the labeller.
+"""On-policy imitation (DAgger, Ross et al. 2011) with the lookahead expert as the labeller.
+
+``focalad-rl dagger`` (focalad_rl/commands/dagger.py) runs :func:`dagger`.
 
 Each round: the current planner drives ``episodes_per_round`` nominal episodes (seeds in the training range);
 at every decision the :class:`~focalad_rl.envs.lookahead.LookaheadExpert` says what it would do from exactly

@@ -1,4 +1,4 @@
-"""``focalad-rl finetune``: PPO fine-tuning of a pretrained FocalAD over what it executes.
+"""PPO fine-tuning of a pretrained FocalAD over what it executes (``focalad-rl finetune``: commands/finetune.py).
 
 The story, top to bottom:
 

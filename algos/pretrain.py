@@ -1,4 +1,4 @@
-"""``focalad-rl pretrain``: imitation pretraining of FocalAD on logged expert episodes.
+"""Imitation pretraining of FocalAD on logged expert episodes (``focalad-rl pretrain``: commands/pretrain.py).
 
 The loop, top to bottom: open the dataset splits → build the model and AdamW with warm-up + cosine decay →
 (resume) → for each epoch, shuffled minibatches of the train split through motion + FLA + planning losses, with

@@ -1,4 +1,6 @@
-"""``focalad-rl baseline-sb3``: stable-baselines3 PPO from scratch on the adversarial mixture (the RL baseline).
+"""Stable-baselines3 PPO from scratch on the adversarial mixture (the RL baseline).
+
+``focalad-rl baseline-sb3`` (focalad_rl/commands/baseline_sb3.py) runs :func:`train_sb3_baseline`.
 
     focalad-rl baseline-sb3 --config configs/sb3_baseline.yaml --set variant=discrete --out runs/sb3/discrete
 

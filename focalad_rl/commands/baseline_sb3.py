@@ -1,4 +1,6 @@
-"""``focalad-rl baseline-sb3``: a stable-baselines3 PPO baseline from scratch (the training: :mod:`focalad_rl.algos.sb3_baseline`).
+"""``focalad-rl baseline-sb3``: a stable-baselines3 PPO baseline from scratch.
+
+The training: :mod:`focalad_rl.algos.sb3_baseline`.
 """
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""``focalad-rl collect``: roll out the privileged expert and write the dataset (the collection: :mod:`focalad_rl.data.collect`).
+"""``focalad-rl collect``: roll out the privileged expert and write the dataset.
+
+The collection: :mod:`focalad_rl.data.collect`.
 
     focalad-rl collect --out data/expert
     focalad-rl collect --out /tmp/tiny --set nominal_train.episodes=4 --set workers=1

@@ -1,4 +1,6 @@
-"""``focalad-rl report``: the before-and-after robustness report of a fine-tuning (the builder: :mod:`focalad_rl.report.build`).
+"""``focalad-rl report``: the before-and-after robustness report of a fine-tuning.
+
+The builder: :mod:`focalad_rl.report.build`.
 
     focalad-rl report --before pretrained/focalad-highway --after runs/finetune/x/checkpoints/last \\
         --baselines no-elai=runs/pretrain/no-elai/checkpoints/last --data data/highway \\

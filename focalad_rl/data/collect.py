@@ -1,4 +1,4 @@
-"""``focalad-rl collect``: roll out the privileged expert and write the dataset (shards + manifest).
+"""Roll out the privileged expert and write the dataset (shards + manifest); ``focalad-rl collect`` runs it.
 
 For each split (``nominal-train``, ``nominal-val``, ``adversarial-val``; see ``data/config.py``) the episodes
 run in a spawn-context process pool (``workers``; 1 = in this process). Results come back in job order, so the

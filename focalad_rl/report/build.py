@@ -1,4 +1,4 @@
-"""``focalad-rl report``: the before-and-after robustness report of a fine-tuning.
+"""The before-and-after robustness report of a fine-tuning (``focalad-rl report``: commands/report.py).
 
     focalad-rl report --before pretrained/focalad-highway --after runs/finetune/x/checkpoints/last \
         --baselines no-elai=runs/pretrain/no-elai/checkpoints/last --data data/highway \
