@@ -160,7 +160,7 @@ def run(args, config: DemoConfig, run_dir) -> int:
 
 
 #: the repository the package runs from (an editable install): ``pretrained/`` ships there
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def shipped_path(path: str | Path) -> Path:
