@@ -15,11 +15,11 @@ from focalad_rl.algos.pretrain import PretrainConfig
 from focalad_rl.algos.sb3_baseline import SB3BaselineConfig
 from focalad_rl.commands.attention import AttentionConfig
 from focalad_rl.commands.demo import DemoConfig
-from focalad_rl.commands.evaluate import EvaluateConfig
 from focalad_rl.commands.mine import MineConfig
 from focalad_rl.config import describe
 from focalad_rl.data.config import CollectConfig
 from focalad_rl.envs.config import EnvParams
+from focalad_rl.evaluation.checkpoint_scoring import EvaluateConfig
 from focalad_rl.report.build import ReportConfig
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "config.md"

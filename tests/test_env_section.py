@@ -15,7 +15,6 @@ from focalad_rl.algos.dagger import OWN_ENV_KEYS as DAGGER_KEYS
 from focalad_rl.algos.dagger import DaggerConfig, RelabelJob, relabel_episode
 from focalad_rl.cli import main
 from focalad_rl.commands import demo
-from focalad_rl.commands.evaluate import EvaluateConfig
 from focalad_rl.commands.mine import MineConfig
 from focalad_rl.config import ConfigError, load_config
 from focalad_rl.data import load_manifest, open_split
@@ -24,6 +23,7 @@ from focalad_rl.data.config import OWN_ENV_KEYS as COLLECT_KEYS
 from focalad_rl.data.config import CollectConfig, sample_steps
 from focalad_rl.data.rollout import env_config
 from focalad_rl.evaluation import closed_loop
+from focalad_rl.evaluation.checkpoint_scoring import EvaluateConfig
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS as CLOSED_LOOP_KEYS
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.mining import SEED_RANGES, mine

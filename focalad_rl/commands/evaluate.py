@@ -20,23 +20,18 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from focalad_rl.checkpoint import load_checkpoint, load_refinement, read_checkpoint_info
-from focalad_rl.config import ConfigError, param
-from focalad_rl.data.dataset import open_split
-from focalad_rl.envs.config import check_env_section
+from focalad_rl.checkpoint import read_checkpoint_info
+from focalad_rl.config import ConfigError
+from focalad_rl.evaluation.checkpoint_scoring import EvaluateConfig, evaluate_checkpoint, tested_weights
 from focalad_rl.evaluation.closed_loop import (
-    OWN_ENV_KEYS,
     ClosedLoopConfig,
     compare_closed_loop,
     held_out_seeds,
     suite_scenarios,
 )
-from focalad_rl.evaluation.escape_rule import EscapeRulePolicy
-from focalad_rl.evaluation.open_loop import evaluate_open_loop
 from focalad_rl.evaluation.policies import BASELINE_NAMES, FocalADPolicy, policy_from_spec
 from focalad_rl.evaluation.protocol import (
     BLOCKS,
@@ -46,30 +41,9 @@ from focalad_rl.evaluation.protocol import (
     check_mining_seeds,
     log_entry,
 )
-from focalad_rl.evaluation.scenario_file import load_scenario_file, replay, weights_sha256
+from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 from focalad_rl.metrics import format_motion_table, format_planning_table
 from focalad_rl.metrics.table import format_closed_loop_table
-from focalad_rl.process_setup import resolve_device, seed_everything
-
-
-@dataclass
-class EvaluateConfig:
-    batch_size: int = param(256, low=1, doc="open-loop batch size")
-    device: str = param("auto", choices=("auto", "cpu", "cuda"),
-                        doc="open- and closed-loop device; auto = cuda when available")
-    threads: int = param(2, low=1, high=256, doc="torch CPU threads")
-    verify_data: bool = param(True, doc="check shard checksums when opening the dataset")
-    closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
-    env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
-                                doc="further env config of the closed-loop episodes (envs/config.py: reward "
-                                    "weights, detection_noise, …), as finetune's env section; difficulty and "
-                                    "duration are closed_loop's, adversary a mined draw's, ego_driver and "
-                                    "action the policy's")
-
-    def __post_init__(self) -> None:
-        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
-        check_env_section(self.env, OWN_ENV_KEYS, "evaluate")
-
 
 CONFIG = EvaluateConfig
 
@@ -128,18 +102,6 @@ def add_arguments(parser) -> None:
                              "scenario, logged to --test-log")
     parser.add_argument("--test-log", default=TEST_LOG, metavar="JSONL",
                         help="where --protocol test appends who was tested, when and on which commit")
-
-
-def evaluate_checkpoint(checkpoint: str, data: str, splits: list[str], config: EvaluateConfig) -> dict:
-    """Open-loop metrics of ``checkpoint`` on each split: {split: flat metrics dict}."""
-    seed_everything(0, config.threads)
-    device = resolve_device(config.device)
-    model, info, extra = load_checkpoint(checkpoint, map_location=device)
-    refinement = load_refinement(model, info, extra)  # a fine-tuned checkpoint is scored on what it executes
-    return {split: evaluate_open_loop(model, open_split(data, split, verify=config.verify_data),
-                                      config.batch_size, device, source=f"{checkpoint} on {split}",
-                                      refinement=refinement.cpu() if refinement is not None else None)
-            for split in splits}  # the head reads the outputs open_loop has moved to the CPU
 
 
 def print_tables(name: str, results: dict) -> None:
@@ -253,11 +215,3 @@ def _log_test_run(args, protocol: dict[str, Any], output) -> Path:
     entry = log_entry("evaluate", who, args.closed_loop, protocol.get("difficulty"),
                       protocol.get("episodes_per_scenario", protocol.get("episodes")), output, [low, high - 1])
     return append_test_log(args.test_log, entry)
-
-
-def tested_weights(policy) -> str | None:
-    """SHA-256 of the weights ``policy`` acts with (a FocalAD or SB3 policy, or a rule on a checkpoint's plan
-    such as the escape rule); ``None`` for a rule or a privileged planner."""
-    if isinstance(policy, EscapeRulePolicy):
-        return weights_sha256(FocalADPolicy(policy.checkpoint))
-    return weights_sha256(policy)

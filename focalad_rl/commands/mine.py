@@ -32,10 +32,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from focalad_rl.commands.evaluate import tested_weights
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.envs.registry import ADVERSARIAL
+from focalad_rl.evaluation.checkpoint_scoring import tested_weights
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, suite_scenarios
 from focalad_rl.evaluation.mining import (
     ATTACKERS,

@@ -54,11 +54,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from focalad_rl.commands.evaluate import EvaluateConfig
 from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import load_manifest
 from focalad_rl.data.shards import DatasetError
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.evaluation.checkpoint_scoring import EvaluateConfig
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig
 from focalad_rl.evaluation.scenario_file import load_scenario_file
 from focalad_rl.metrics.episode_metrics import collision_increase_factor

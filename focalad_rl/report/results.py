@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import focalad_rl
-from focalad_rl.commands.evaluate import evaluate_checkpoint
+from focalad_rl.evaluation.checkpoint_scoring import evaluate_checkpoint
 from focalad_rl.evaluation.closed_loop import (
     ClosedLoopConfig,
     compare_closed_loop,
@@ -100,7 +100,7 @@ def open_loop_results(specs: list[PolicySpec], data: str, splits: list[str], eva
     """``{policy name: {split: flat open-loop metrics}}`` for the FocalAD checkpoints among ``specs``.
 
     Args:
-        evaluate_config: a :class:`focalad_rl.commands.evaluate.EvaluateConfig` (batch size, device, threads, checks).
+        evaluate_config: a :class:`focalad_rl.evaluation.checkpoint_scoring.EvaluateConfig` (batch size, device, threads, checks).
     """
     data_sha = dataset_fingerprint(data)
     out: dict[str, dict[str, dict[str, float]]] = {}
