@@ -1,4 +1,6 @@
-"""``focalad-rl dagger``: on-policy imitation (DAgger, Ross et al. 2011) with the lookahead expert as the labeller.
+"""On-policy imitation (DAgger, Ross et al. 2011) with the lookahead expert as the labeller.
+
+``focalad-rl dagger`` (focalad_rl/commands/dagger.py) runs :func:`dagger`.
 
 Each round: the current planner drives ``episodes_per_round`` nominal episodes (seeds in the training range);
 at every decision the :class:`~focalad_rl.envs.lookahead.LookaheadExpert` says what it would do from exactly
@@ -71,9 +73,6 @@ class DaggerConfig:
     def __post_init__(self) -> None:
         # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
         check_env_section(self.env, OWN_ENV_KEYS, "dagger")
-
-
-CONFIG = DaggerConfig
 
 
 @dataclass(frozen=True)
@@ -221,10 +220,3 @@ def dagger(config: DaggerConfig, run_dir: RunDir) -> dict:
     return metrics
 
 
-def run(args, config: DaggerConfig, run_dir) -> int:
-    metrics = dagger(config, run_dir)
-    for stats in metrics["rounds"]:
-        print(f"round {stats.get('round')}: {stats.get('samples')} samples, driver survived "
-              f"{100 * stats.get('driver_survival', float('nan')):.0f}%")
-    print(f"dagger: checkpoint {metrics['checkpoint']}")
-    return 0

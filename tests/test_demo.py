@@ -11,8 +11,8 @@ from conftest import TINY
 
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
+from focalad_rl.commands.demo import DemoConfig
 from focalad_rl.config import load_config
-from focalad_rl.demo import DemoConfig
 from focalad_rl.model import FocalAD
 
 MINI = {"train_episodes": 1, "val_episodes": 1, "adversarial_val_episodes": 1, "episode_duration": 7.0,
