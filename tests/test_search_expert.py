@@ -7,6 +7,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
+from test_reference_planners import play as play_episode  # tests/ is on sys.path
 
 import focalad_rl.envs  # noqa: F401
 from focalad_rl.envs.lookahead import simulator_copy
@@ -82,13 +83,8 @@ def test_searching_leaves_the_real_episode_as_a_replay_of_its_actions():
 
 
 def play(scenario, seed, act, difficulty=1.0):
-    env = gym.make(env_id(scenario), config={"difficulty": difficulty})
-    obs, _ = env.reset(seed=seed)
-    done = term = False
-    while not done:
-        obs, _, term, trunc, _ = env.step(act(obs, env))
-        done = term or trunc
-    return bool(term)
+    """Whether ``act`` fails the episode (the reference planners' episode loop, at difficulty 1.0 here)."""
+    return play_episode(scenario, seed, act, difficulty)
 
 
 @pytest.mark.parametrize("scenario", ["tailgate", "sudden-brake", "merge"])
