@@ -6,6 +6,7 @@ Real numbers throughout: a tiny FocalAD, the fine-tuning env (``FinetuneEnvFacto
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -319,3 +320,14 @@ def test_held_noise_lasts_hold_decisions_and_is_redrawn_at_multiples_of_the_step
         for step in range(1, 7):
             same = torch.isclose(noises[step, env_index], noises[step - 1, env_index], atol=1e-5)
             assert bool(same) == (step not in redraws), (env_index, step)
+
+
+def test_the_shipped_recipe_resolves_to_what_the_shipped_checkpoint_was_trained_with():
+    """configs/finetune_safe.yaml (an overlay chain) against pretrained/focalad-highway-ppo's own meta: the same head,
+    seed, env and frames."""
+    meta = json.loads(Path("pretrained/focalad-highway-ppo/config.json").read_text())["meta"]
+    shipped = load_config(FinetuneConfig, "configs/finetune_safe.yaml")
+    assert shipped.ppo.head.architecture() == HeadSpec.from_meta(meta).architecture()
+    assert (shipped.ppo.seed, shipped.ppo.total_frames, shipped.env_id) == (meta["seed"], meta["frames"],
+                                                                            meta["env_id"])
+    assert shipped.ppo.head.trained_parts() == ("head",) and meta["init"] == "pretrained/focalad-highway"
