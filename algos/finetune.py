@@ -152,10 +152,11 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                  if ppo.bc_coeff > 0 and actor_critic.backbone_learns else None)
 
     # 3. optimiser (one group per part, each its own rate), return statistics, KL coefficient, counters
-    groups = [("critic", list(actor_critic.value_head.parameters()), ppo.critic_lr)]
+    groups = []  # head, log σ, critic first: the order a checkpoint's optimizer state was saved in
     if "head" in actor_critic.trained_parts:
         groups += [("actor", actor_critic.actor_parameters(), ppo.lr),
                    ("log_std", [actor_critic.refinement.log_std], ppo.log_std_lr)]
+    groups.append(("critic", list(actor_critic.value_head.parameters()), ppo.critic_lr))
     part_lr = {"encoder": ppo.encoder_lr, "elai": ppo.elai_lr, "planner": ppo.planner_lr}
     groups += [(part, params, part_lr[part]) for part, params in actor_critic.backbone_parameters().items()]
     optimizer = torch.optim.Adam([{"name": name, "params": params, "lr": lr, "base_lr": lr}
