@@ -94,8 +94,9 @@ def test_unchanged_policy_ratio_is_one_and_gradients_reach_exactly_the_named_par
     ac = actor(train)
     assert not ac.model.training and ac.backbone_learns == bool(CHOICES[train] - {"head"})
     # the policy PPO scores, run inside the minibatch (eval mode: dropout 0.1 is configured and off)
-    dist = ac.distribution(ac.features(batch))
-    assert float((dist.log_prob(batch[CHOICE_KEY]) - batch[LOG_PROB_KEY]).abs().max()) < 1e-5
+    with torch.no_grad():
+        dist = ac.distribution(ac.features(batch))
+        assert float((dist.log_prob(batch[CHOICE_KEY]) - batch[LOG_PROB_KEY]).abs().max()) < 1e-5
     inputs, prior = update_inputs(ac, batch, one_step_ppo())
     prior_weights = {k: v.clone() for k, v in prior.backbone.state_dict().items()} if prior.backbone else {}
     before = {name: [p.detach().clone() for p in params] for name, params in parts_of(ac).items()}
@@ -142,11 +143,11 @@ def test_the_prior_kl_sees_the_planner_drift(collected):
     ac = actor(("head", "planner"))
     prior = RefinementPrior(ac.refinement, ac.model)
     prior.cache(batch)
-    assert float(prior.kl(ac.distribution(ac.features(batch)), batch[PRIOR_KEY]).abs().max()) < 1e-5
     with torch.no_grad():
+        assert float(prior.kl(ac.distribution(ac.features(batch)), batch[PRIOR_KEY]).abs().max()) < 1e-5
         for p in ac.model.planner.parameters():
             p.add_(0.05 * torch.randn_like(p))
-    assert float(prior.kl(ac.distribution(ac.features(batch)), batch[PRIOR_KEY]).mean()) > 1e-3
+        assert float(prior.kl(ac.distribution(ac.features(batch)), batch[PRIOR_KEY]).mean()) > 1e-3
 
 
 def test_the_imitation_term_acts_only_with_a_weight_and_only_on_the_backbone(collected, monkeypatch):
