@@ -11,8 +11,8 @@ densities of two different executed actions. This distribution therefore scores 
                                                                      and moved to lane c)
     Σ = Φ diag(σ_r²) Φᵀ + σ_e² I
 
-Φ [4, R] maps each refinement dimension to how it moves the segment (an acceleration a adds ½ a t² to x at
-t = 0.5, 1 s; a lateral offset d adds d t / 3 to y), so exploration is the refinement's correlated push as
+Φ [4, R] maps each refinement dimension to how it moves the segment (``refinement.refine_plan``'s own effect of one
+unit: an acceleration a adds ½ a t² to x at t = 0.5, 1 s; a lateral offset d adds d t / 3 to y), so exploration is the refinement's correlated push as
 before, and the small isotropic σ_e makes Σ full rank: the density of a stored segment exists under any weights,
 and its gradient reaches the planner through m_c. Samples are post-processed the way the plan is (forward
 positions never behind the ego nor decreasing, inside the waypoint box) and the stored, post-processed value is
@@ -24,7 +24,6 @@ of the weights and the choice, as with the refinement.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import torch
 import torch.nn.functional as F
@@ -35,17 +34,6 @@ SEGMENT = 2  # waypoints the tracker follows until the next decision (0.5 s and 
 _LOG_2PI = math.log(2 * math.pi)
 
 
-def segment_basis(dims: Sequence[str], dtype=torch.float32) -> torch.Tensor:
-    """Φ [4, R]: how one unit of each refinement dimension moves (x0, y0, x1, y1), m (t = 0.5, 1.0 s)."""
-    columns = []
-    for dim in dims:
-        if dim == "acceleration":  # ½ a t²
-            columns.append([0.5 * 0.5**2, 0.0, 0.5 * 1.0**2, 0.0])
-        else:  # lateral offset d t / 3 (refinement.refine_plan)
-            columns.append([0.0, 0.5 / 3.0, 0.0, 1.0 / 3.0])
-    return torch.tensor(columns, dtype=dtype).T
-
-
 class ExecutedSegmentDistribution:
     """Categorical over C = Kp·L (mode, lane) choices × a Gaussian over the executed segment; event [1 + 4].
 
@@ -53,21 +41,22 @@ class ExecutedSegmentDistribution:
         logits: [..., C] choice logits.
         mean_plans: [..., C, 6, 2] the mean plan of each choice (ego frame, m).
         log_std: [R] log σ of the refinement dimensions (their units).
-        dims: the refinement dimensions (R).
+        basis: Φ [4, R], how one unit of each refinement dimension moves (x0, y0, x1, y1), m
+            (:func:`focalad_rl.model.refinement.segment_basis`).
         segment_std: σ_e, m: the isotropic part of the segment noise.
     """
 
     def __init__(self, logits: torch.Tensor, mean_plans: torch.Tensor, log_std: torch.Tensor,
-                 dims: Sequence[str], segment_std: float):
-        if mean_plans.shape[:-2] != logits.shape or log_std.shape[-1] != len(dims):
+                 basis: torch.Tensor, segment_std: float):
+        if mean_plans.shape[:-2] != logits.shape or log_std.shape[-1] != basis.shape[-1]:
             raise ValueError(f"ExecutedSegmentDistribution: logits {list(logits.shape)}, mean_plans "
-                             f"{list(mean_plans.shape)} and log_std {list(log_std.shape)} do not match dims {dims}")
+                             f"{list(mean_plans.shape)}, log_std {list(log_std.shape)} and basis "
+                             f"{list(basis.shape)} do not match")
         self.logits = logits
         self.mean_plans = mean_plans
         self.means = mean_plans[..., :SEGMENT, :].flatten(-2)  # [..., C, 4]: x0, y0, x1, y1
         self.log_std = log_std
-        self.dims = tuple(dims)
-        basis = segment_basis(dims).to(log_std)  # [4, R]
+        basis = basis.to(log_std)
         self.basis = basis
         self.segment_std = float(segment_std)
         cov = (basis * (2 * log_std).exp()) @ basis.T + self.segment_std**2 * torch.eye(4).to(log_std)
@@ -102,19 +91,14 @@ class ExecutedSegmentDistribution:
         if noise is None:
             noise = torch.randn((*self.logits.shape[:-1], self.noise_size), generator=generator,
                                 dtype=self.means.dtype, device=self.means.device)
-        r = len(self.dims)
+        r = self.basis.shape[-1]
         push = (noise[..., :r] * self.log_std.exp()) @ self.basis.T + self.segment_std * noise[..., r:]
         return self._choice(index, self._mean_at(index) + push)
 
     @property
     def noise_size(self) -> int:
         """R + 4: the standard normals one sample draws (a caller holding its noise draws this many)."""
-        return len(self.dims) + 4
-
-    @property
-    def mean(self) -> torch.Tensor:
-        """[..., 4] the segment mean of the most likely choice (for logging; what evaluation executes)."""
-        return self._mean_at(self.logits.argmax(-1))
+        return self.basis.shape[-1] + 4
 
     @property
     def deterministic(self) -> torch.Tensor:

@@ -53,7 +53,7 @@ from focalad_rl.lane_relation import (
     side_lane_gaps,
 )
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
-from focalad_rl.model.executed_segment import ExecutedSegmentDistribution, segment_kl
+from focalad_rl.model.executed_segment import SEGMENT, ExecutedSegmentDistribution, segment_kl
 from focalad_rl.model.head_spec import REFINEMENT_BOUNDS, REFINEMENT_DIMS, HeadSpec
 
 #: the backbone outputs the head (and the PPO critic) read, each [..., D]
@@ -222,6 +222,15 @@ def with_scene_inputs(outputs, scene):
     return outputs
 
 
+def segment_basis(dims: Sequence[str], dtype=torch.float32, device=None) -> torch.Tensor:
+    """Φ [4, R]: how one unit of each refinement dimension moves the executed segment (x0, y0, x1, y1), m — what
+    :func:`refine_plan` does to a plan at rest, so the executed-segment policy and the refinement agree by
+    construction."""
+    rest = torch.zeros(len(dims), S.PLAN_STEPS, 2, dtype=dtype, device=device)
+    moved = refine_plan(rest, torch.eye(len(dims), dtype=dtype, device=device), dims)  # [R, 6, 2]
+    return moved[:, :SEGMENT].flatten(-2).T
+
+
 def executed_waypoints(plan_traj: torch.Tensor, mode: torch.Tensor, refinement: torch.Tensor,
                        dims: Sequence[str], lane: torch.Tensor | None = None) -> torch.Tensor:
     """[..., 12] the env action: mode ``mode`` [...] of plan_traj [..., Kp, 6, 2], refined (and moved to lane
@@ -279,6 +288,7 @@ class PlanRefinement(nn.Module):
         nn.init.zeros_(self.net[-1].weight)  # start exactly at the pretrained plan and mode choice
         nn.init.zeros_(self.net[-1].bias)
         self.log_std = nn.Parameter(torch.tensor([math.log(s) for s in spec.init_std()]))
+        self.register_buffer("segment_basis", segment_basis(self.dims), persistent=False)  # [4, R], fixed by dims
         self.register_buffer("lane_logit_init", torch.tensor([0.0] + [self.lane_change_logit] * (self.lanes - 1)),
                              persistent=False)
 
@@ -326,7 +336,8 @@ class PlanRefinement(nn.Module):
         plan_traj = outputs["plan_traj"]
         mean, logits, log_std = self(plan_traj, outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS), **extra)
         if self.spec.action == "executed":
-            return ExecutedSegmentDistribution(logits, self.mean_plans(plan_traj, mean), log_std, self.dims,
+            return ExecutedSegmentDistribution(logits, self.mean_plans(plan_traj, mean), log_std,
+                                               self.segment_basis,
                                                self.spec.segment_std)
         low, high = refinement_bounds(self.dims)
         return ExecutedPlanDistribution(logits, mean, log_std, low, high)
