@@ -5,11 +5,16 @@ in this process (so they share the machine's state), each timed over collection 
 
 * ``focalad``: ``focalad-rl finetune`` with ``configs/finetune.yaml`` or ``--config`` (frozen FocalAD, refinement
   head and critic, exact fast simulation), one process (``ppo.collector=single``);
-* ``focalad_multisync``: the same with ``ppo.collector=multisync`` over ``--workers`` processes (both cores);
+* ``focalad:<recipe>``: the same for every further ``--config`` recipe, e.g. the scene-only head and the
+  end-to-end recipe beside the head recipe (``ratio_vs_first`` in the summary: its speed over the first's);
+* ``focalad_multisync``: the first recipe with ``ppo.collector=multisync`` over ``--workers`` processes (both
+  cores; ``--workers 1`` skips it);
 * ``sb3_fast``: stable-baselines3 PPO, MlpPolicy on the flattened scene, on the same fast simulation;
 * ``sb3_stock`` (``--stock``): the same SB3 run on **stock** highway-env code (slow: ~17 frames/s here).
 
     .venv/bin/python benchmarks/ppo_speed.py --frames 8192 --envs 4 --json
+    .venv/bin/python benchmarks/ppo_speed.py --frames 8192 --workers 1 --repeats 3 --json \
+        --config configs/finetune_safe.yaml configs/finetune_scene.yaml configs/finetune_e2e.yaml
 
 Prints one JSON line per run and a summary line with ``ratio_vs_sb3_fast`` of the faster FocalAD run (target
 >= 1.0, and >= 150 frames/s). Medians over ``--repeats`` runs. The FocalAD runs use the shipped batch
@@ -66,30 +71,39 @@ def main() -> None:
     parser.add_argument("--stock", action="store_true", help="also time SB3 on stock highway-env (slow)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--init", default="pretrained/focalad-highway")
-    parser.add_argument("--config", default="configs/finetune.yaml",
-                        help="fine-tuning recipe timed, e.g. configs/finetune_safe.yaml (its pool and anchor included)")
+    parser.add_argument("--config", nargs="+", default=["configs/finetune.yaml"],
+                        help="fine-tuning recipes timed, e.g. configs/finetune_safe.yaml (pool, anchor and imitation "
+                             "term included); the first is also timed multisync")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    results = {"focalad": [], "focalad_multisync": [], "sb3_fast": [], **({"sb3_stock": []} if args.stock else {})}
+    extra = {f"focalad:{Path(c).stem}": c for c in args.config[1:]}
+    results = {"focalad": [], **{k: [] for k in extra}, "sb3_fast": [],
+               **({"focalad_multisync": []} if args.workers > 1 else {}), **({"sb3_stock": []} if args.stock else {})}
     init = repo_path(args.init)
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         for _ in range(args.repeats):  # interleaved, so load drift hits every run alike
-            results["focalad"].append(run_focalad(args.frames, args.envs, init, work, config_file=args.config))
+            results["focalad"].append(run_focalad(args.frames, args.envs, init, work, config_file=args.config[0]))
+            for name, config_file in extra.items():
+                results[name].append(run_focalad(args.frames, args.envs, init, work, config_file=config_file))
             results["sb3_fast"].append(run_sb3(args.frames, args.envs, True, work))
-            results["focalad_multisync"].append(run_focalad(args.frames, args.envs, init, work, args.workers,
-                                                            config_file=args.config))
+            if args.workers > 1:
+                results["focalad_multisync"].append(run_focalad(args.frames, args.envs, init, work, args.workers,
+                                                                config_file=args.config[0]))
             if args.stock:
                 results["sb3_stock"].append(run_sb3(args.frames, args.envs, False, work))
     medians = {k: statistics.median(v) for k, v in results.items()}
     for name, values in results.items():
         print(json.dumps({"run": name, "frames_per_s": medians[name], "repeats": values, "frames": args.frames,
                           "envs": args.envs, **({"workers": args.workers} if name == "focalad_multisync" else {}),
-                          **({"config": args.config} if name.startswith("focalad") else {})}))
-    best = max(medians["focalad"], medians["focalad_multisync"])
+                          **({"config": extra.get(name, args.config[0])} if name.startswith("focalad") else {})}))
+    best = max(medians["focalad"], medians.get("focalad_multisync", 0.0))
     summary = {"summary": True, "ratio_vs_sb3_fast": best / medians["sb3_fast"],
                "ratio_single_vs_sb3_fast": medians["focalad"] / medians["sb3_fast"], "best_frames_per_s": best,
                "target_ratio": 1.0, "target_frames_per_s": 150.0}
+    for name in extra:
+        summary[f"ratio_vs_first:{name.split(':', 1)[1]}"] = medians[name] / medians["focalad"]
+        summary[f"ratio_vs_sb3_fast:{name.split(':', 1)[1]}"] = medians[name] / medians["sb3_fast"]
     if args.stock:
         summary["ratio_vs_sb3_stock"] = best / medians["sb3_stock"]
     print(json.dumps(summary))

@@ -1,14 +1,34 @@
 #!/usr/bin/env bash
-# Trains the recipes of the end-to-end study, seed S (default 0), side by side, in the background.
-#   bash experiments/e2e_finetune/train.sh [SEED]
-# (b) scene: the head alone learns, reading only FocalAD's outputs (configs/finetune_scene.yaml)
-# (c) e2e:   FocalAD itself learns too, same inputs and action space (configs/finetune_e2e.yaml)
+# Trains the study's runs, two at a time (the box has 2 cores), in the foreground; start it with nohup.
+#   bash experiments/e2e_finetune/train.sh RECIPE:SEED [RECIPE:SEED ...]
+#   e.g. nohup bash experiments/e2e_finetune/train.sh scene:1 e2e:1 scene:2 e2e:2 > runs/e2e-queue.log 2>&1 &
+# Recipes (each from pretrained/focalad-highway unless said):
+#   head       (a) the shipped head recipe, configs/finetune_safe.yaml (hand features + lane-safety mask)
+#   scene      (b) the head alone learns, reading only FocalAD's outputs (configs/finetune_scene.yaml)
+#   e2e        (c) FocalAD itself learns too, same inputs and action space (configs/finetune_e2e.yaml)
+#   sparse-e2e (e) recipe (c) from the no-ELAI twin pretrained/sparsedrive-highway
+# Each run writes runs/finetune/e2e-study/RECIPE-sSEED/ and RECIPE-sSEED.log; a run directory that already holds
+# metrics.json (a finished run) is skipped.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-SEED=${1:-0}
 OUT=runs/finetune/e2e-study
 mkdir -p "$OUT"
-for R in scene e2e; do
-  nohup .venv/bin/focalad-rl finetune --config configs/finetune_$R.yaml --init pretrained/focalad-highway \
-    --out "$OUT/$R-s$SEED" --set ppo.seed="$SEED" --set progress=false > "$OUT/$R-s$SEED.log" 2>&1 &
-done
+one() {
+  local recipe=${1%%:*} seed=${1##*:} config init=pretrained/focalad-highway
+  case $recipe in
+    head) config=configs/finetune_safe.yaml ;;
+    scene) config=configs/finetune_scene.yaml ;;
+    e2e) config=configs/finetune_e2e.yaml ;;
+    sparse-e2e) config=configs/finetune_e2e.yaml; init=pretrained/sparsedrive-highway ;;
+    *) echo "unknown recipe '$recipe' (head, scene, e2e, sparse-e2e)" >&2; return 2 ;;
+  esac
+  local run="$OUT/$recipe-s$seed"
+  [[ -e $run/metrics.json ]] && { echo "skip $run (done)"; return 0; }
+  echo "$(date -u +%FT%TZ) start $run"
+  .venv/bin/focalad-rl finetune --config "$config" --init "$init" --out "$run" --set ppo.seed="$seed" \
+    --set progress=false > "$run.log" 2>&1 || echo "FAILED $run (see $run.log)"
+  echo "$(date -u +%FT%TZ) end $run"
+}
+export -f one
+export OUT
+printf '%s\n' "$@" | xargs -P 2 -I{} bash -c 'one {}'
