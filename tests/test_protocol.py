@@ -137,3 +137,21 @@ def test_mine_keeps_the_test_bases_for_protocol_test(tmp_path, capsys):
     assert entry["command"] == "mine" and entry["seeds"] == [650_000, 650_001]
     assert entry["output"] == str(tmp_path / "d.json") and entry["suites"] == ["sudden-brake"]
     assert json.loads((tmp_path / "d.json").read_text())["search"]["base_seeds"] == [650_000, 650_001]
+
+
+def test_git_state_dirty_means_tracked_code_changed(tmp_path):
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+    git("init", "-q")
+    log = tmp_path / "docs" / "results" / "test_log.jsonl"
+    log.parent.mkdir(parents=True)
+    log.write_text("")
+    (tmp_path / "policy.py").write_text("x = 1\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    assert git_state(tmp_path)["dirty"] is False
+    log.write_text('{"run": 1}\n')  # a logged run appends to the log: not a change of what ran
+    (tmp_path / "results.json").write_text("{}")  # nor is an untracked result file
+    assert git_state(tmp_path)["dirty"] is False
+    (tmp_path / "policy.py").write_text("x = 2\n")
+    assert git_state(tmp_path)["dirty"] is True

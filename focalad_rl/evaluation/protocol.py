@@ -90,8 +90,11 @@ def check_mining_seeds(name: str, seeds: Sequence[int]) -> None:
         raise ValueError(f"--base-seeds {low}:{high} lie outside the {name} block's mining bases {a}:{b}")
 
 
-def git_state(root: str | Path = ".") -> dict[str, Any]:
-    """``{"commit": HEAD's sha or None, "dirty": whether tracked or untracked files differ from it, or None}``."""
+def git_state(root: str | Path = ".", log: str | Path = TEST_LOG) -> dict[str, Any]:
+    """``{"commit": HEAD's sha or None, "dirty": whether a tracked file differs from it, or None}``.
+
+    The test log ``log`` itself is left out (each logged run appends to it) and so are untracked files (the
+    results a run just wrote): "dirty" says whether the code and configs that ran differ from the commit."""
     def git(*args: str) -> str | None:
         try:
             return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, check=True,
@@ -99,7 +102,7 @@ def git_state(root: str | Path = ".") -> dict[str, Any]:
         except (OSError, subprocess.SubprocessError):
             return None  # not a git checkout (an installed package): recorded as unknown
     commit = git("rev-parse", "HEAD")
-    status = git("status", "--porcelain")
+    status = git("status", "--porcelain", "--untracked-files=no", "--", ".", f":!{log}")
     return {"commit": commit.strip() if commit else None, "dirty": bool(status.strip()) if status is not None
             else None}
 
