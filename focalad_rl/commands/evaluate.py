@@ -4,12 +4,18 @@
         --open-loop nominal-val adversarial-val --out runs/evaluate/focalad
     focalad-rl evaluate --checkpoint pretrained/focalad-highway --closed-loop nominal adversarial \
         --episodes 20 --baselines expert constant-velocity runs/sb3/x --workers 2
+    focalad-rl evaluate --checkpoint pretrained/focalad-highway-ppo --closed-loop shift --protocol validation \
+        --episodes 40 --baselines idm-planner escape-rule idm-mobil-planner lookahead-expert
 
 Writes ``metrics.json`` ({"checkpoint", "open_loop": {split: flat metrics}, "closed_loop": the result of
 :func:`focalad_rl.evaluation.closed_loop.compare_closed_loop` — {"protocol", "policies": {name: {"env_config",
 "table", "records", "wall_s"}}}}; each part only when asked for) and prints tables shaped like the paper's
 (planning L2 / collision at 1/2/3 s in both conventions, motion minADE/minFDE/MR/EPA, top-k recall; closed loop
 per scenario with 95 % intervals). The checkpoint and every ``--baselines`` entry play the same held-out episodes.
+``--closed-loop shift`` (or ``shift:<name>``, envs/shifts.py) plays the adversarial suite (or the other suites
+given) unshifted and under each shifted condition on the same seeds, prints a table per shift and a summary of
+each policy's failure per shift beside its unshifted failure, and stores the shifted parts beside the unshifted
+ones (``closed_loop.policies[name].shifts``, ``closed_loop.shift_summary``).
 
 ``--baselines POLICY|LABEL=POLICY ...`` is spelled and read the same way by ``focalad-rl report``
 (:func:`parse_baselines`): POLICY is a reference name, a checkpoint directory or an SB3 run directory; LABEL names
@@ -25,6 +31,7 @@ from typing import Any
 
 from focalad_rl.checkpoint import read_checkpoint_info
 from focalad_rl.config import ConfigError
+from focalad_rl.envs.shifts import SHIFT_SUITE, SHIFTS, check_shift_env, split_shifts
 from focalad_rl.evaluation.checkpoint_scoring import EvaluateConfig, evaluate_checkpoint, tested_weights
 from focalad_rl.evaluation.closed_loop import (
     ClosedLoopConfig,
@@ -43,7 +50,7 @@ from focalad_rl.evaluation.protocol import (
 )
 from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 from focalad_rl.metrics import format_motion_table, format_planning_table
-from focalad_rl.metrics.table import format_closed_loop_table
+from focalad_rl.metrics.table import format_closed_loop_table, format_shift_table
 
 CONFIG = EvaluateConfig
 
@@ -88,8 +95,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--data", default="data/highway", help="dataset root for --open-loop")
     parser.add_argument("--open-loop", nargs="*", default=[], metavar="SPLIT", help="dataset splits to score")
     parser.add_argument("--closed-loop", nargs="*", default=[], metavar="SUITE",
-                        help="closed-loop suites (nominal, adversarial), or one mined scenario file (hard.json of "
-                             "focalad-rl mine) to replay")
+                        help="closed-loop suites (nominal, adversarial, a scenario, stock:<highway-env id>), "
+                             f"'{SHIFT_SUITE}' or '{SHIFT_SUITE}:<name>' ({', '.join(SHIFTS)}: those suites, the "
+                             "adversarial one by default, also under shifted conditions no recipe trained on), or "
+                             "one mined scenario file (hard.json of focalad-rl mine) to replay")
     parser.add_argument("--episodes", type=int, help="closed-loop episodes per scenario (overrides config)")
     add_baselines_argument(parser)
     parser.add_argument("--trust-pickle", action="store_true",
@@ -127,13 +136,17 @@ def evaluate_closed_loop_suites(checkpoint: str, suites: list[str], baselines: l
     try:  # bad words on the command line: one line, not a traceback; errors while driving stay tracebacks
         if config.episodes_per_scenario < 1 or config.workers < 1:
             raise ValueError("--episodes and --workers must be at least 1")
+        if files and split_shifts(suites)[1]:
+            raise ValueError(f"--closed-loop {files[0]}: a scenario file is replayed as it was mined, not under "
+                             f"'{SHIFT_SUITE}' (play shifts on the suites instead)")
         if files and len(suites) > 1:
             raise ValueError(f"--closed-loop {files[0]}: a scenario file is replayed alone, not with other suites")
         mined = load_scenario_file(files[0]) if files else None
         if protocol is not None:
             _check_protocol(protocol, config, mined)
         if not files:
-            suite_scenarios(suites)
+            suite_scenarios(suites, allow_shifts=True)
+            check_shift_env(env or {}, split_shifts(suites)[1])
             held_out_seeds(config.episodes_per_scenario, config.seed_base, protocol == "test")
         read_checkpoint_info(checkpoint)  # the policy loads lazily; a wrong path should fail before any episode
         policy = FocalADPolicy(checkpoint, device=device)
@@ -192,6 +205,13 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
                   f"{p['seed_base']}+, difficulty {p['difficulty']}, {p['duration']} s"
                   f"{', env ' + json.dumps(p['env']) if p.get('env') else ''})\n")
             print(format_closed_loop_table(result["table"]))
+            for shift, part in result.get("shifts", {}).items():
+                changed = json.dumps(p["shifts"][shift]["env"])
+                print(f"\n## {name} under shift {shift} ({changed}; the same seeds)\n")
+                print(format_closed_loop_table(part["table"]))
+        if closed.get("shift_summary"):
+            print("\n## Shifted conditions: failure per shift beside the unshifted failure on the same seeds\n")
+            print(format_shift_table(closed["shift_summary"]))
     run_dir.write_metrics(metrics)
     print(f"\nmetrics: {run_dir.metrics_path}")
     if args.closed_loop and getattr(args, "protocol", None) == "test":

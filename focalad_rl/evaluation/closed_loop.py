@@ -31,6 +31,15 @@ keeps one env per (scenario, config) and receives the policies once (they load t
 ``env`` (the ``env:`` section of ``focalad-rl evaluate`` and ``mine``) is further env config merged into every
 episode's config after the protocol's keys and the policy's; the keys those set (:data:`OWN_ENV_KEYS`) are
 refused there. An empty section changes nothing, and the protocol records it only when it is not empty.
+
+Shifted conditions (:mod:`focalad_rl.envs.shifts`: detection noise, denser traffic, 3 or 5 lanes, another ego
+speed; none of them trained on). The suite word ``shift`` (every shift) or ``shift:<name>`` (one) plays the other
+suites given (the adversarial suite when there are none) unshifted and under each shift, on the same seeds, every
+policy alike; each shift's env keys are merged after the ``env`` section's, which may not set them. The result
+keeps the unshifted episodes where a plain run has them and adds, per policy, ``"shifts": {name: {"table",
+"records", "wall_s"}}`` (each record's ``extra["shift"]`` names its shift) and, per policy and shift,
+``"shift_summary"`` (:func:`~focalad_rl.metrics.degradation.shift_degradation`: failure with its Wilson
+interval, the unshifted failure, their ratio).
 """
 
 from __future__ import annotations
@@ -50,6 +59,14 @@ import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.config import param
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.envs.registry import ADVERSARIAL, SCENARIOS
+from focalad_rl.envs.shifts import (
+    SHIFT_SUITE,
+    SHIFTS,
+    check_shift_env,
+    shift_names,
+    shifted_env,
+    split_shifts,
+)
 from focalad_rl.envs.stock import stock_scenario
 from focalad_rl.episode_log import HEADING, X, Y
 from focalad_rl.evaluation.policies import EvaluablePolicy
@@ -59,6 +76,7 @@ from focalad_rl.evaluation.protocol import (
     check_evaluation_seeds,
 )
 from focalad_rl.metrics.comfort import comfort_fraction
+from focalad_rl.metrics.degradation import shift_degradation
 from focalad_rl.metrics.episode_metrics import EpisodeRecord, closed_loop_table
 from focalad_rl.scene import POLICY_DT, env_id
 
@@ -96,20 +114,35 @@ class EpisodeJob:
     adversary: tuple[tuple[str, float], ...] = ()
     #: further env config (the command's env section), merged after the protocol's and the policy's keys
     env: dict[str, Any] = field(default_factory=dict)
+    #: the shifted condition ``env`` holds (envs/shifts.py), "" for none: recorded as the record's extra["shift"]
+    shift: str = ""
 
 
-def suite_scenarios(suites: Sequence[str]) -> list[str]:
+def suite_scenarios(suites: Sequence[str], allow_shifts: bool = False) -> list[str]:
     """Scenario names of the given suites ("nominal", "adversarial", one scenario name such as "sudden-brake",
     or a stock highway-env id such as "stock:highway-v0", played as scenario "stock-highway"), in the order
-    given, without repeats."""
+    given, without repeats.
+
+    Shift words (``shift``, ``shift:<name>``) name conditions, not scenarios: with ``allow_shifts`` (what
+    :func:`compare_closed_loop` plays) the scenarios are the other suites', the adversarial suite's when there
+    are none, and a stock env is refused (it has none of the keys a shift changes); without it a shift word is
+    refused. ValueError, one line, for an unknown suite or shift."""
+    base, shifts = split_shifts(suites)
+    if shifts and not allow_shifts:
+        word = next(w for w in suites if shift_names(w) is not None)
+        raise ValueError(f"closed-loop suite '{word}': shifted conditions are played by `focalad-rl evaluate "
+                         "--closed-loop` only")
     out: list[str] = []
-    for suite in suites:
+    for suite in base or (("adversarial",) if shifts else ()):
         stock = stock_scenario(suite)  # highway-env's own env, e.g. stock:highway-v0
+        if stock is not None and shifts:
+            raise ValueError(f"closed-loop suite '{suite}' cannot be played under '{SHIFT_SUITE}': highway-env's "
+                             "own envs have none of the env keys a shift changes")
         if stock is not None:
             suite = stock
         elif suite not in SUITES and suite not in SCENARIOS:
-            raise ValueError(f"unknown closed-loop suite '{suite}' (known: {', '.join(SUITES)}, or one scenario "
-                             f"of {', '.join(SCENARIOS)})")
+            raise ValueError(f"unknown closed-loop suite '{suite}' (known: {', '.join(SUITES)}, {SHIFT_SUITE}, "
+                             f"{SHIFT_SUITE}:<name>, or one scenario of {', '.join(SCENARIOS)})")
         out += [s for s in SUITES.get(suite, (suite,)) if s not in out]
     return out
 
@@ -130,47 +163,66 @@ def compare_closed_loop(policies: Sequence[EvaluablePolicy], suites: Sequence[st
                         env: dict[str, Any] | None = None, allow_test: bool = False) -> dict[str, Any]:
     """Run every policy on the same held-out episodes; ``env``: further env config of every episode (keys of
     :data:`OWN_ENV_KEYS` refused); ``allow_test``: the seeds may be the test block's (``evaluate --protocol test``).
+    Shift words among ``suites`` play the scenarios unshifted and under each shift (the module docstring).
 
     Returns (JSON-able):
         ``{"protocol": {suites, scenarios, episodes_per_scenario, seed_base, seeds: {scenario: [seed, …]},
-        difficulty, duration, route[, env]}, "policies": {name: {"env_config", "table": closed_loop_table,
-        "records": [EpisodeRecord as dict, …], "wall_s"}}}`` (``env`` only when given and not empty).
+        difficulty, duration, route[, env][, shifts: {name: {"env", "doc"}}]}, "policies": {name: {"env_config",
+        "table": closed_loop_table, "records": [EpisodeRecord as dict, …], "wall_s"[, "shifts": {name: {"table",
+        "records", "wall_s"}}]}}[, "shift_summary": {policy: {shift: shift_degradation}}]}`` (``env`` only when
+        given and not empty; the shift parts only with shifts; table, records and wall_s are the unshifted ones).
     """
     names = [p.name for p in policies]
     if len(set(names)) != len(names):
         raise ValueError(f"policy names must be unique, got {names}")
     env = dict(env or {})
     check_env_section(env, OWN_ENV_KEYS, "closed loop")
-    scenarios = suite_scenarios(suites)
+    scenarios = suite_scenarios(suites, allow_shifts=True)
+    _, shifts = split_shifts(suites)
+    check_shift_env(env, shifts)
     seeds = held_out_seeds(episodes_per_scenario, seed_base, allow_test)
-    jobs = [EpisodeJob(k, scenario, seed, i, float(difficulty), float(duration), env=env)
-            for k in range(len(policies)) for scenario in scenarios for i, seed in enumerate(seeds)]
+    jobs = [EpisodeJob(k, scenario, seed, i, float(difficulty), float(duration), env=shifted_env(env, shift),
+                       shift=shift)
+            for k in range(len(policies)) for shift in ("", *shifts) for scenario in scenarios
+            for i, seed in enumerate(seeds)]
     records = _run_jobs(list(policies), jobs, workers)
+    described = {name: {"env": dict(SHIFTS[name].env), "doc": SHIFTS[name].doc} for name in shifts}
     result = {"protocol": {"suites": list(suites), "scenarios": scenarios,
                            "episodes_per_scenario": int(episodes_per_scenario), "seed_base": int(seed_base),
                            "seeds": {s: list(seeds) for s in scenarios}, "difficulty": float(difficulty),
-                           "duration": float(duration), "route": ROUTE, **({"env": env} if env else {})},
+                           "duration": float(duration), "route": ROUTE, **({"env": env} if env else {}),
+                           **({"shifts": described} if shifts else {})},
               "policies": {}}
     for k, policy in enumerate(policies):
-        mine = [r for job, r in zip(jobs, records) if job.policy == k]
-        result["policies"][policy.name] = {
-            "env_config": dict(policy.env_config),
-            "table": closed_loop_table(mine),
-            "records": [_record_dict(r) for r in mine],
-            "wall_s": round(float(sum(r.extra["wall_s"] for r in mine)), 3),
-        }
+        played = {shift: [r for job, r in zip(jobs, records) if job.policy == k and job.shift == shift]
+                  for shift in ("", *shifts)}
+        entry = {"env_config": dict(policy.env_config), **_part(played[""])}
+        if shifts:
+            entry["shifts"] = {shift: _part(played[shift]) for shift in shifts}
+            result.setdefault("shift_summary", {})[policy.name] = {
+                shift: shift_degradation(played[""], played[shift]) for shift in shifts}
+        result["policies"][policy.name] = entry
     return result
+
+
+def _part(records: list[EpisodeRecord]) -> dict[str, Any]:
+    """One condition's episodes of one policy: ``{"table", "records", "wall_s"}``."""
+    return {"table": closed_loop_table(records), "records": [_record_dict(r) for r in records],
+            "wall_s": round(float(sum(r.extra["wall_s"] for r in records)), 3)}
 
 
 def evaluate_closed_loop(policy: EvaluablePolicy, suites: Sequence[str] = ("nominal", "adversarial"),
                          episodes_per_scenario: int = 20, seed_base: int = HELD_OUT_SEED_BASE,
                          difficulty: float = 0.5, duration: float = 15.0, workers: int = 1,
                          env: dict[str, Any] | None = None) -> dict[str, Any]:
-    """One policy through the protocol: ``{"policy", "protocol", "env_config", "table", "records", "wall_s"}``
-    (see :func:`compare_closed_loop`; the same arguments give the same episodes)."""
+    """One policy through the protocol: ``{"policy", "protocol", "env_config", "table", "records", "wall_s"}``,
+    with shifts also ``"shifts"`` and its ``"shift_summary"`` (see :func:`compare_closed_loop`; the same arguments
+    give the same episodes)."""
     both = compare_closed_loop([policy], suites, episodes_per_scenario, seed_base, difficulty, duration, workers,
                                env)
-    return {"policy": policy.name, "protocol": both["protocol"], **both["policies"][policy.name]}
+    summary = both.get("shift_summary", {}).get(policy.name)
+    return {"policy": policy.name, "protocol": both["protocol"], **both["policies"][policy.name],
+            **({"shift_summary": summary} if summary is not None else {})}
 
 
 def _run_jobs(policies: list[EvaluablePolicy], jobs: list[EpisodeJob], workers: int) -> list[EpisodeRecord]:
@@ -243,7 +295,8 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
         route_m=float(base.config["speed_limit"] * job.duration),
         mean_speed=float(np.mean(speeds)), traffic_speed=float(np.mean(traffic)),
         comfort_fraction=float(comfort_fraction(ego, POLICY_DT)),
-        extra={"steps": len(speeds), "time_s": float(info["time"]), "wall_s": time.perf_counter() - start},
+        extra={"steps": len(speeds), "time_s": float(info["time"]), "wall_s": time.perf_counter() - start,
+               **({"shift": job.shift} if job.shift else {})},
     )
 
 

@@ -173,7 +173,7 @@ def scenario_abilities(records: Iterable[EpisodeRecord | Mapping[str, Any]],
         records: episode records or dicts.
         exclude: scenarios left out (by default the nominal one, which tests no particular ability).
     """
-    groups = _by_scenario(_as_records(records))
+    groups = _by_scenario(as_records(records))
     skip = set(exclude)
     out = {name: float(np.mean([r.success for r in group])) for name, group in groups.items() if name not in skip}
     out["mean"] = float(np.mean(list(out.values()))) if out else float("nan")
@@ -189,7 +189,7 @@ def closed_loop_summary(records: Iterable[EpisodeRecord | Mapping[str, Any]],
         ``"route_completion", "progress_m", "efficiency", "comfort", "driving_score"}``; the last five are episode
         means (nan-skipping; nan if no episode has a value). failure ⊇ collision ∪ off_road; success = 1 − failure.
     """
-    group = _as_records(records)
+    group = as_records(records)
     n = len(group)
     return {"n": n,
             "failure": rate_with_interval(sum(r.failure for r in group), n, z),
@@ -214,7 +214,7 @@ def closed_loop_table(records: Iterable[EpisodeRecord | Mapping[str, Any]],
         (adversarial / nominal collision rate, ``None`` when undefined), ``"failure_increase_factor"`` (the same
         for the failure rate)}.
     """
-    group = _as_records(records)
+    group = as_records(records)
     by_scenario = _by_scenario(group)
     adversarial = [r for r in group if r.scenario != nominal]
     nominal_group = by_scenario.get(nominal, [])
@@ -230,10 +230,11 @@ def closed_loop_table(records: Iterable[EpisodeRecord | Mapping[str, Any]],
              "abilities": scenario_abilities(group, exclude=(nominal,)),
              "collision_increase_factor": factor,
              "failure_increase_factor": failure_factor}
-    return _json_safe(table)
+    return json_safe(table)
 
 
-def _as_records(records: Iterable[EpisodeRecord | Mapping[str, Any]]) -> list[EpisodeRecord]:
+def as_records(records: Iterable[EpisodeRecord | Mapping[str, Any]]) -> list[EpisodeRecord]:
+    """Records as :class:`EpisodeRecord` (dicts read with :meth:`EpisodeRecord.from_dict`)."""
     return [r if isinstance(r, EpisodeRecord) else EpisodeRecord.from_dict(r) for r in records]
 
 
@@ -249,12 +250,13 @@ def _mean(values: Iterable[float]) -> float:
     return float(np.mean(finite)) if finite else float("nan")
 
 
-def _json_safe(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
+    """``value`` with nan / inf floats as ``None`` and numpy scalars as Python ones, in nested dicts and lists."""
     # json.dumps writes NaN/Infinity, which strict JSON readers (browsers) reject
     if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     if isinstance(value, (float, np.floating)):
         return float(value) if math.isfinite(value) else None
     if isinstance(value, np.integer):

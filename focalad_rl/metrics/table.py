@@ -72,6 +72,31 @@ def format_closed_loop_table(table: Mapping[str, Any], style: str = "markdown", 
     return _render(header, body, style) + "\n\n" + footer
 
 
+def format_shift_table(summary: Mapping[str, Mapping[str, Mapping[str, Any]]], style: str = "markdown",
+                       digits: int = 1) -> str:
+    """How much each policy degrades under each shift: one row per (policy, shift).
+
+    Args:
+        summary: policy → shift → :func:`focalad_rl.metrics.degradation.shift_degradation` (the closed-loop
+            result's ``shift_summary``).
+
+    Columns: episodes, failure under the shift and unshifted on the same seeds (percent, 95 % Wilson interval),
+    their ratio (shifted / unshifted; "inf" when only the shifted fails), the difference in percentage points, and
+    the pairs that failed only shifted / only unshifted.
+    """
+    header = ["Policy", "Shift", "n", "Failure (%) [95% CI]", "Unshifted (%) [95% CI]", "Ratio", "Δ (pp)",
+              "Worse / better pairs"]
+    body = []
+    for policy, shifts in summary.items():
+        for shift, d in shifts.items():
+            only_shifted = d["ratio"] is None and d["failure"]["events"] > 0  # JSON stores inf as null
+            body.append([policy, shift, str(d["n"]), _rate(d["failure"], digits),
+                         _rate(d["unshifted_failure"], digits), "inf" if only_shifted else _factor(d["ratio"]),
+                         _number(_percent(d["difference"]), digits),
+                         f"{d['pairs']['worse']} / {d['pairs']['better']}"])
+    return _render(header, body, style)
+
+
 def format_attention_table(rows: Mapping[str, Mapping[str, Any]], style: str = "markdown", digits: int = 1) -> str:
     """Where ELAI looks, per policy and scenario (:func:`focalad_rl.evaluation.attention.summarise` entries).
 

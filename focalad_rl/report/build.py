@@ -59,7 +59,7 @@ from focalad_rl.data.dataset import load_manifest
 from focalad_rl.data.shards import DatasetError
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.checkpoint_scoring import EvaluateConfig
-from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig
+from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig, suite_scenarios
 from focalad_rl.evaluation.scenario_file import load_scenario_file
 from focalad_rl.metrics.episode_metrics import collision_increase_factor
 from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
@@ -108,6 +108,11 @@ class ReportConfig:
     def __post_init__(self) -> None:
         # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
         check_env_section(self.env, OWN_ENV_KEYS, "report")
+        if not (len(self.suites) == 1 and str(self.suites[0]).endswith(".json")):  # a mined file is read later
+            try:  # an unknown word (or a shift, which only evaluate plays) fails before any model loads
+                suite_scenarios(self.suites)
+            except ValueError as err:
+                raise ConfigError(f"report: suites: {err}") from None
 
 
 def policy_specs(before: str, after: str, baselines: dict[str, str], references: list[str],
