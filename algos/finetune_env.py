@@ -73,12 +73,25 @@ def env_factories(env_id: str, env_config: dict, num_envs: int, curriculum: dict
         if difficulties:
             config["difficulty"] = float(difficulties[index % len(difficulties)])
         if curriculum is not None:
-            config["curriculum"] = {
-                "start": float(curriculum["start"]), "end": float(curriculum["end"]),
-                "ramp_frames": int(curriculum["ramp_fraction"] * total_frames) // num_envs,
-                "frames_done": frames_done // num_envs}
+            config["curriculum"] = curriculum_slice(curriculum, num_envs, frames_done, total_frames)
         factories.append(FinetuneEnvFactory(env_id, config))
     return factories
+
+
+def curriculum_slice(curriculum: dict, num_envs: int, frames_done: int, total_frames: int) -> dict:
+    """One env's share of a run's curriculum: the mixture env's ``curriculum`` config (envs/mixture.py).
+
+    Args:
+        curriculum: {"start", "end", "ramp_fraction"} of the whole run (``CurriculumConfig`` as a dict).
+        num_envs: envs that split the run's frames evenly.
+        frames_done, total_frames: decisions of the whole run, summed over the envs.
+
+    Returns:
+        {"start", "end", "ramp_frames", "frames_done"}, the last two in this env's own decision steps.
+    """
+    return {"start": float(curriculum["start"]), "end": float(curriculum["end"]),
+            "ramp_frames": int(curriculum["ramp_fraction"] * total_frames) // num_envs,
+            "frames_done": frames_done // num_envs}
 
 
 def split_among_workers(factories: list[FinetuneEnvFactory], num_workers: int, seed: int

@@ -4,6 +4,10 @@
 
     focalad-rl baseline-sb3 --config configs/sb3_baseline.yaml --set variant=discrete --out runs/sb3/discrete
 
+With ``bc_data`` set (trajectory variant only), the policy is first fit to the expert's plans on a dataset split
+by behaviour cloning (algos/sb3_bc.py) and PPO starts from the clone (configs/sb3_bc.yaml); ``total_steps=0``
+then keeps the clone alone. A ``curriculum`` ramps the mixture's adversarial share as fine-tuning's does.
+
 Two variants, both ``MlpPolicy`` on the flattened scene (:class:`focalad_rl.envs.wrappers.FlattenScene`):
 
 * "trajectory": the 12-float waypoint action, normalised to [-1, 1] by :class:`NormalisedTrajectory` so SB3's
@@ -13,11 +17,11 @@ Two variants, both ``MlpPolicy`` on the flattened scene (:class:`focalad_rl.envs
 Writes into the run directory ``model.zip`` (``PPO.save``), the same policy as ``sb3_policy.safetensors`` +
 ``sb3_policy.json`` (spaces, net_arch, activation, variant, the zip's sha256), ``logs/progress.csv`` (SB3's
 logger) and ``metrics.json`` (``{"baseline", "variant", "env_id", "timesteps", "wall_s", "steps_per_s",
-"train": {...}, "model", "policy_spec", "closed_loop": compare_closed_loop(...) or absent}``). Evaluation
-(:class:`focalad_rl.evaluation.policies.SB3Policy`) rebuilds the policy from the safetensors + JSON pair, so
-nothing is unpickled; ``model.zip`` is kept for SB3's own tools (``PPO.load`` unpickles it: trust it only
-because you made it). Training seeds: the vectorised envs are
-seeded ``seed … seed + n_envs - 1`` (inside the training range 0 … 99_999); later episodes continue each env's
+"train": {...}, "bc": clone_expert(...) or absent, "model", "policy_spec", "closed_loop": compare_closed_loop(...)
+or absent}``). Evaluation (:class:`focalad_rl.evaluation.policies.SB3Policy`) rebuilds the policy from the
+safetensors + JSON pair, so nothing is unpickled; ``model.zip`` is kept for SB3's own tools (``PPO.load``
+unpickles it: trust it only because you made it). Training seeds: the vectorised envs are seeded
+``seed … seed + n_envs - 1`` (inside the training range 0 … 99_999); later episodes continue each env's
 random stream.
 """
 
@@ -38,6 +42,9 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import focalad_rl.envs as suite
+from focalad_rl.algos.finetune_env import curriculum_slice
+from focalad_rl.algos.ppo_config import CurriculumConfig
+from focalad_rl.algos.sb3_bc import clone_expert, load_expert_pairs
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs import SUITE_IDS
 from focalad_rl.envs.config import check_env_section
@@ -52,7 +59,7 @@ from focalad_rl.process_setup import resolve_device
 
 VARIANTS = ("trajectory", "discrete")
 #: env keys the baseline's own fields set (the variant sets the action)
-SB3_ENV_KEYS = ("difficulty", "duration", "fast_simulation", "action")
+SB3_ENV_KEYS = ("difficulty", "duration", "fast_simulation", "action", "curriculum")
 MODEL_FILE = "model.zip"
 TRAINING_SEEDS = (0, 100_000)  # the project's training seed range, [low, high)
 
@@ -67,7 +74,12 @@ class SB3BaselineConfig:
     env: dict[str, Any] = param(default_factory=dict,  # noqa: RUF009
                                 doc="further env config of the training envs (envs/config.py: reward weights, "
                                     "scenario_weights, …), as finetune's env section")
-    total_steps: int = param(100_000, low=1, doc="env steps (decisions, 0.5 s each) summed over envs")
+    curriculum: CurriculumConfig | None = param(None,  # noqa: RUF009  (None: immutable)
+                                                doc="adversarial share of the mixture over total_steps, as "
+                                                    "finetune's ppo.curriculum (start, end, ramp_fraction); "
+                                                    "null = the env's fixed share")
+    total_steps: int = param(100_000, low=0, doc="env steps (decisions, 0.5 s each) summed over envs; 0 = no PPO "
+                                                 "(with bc_data: the cloned policy alone)")
     n_envs: int = param(4, low=1, high=64, doc="vectorised envs")
     fast_simulation: bool = param(True, doc="our exact fast layer; false = stock highway-env code")
     vec_env: str = param("dummy", choices=("dummy", "subproc"), doc="DummyVecEnv (fine on 2 cores) or SubprocVecEnv")
@@ -83,12 +95,27 @@ class SB3BaselineConfig:
     threads: int = param(1, low=1, high=256, doc="torch CPU threads")
     device: str = param("cpu", choices=("auto", "cpu", "cuda"),
                         doc="PPO networks, training and evaluation (SB3's MLPs are fastest on cpu)")
+    bc_data: str | None = param(None, doc="dataset (focalad-rl collect) of the behaviour-cloning warm start; "
+                                          "null = PPO from a random policy")
+    bc_train_split: str = param("nominal-train", doc="split the clone is fit on")
+    bc_val_split: str | None = param("nominal-val", doc="split scored after every BC epoch (null = none)")
+    bc_epochs: int = param(20, low=1, high=10_000, doc="passes over the train split")
+    bc_batch_size: int = param(256, low=1, high=65_536, doc="samples per BC step")
+    bc_lr: float = param(1e-3, low=0.0, high=1.0, doc="Adam learning rate of the BC fit")
+    bc_log_std: float | None = param(None, low=-20.0, high=2.0,
+                                     doc="log σ of every action dim after BC (null = per dim, log of the clone's "
+                                         "residual RMS on the train split: the max-likelihood σ of its mean)")
     evaluate: bool = param(True, doc="score the trained model with the closed-loop protocol at the end")
     closed_loop: ClosedLoopConfig = field(default_factory=lambda: ClosedLoopConfig(episodes_per_scenario=10))
 
     def __post_init__(self) -> None:
         # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
         check_env_section(self.env, SB3_ENV_KEYS, "baseline-sb3")
+        if self.bc_data is not None and self.variant != "trajectory":
+            raise ConfigError(f"baseline-sb3: bc_data needs variant=trajectory, got variant={self.variant}: the "
+                              "dataset's targets are waypoint plans, not meta-actions, so there is nothing to clone")
+        if self.total_steps == 0 and self.bc_data is None:
+            raise ConfigError("baseline-sb3: total_steps=0 trains nothing without bc_data")
 
 
 @dataclass
@@ -115,24 +142,32 @@ class EnvMaker:
 
 def make_vec_env(config: SB3BaselineConfig):
     """The vectorised training envs, seeded ``config.seed + i``."""
+    env = dict(config.env)
+    if config.curriculum is not None:  # each env ramps over its own share of the steps, as in fine-tuning
+        env["curriculum"] = curriculum_slice(asdict(config.curriculum), config.n_envs, 0, config.total_steps)
     makers = [EnvMaker(config.env_id, config.variant, config.difficulty, config.duration, config.fast_simulation,
-                       dict(config.env)) for _ in range(config.n_envs)]
+                       dict(env)) for _ in range(config.n_envs)]
     vec = DummyVecEnv(makers) if config.vec_env == "dummy" else SubprocVecEnv(makers, start_method="spawn")
     vec.seed(config.seed)
     return vec
 
 
 def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[str, Any]:
-    """Train PPO from scratch, save ``out_dir/model.zip`` and its safe export (``sb3_policy.*``), optionally
-    score it closed loop; returns the metrics."""
+    """Train PPO (from scratch, or from the behaviour clone of ``config.bc_data``), save ``out_dir/model.zip``
+    and its safe export (``sb3_policy.*``), optionally score it closed loop; returns the metrics."""
     device = resolve_device(config.device)
     if config.seed + config.n_envs > TRAINING_SEEDS[1]:
         raise ConfigError(f"sb3 baseline: seeds {config.seed} … {config.seed + config.n_envs - 1} leave the "
                           f"training range {TRAINING_SEEDS[0]} … {TRAINING_SEEDS[1] - 1}")
+    torch.set_num_threads(config.threads)
+    bc_pairs = None
+    if config.bc_data is not None:  # read before any env is built: a bad dataset fails at once
+        bc_pairs = (load_expert_pairs(config.bc_data, config.bc_train_split),
+                    load_expert_pairs(config.bc_data, config.bc_val_split) if config.bc_val_split else None)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(config.threads)
     vec = make_vec_env(config)
+    bc = None
     try:
         model = PPO("MlpPolicy", vec, n_steps=config.n_steps, batch_size=min(config.batch_size,
                                                                              config.n_steps * config.n_envs),
@@ -140,10 +175,14 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
                     gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
                     seed=config.seed, device=device, verbose=0)
         model.set_logger(configure(str(out_dir / "logs"), ["csv"]))
+        if bc_pairs is not None:
+            bc = clone_expert(model.policy, *bc_pairs, epochs=config.bc_epochs, batch_size=config.bc_batch_size,
+                              lr=config.bc_lr, seed=config.seed, log_std=config.bc_log_std)
         start = time.perf_counter()
-        model.learn(total_timesteps=config.total_steps)
+        if config.total_steps > 0:
+            model.learn(total_timesteps=config.total_steps)
         wall = time.perf_counter() - start
-        episodes = list(model.ep_info_buffer)  # SB3 keeps the last 100 Monitor episodes
+        episodes = list(model.ep_info_buffer or [])  # the last 100 Monitor episodes (None before learn)
         model_path = out_dir / MODEL_FILE
         model.save(model_path)
         spec_path = SB3Policy.export(model, out_dir, config.variant, zip_path=model_path)  # loads without pickle
@@ -152,10 +191,11 @@ def train_sb3_baseline(config: SB3BaselineConfig, out_dir: str | Path) -> dict[s
     metrics: dict[str, Any] = {
         "baseline": "sb3-ppo", "variant": config.variant, "env_id": config.env_id,
         "timesteps": int(model.num_timesteps), "wall_s": round(wall, 2),
-        "steps_per_s": round(model.num_timesteps / wall, 1) if wall > 0 else None,
+        "steps_per_s": round(model.num_timesteps / wall, 1) if wall > 0 and model.num_timesteps else None,
         "train": {"episodes_in_buffer": len(episodes),
                   "mean_return": _mean([e["r"] for e in episodes]),
                   "mean_length": _mean([e["l"] for e in episodes])},
+        **({"bc": bc} if bc is not None else {}),
         "model": str(model_path), "policy_spec": str(spec_path), "config": asdict(config),
     }
     if config.evaluate:

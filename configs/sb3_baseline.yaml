@@ -1,12 +1,14 @@
 # focalad-rl baseline-sb3 --config configs/sb3_baseline.yaml --out runs/sb3/trajectory
 # focalad-rl baseline-sb3 --config configs/sb3_baseline.yaml --set variant=discrete --out runs/sb3/discrete
-# stable-baselines3 PPO from scratch on the adversarial mixture (schema: algos/sb3_baseline.py).
+# stable-baselines3 PPO from scratch on the adversarial mixture (schema: algos/sb3_baseline.py); from a behaviour
+# clone of the expert instead: configs/sb3_bc.yaml.
 # Measured on the shared 2-core box: ~33 env steps/s (trajectory) and ~49 (discrete) including PPO updates,
 # so the 100k steps below take roughly 35-50 minutes, plus ~1 minute for the closed-loop scoring.
 variant: trajectory          # trajectory: 12 waypoints normalised to [-1, 1]; discrete: DiscreteMetaAction
 env_id: focalad/adversarial-v0
 difficulty: 0.5
 duration: 15.0               # s per training episode (30 decisions)
+curriculum: null             # the env's fixed adversarial share; {start, end, ramp_fraction} ramps it as finetune does
 total_steps: 100000          # decisions summed over envs
 n_envs: 4
 vec_env: dummy               # DummyVecEnv: on 2 cores subprocesses only add pickling
@@ -21,6 +23,13 @@ clip_range: 0.2
 ent_coef: 0.0
 threads: 1
 device: cpu                  # SB3's MLPs are fastest on cpu; auto or cuda moves training and evaluation
+bc_data: null                # no behaviour-cloning warm start (configs/sb3_bc.yaml sets one)
+bc_train_split: nominal-train
+bc_val_split: nominal-val
+bc_epochs: 20
+bc_batch_size: 256
+bc_lr: 0.001
+bc_log_std: null             # after BC: log of the clone's residual RMS per dim
 evaluate: true               # score model.zip with the closed-loop protocol at the end
 closed_loop:                 # the section evaluate and report call closed_loop too
   episodes_per_scenario: 10  # nominal + 5 adversarial scenarios, held-out seeds 500000..500009

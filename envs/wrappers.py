@@ -49,6 +49,14 @@ def normalised_to_waypoints(action: Any) -> np.ndarray:
     return (_LOW + (a + 1.0) * 0.5 * (_HIGH - _LOW)).astype(np.float32)
 
 
+def waypoints_to_normalised(waypoints: Any, clip: bool = True) -> np.ndarray:
+    """The inverse of :func:`normalised_to_waypoints`: [..., 12] ego-frame waypoints x0, y0, …, x5, y5 (m) →
+    [..., 12] normalised action, float32, clipped to [-1, 1] unless ``clip`` is false (the forward map clips
+    there, so a waypoint outside the box has no exact preimage)."""
+    a = 2.0 * (np.asarray(waypoints, dtype=np.float64) - _LOW) / (_HIGH - _LOW) - 1.0
+    return (np.clip(a, -1.0, 1.0) if clip else a).astype(np.float32)
+
+
 class NormalisedTrajectory(gym.ActionWrapper):
     """The trajectory action as a [-1, 1]^12 ``Box`` (see :func:`normalised_to_waypoints` for the mapping)."""
 

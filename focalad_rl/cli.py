@@ -46,7 +46,7 @@ COMMANDS: dict[str, Command] = {
     "report": Command("focalad_rl.commands.report", "before-and-after robustness report"),
     "demo": Command("focalad_rl.commands.demo", "the main job on the shipped defaults (what `make demo` runs)"),
     "bench": Command("focalad_rl.commands.bench", "run the speed benchmarks under benchmarks/"),
-    "baseline-sb3": Command("focalad_rl.commands.baseline_sb3", "stable-baselines3 PPO baseline from scratch"),
+    "baseline-sb3": Command("focalad_rl.commands.baseline_sb3", "stable-baselines3 PPO baseline (from scratch or a clone)"),
 }
 
 

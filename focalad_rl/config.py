@@ -171,12 +171,24 @@ def _merge_override(schema: type, data: dict, parts: list[str], value: Any, full
         # a whole section replaces the file's section; _build overlays it onto the field's default instance
         data[head] = value if dataclasses.is_dataclass(checked) else checked
         return
+    hint = _optional_section(hint)
     if not dataclasses.is_dataclass(hint):
         raise ConfigError(f"--set: key '{here}' is a value, not a section, so '{full_key}' does not exist")
-    section = data.setdefault(head, {})
+    if data.get(head) is None:  # absent, or an optional section the file left null: its keys start from defaults
+        data[head] = {}
+    section = data[head]
     if not isinstance(section, dict):
         raise ConfigError(f"--set: key '{here}' must be a mapping, got {section!r}")
     _merge_override(hint, section, parts[1:], value, full_key)
+
+
+def _optional_section(hint: Any) -> Any:
+    """``Section | None`` → ``Section`` (a dotted override sets a key of it); any other hint unchanged."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        sections = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(sections) == 1 and dataclasses.is_dataclass(sections[0]):
+            return sections[0]
+    return hint
 
 
 def _hints(cls: type) -> dict[str, Any]:
