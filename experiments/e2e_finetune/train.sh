@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Trains the study's runs, two at a time (the box has 2 cores), in the foreground; start it with nohup.
+# Trains the study's runs, two at a time (PARALLEL=2; the box has 2 cores), in the foreground; start it with nohup.
 #   bash experiments/e2e_finetune/train.sh RECIPE:SEED [RECIPE:SEED ...]
 #   e.g. nohup bash experiments/e2e_finetune/train.sh scene:1 e2e:1 scene:2 e2e:2 > runs/e2e-queue.log 2>&1 &
 # Recipes (each from pretrained/focalad-highway unless said):
@@ -7,6 +7,8 @@
 #   scene      (b) the head alone learns, reading only FocalAD's outputs (configs/finetune_scene.yaml)
 #   e2e        (c) FocalAD itself learns too, same inputs and action space (configs/finetune_e2e.yaml)
 #   sparse-e2e (e) recipe (c) from the no-ELAI twin pretrained/sparsedrive-highway
+#   sb3-bc     (f) SB3 PPO warm-started by behaviour cloning on the same data, trained where (c) trains
+#              (configs/sb3_bc.yaml; training envs seeded 100*SEED ...; the closed-loop scoring is left to the study)
 # Each run writes runs/finetune/e2e-study/RECIPE-sSEED/ and RECIPE-sSEED.log; a run directory that already holds
 # metrics.json (a finished run) is skipped.
 set -euo pipefail
@@ -20,15 +22,21 @@ one() {
     scene) config=configs/finetune_scene.yaml ;;
     e2e) config=configs/finetune_e2e.yaml ;;
     sparse-e2e) config=configs/finetune_e2e.yaml; init=pretrained/sparsedrive-highway ;;
-    *) echo "unknown recipe '$recipe' (head, scene, e2e, sparse-e2e)" >&2; return 2 ;;
+    sb3-bc) config=configs/sb3_bc.yaml ;;
+    *) echo "unknown recipe '$recipe' (head, scene, e2e, sparse-e2e, sb3-bc)" >&2; return 2 ;;
   esac
   local run="$OUT/$recipe-s$seed"
   [[ -e $run/metrics.json ]] && { echo "skip $run (done)"; return 0; }
   echo "$(date -u +%FT%TZ) start $run"
-  .venv/bin/focalad-rl finetune --config "$config" --init "$init" --out "$run" --set ppo.seed="$seed" \
-    --set progress=false > "$run.log" 2>&1 || echo "FAILED $run (see $run.log)"
+  if [[ $recipe == sb3-bc ]]; then
+    .venv/bin/focalad-rl baseline-sb3 --config "$config" --out "$run" --set seed=$((100 * seed)) \
+      --set evaluate=false > "$run.log" 2>&1 || echo "FAILED $run (see $run.log)"
+  else
+    .venv/bin/focalad-rl finetune --config "$config" --init "$init" --out "$run" --set ppo.seed="$seed" \
+      --set progress=false > "$run.log" 2>&1 || echo "FAILED $run (see $run.log)"
+  fi
   echo "$(date -u +%FT%TZ) end $run"
 }
 export -f one
 export OUT
-printf '%s\n' "$@" | xargs -P 2 -I{} bash -c 'one {}'
+printf '%s\n' "$@" | xargs -P "${PARALLEL:-2}" -I{} bash -c 'one {}'
