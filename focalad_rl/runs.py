@@ -10,6 +10,7 @@ Layout of ``runs/<command>/<name>/`` (or ``--out``)::
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import os
@@ -105,6 +106,13 @@ def write_json_atomic(path: str | Path, data: Any, strict: bool = False) -> Path
         os.fsync(fh.fileno())
     os.replace(tmp, path)
     return path
+
+
+def read_json(path: str | Path) -> Any:
+    """A metrics file as written (``.json``) or as committed compressed (``.json.gz``, ``gzip -c metrics.json``)."""
+    path = Path(path)
+    data = path.read_bytes()
+    return json.loads(gzip.decompress(data) if path.suffix == ".gz" else data)
 
 
 def strict_json(value: Any) -> Any:

@@ -10,8 +10,9 @@ checked here) or a fine-tune run's metrics.json. Rates are percentages with 95% 
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from focalad_rl.runs import read_json
 
 
 def pct(rate: dict) -> str:
@@ -36,7 +37,7 @@ def main() -> None:
 
     policies, seeds, difficulty, mined = {}, None, None, None
     for path in args.evaluations:
-        block = json.loads(path.read_text())["closed_loop"]
+        block = read_json(path)["closed_loop"]
         if "scenario_file" in block["protocol"]:  # a replay of mined scenarios (evaluate --closed-loop FILE.json)
             these, mined = block["protocol"]["scenario_file"], block["protocol"]
         else:
@@ -109,7 +110,7 @@ def main() -> None:
             lines.append(f"| {label} | {test['episodes']} | {test['fixed']} | {test['broken']} | "
                          f"{test['p_value']:.3g} | {p_holm:.3g} | {'yes' if yes else 'no'} |")
     for path in args.ppo:
-        run = json.loads(path.read_text())
+        run = read_json(path)
         last = run["history"][-1]
         lines += ["", f"## Fine-tuning run `{path.name}`", "",
                   (f"{run['frames']} env decisions, {run['iterations']} PPO iterations, {run['wall_s']:.0f} s wall "

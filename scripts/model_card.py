@@ -8,8 +8,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from focalad_rl.runs import read_json
 
 ROWS = (("planning.stp3.l2_1s", "L2 1 s (m)", 1), ("planning.stp3.l2_2s", "L2 2 s (m)", 1),
         ("planning.stp3.l2_3s", "L2 3 s (m)", 1), ("planning.stp3.l2_avg", "L2 avg (m)", 1),
@@ -33,12 +34,12 @@ def main() -> None:
     parser.add_argument("--closed-loop", type=Path, action="append", default=[],
                         help="`focalad-rl evaluate --closed-loop` metrics.json to tabulate (repeatable)")
     args = parser.parse_args()
-    train = json.loads(args.train.read_text())
+    train = read_json(args.train)
     if "seed" not in train and "config" in train:  # a fine-tuning run: make it look like a training summary
         ppo = train["config"]["ppo"]
         train = {**train, "seed": ppo["seed"], "epochs": train["iterations"], "steps": train["frames"],
                  "train_samples": train["frames"], "samples_per_s": train["frames_per_s"]}
-    scored = json.loads(args.eval.read_text())["open_loop"]
+    scored = read_json(args.eval)["open_loop"]
     size = (args.checkpoint / "model.safetensors").stat().st_size
     splits = list(scored)
     lines = [f"# {args.title}", "",
@@ -60,7 +61,7 @@ def main() -> None:
     lines += ["", "Samples: " + ", ".join(f"{s} {int(scored[s]['samples'])}" for s in splits) + ". One training "
               "seed: see `experiments/ablation/ablation.md` for the spread over seeds.", ""]
     for path in args.closed_loop:
-        block = json.loads(path.read_text())["closed_loop"]
+        block = read_json(path)["closed_loop"]
         proto = block["protocol"]
         scenarios = sorted(next(iter(block["policies"].values()))["table"]["scenarios"])
         lines += [f"## Closed-loop failure rate (%), difficulty {proto['difficulty']}", "",

@@ -18,8 +18,6 @@ training seed moves the rate.
 from __future__ import annotations
 
 import argparse
-import gzip
-import json
 import re
 import statistics
 from collections import defaultdict
@@ -28,13 +26,13 @@ from pathlib import Path
 from focalad_rl.metrics.intervals import wilson_interval
 from focalad_rl.metrics.multiple_comparisons import holm
 from focalad_rl.report.findings import exact_binomial_p
+from focalad_rl.runs import read_json
 
 SEEDED = re.compile(r"^(?P<recipe>.+)-s(?P<seed>\d+)$")
 
 
 def load(path: Path) -> dict:
-    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
-    return json.loads(text)["closed_loop"]
+    return read_json(path)["closed_loop"]
 
 
 def failures(records: list[dict]) -> dict[tuple[str, int], bool]:
