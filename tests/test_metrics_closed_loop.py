@@ -208,3 +208,28 @@ def test_closed_loop_table_formatting():
     assert "Collision increase factor (adversarial / nominal): 1.33x" in text
     assert "mean ability: 75.0 %" in text
     assert "| all | 10 |" in text
+
+
+def test_the_end_of_the_road_completes_an_episode_and_other_endings_fail():
+    done = EpisodeRecord.from_dict(_record("stock-merge", False, completed=True, ending="end_of_road"))
+    assert done.success and not done.failure and done.ending == "end_of_road"
+    crashed = EpisodeRecord.from_dict(_record("stock-merge", True, completed=False, ending="collision"))
+    assert crashed.failure
+    with pytest.raises(ValueError, match="'finished' is not one of time_limit"):
+        EpisodeRecord.from_dict(_record("stock-merge", False, ending="finished"))
+    summary = closed_loop_table([done, crashed, _record("stock-merge", False, completed=True)])["all"]
+    assert summary["endings"] == {"end_of_road": 1, "collision": 1}  # the record without an ending is not counted
+
+
+def test_stock_reward_is_a_column_only_where_a_record_has_one():
+    stock = [_record("stock-highway", False, reward=30.0, stock_reward=20.0),
+             _record("stock-highway", True, reward=10.0, stock_reward=5.0)]
+    table = closed_loop_table(stock + [_record("nominal", False, reward=25.0)])
+    assert table["scenarios"]["stock-highway"]["stock_reward"] == 12.5
+    assert table["scenarios"]["stock-highway"]["reward"] == 20.0 and table["all"]["reward"] == 65.0 / 3
+    assert "stock_reward" not in table["scenarios"]["nominal"]
+    lines = format_closed_loop_table(table).splitlines()
+    assert lines[0].endswith("| DS | Reward | Stock reward |")
+    assert next(line for line in lines if line.startswith("| stock-highway")).endswith("| 20.00 | 12.50 |")
+    assert next(line for line in lines if line.startswith("| nominal")).endswith("| 25.00 | – |")
+    assert "Stock reward" not in format_closed_loop_table(closed_loop_table(_records()))

@@ -4,9 +4,10 @@ One :class:`EpisodeRecord` per evaluated episode; :func:`closed_loop_table` turn
 dicts with the same keys) into the per-scenario table the report prints: failure, collision, off-road and success
 rates with 95 % Wilson intervals, route completion, efficiency, comfort, driving score, episode count.
 
-**Failure** is the headline: any ending that is not the time limit (a collision, leaving the road, or any other
-termination). Counting only collisions hid planners that drive off the road instead; success = no failure. Rates and scores are
-fractions in [0, 1]; efficiency is a ratio (1 = as fast as the surrounding traffic; Bench2Drive prints x100).
+**Failure** is the headline: any ending that is not the time limit or the end of a finite road (a collision,
+leaving the road, or any other termination). Counting only collisions hid planners that drive off the road instead;
+success = no failure. Rates and scores are fractions in [0, 1]; efficiency is a ratio (1 = as fast as the
+surrounding traffic; Bench2Drive prints x100).
 """
 
 from __future__ import annotations
@@ -21,6 +22,12 @@ import numpy as np
 from focalad_rl.metrics.intervals import Z_95, wilson_interval
 
 NOMINAL_SCENARIO = "nominal"
+
+#: How an episode ended (``EpisodeRecord.ending``): the time limit; the end of a finite road (a stock env's own
+#: termination without a collision, e.g. merge-v0 past its merge); a collision; leaving the road; any other
+#: termination. The first two complete the episode.
+ENDINGS = ("time_limit", "end_of_road", "collision", "off_road", "terminated")
+COMPLETING_ENDINGS = ("time_limit", "end_of_road")
 
 #: Multiplicative driving-score penalty per infraction instance. Collision and traffic-rule values are CARLA
 #: leaderboard's; "off_road" is our choice (treated like a collision with the static layout, 0.65), since
@@ -57,6 +64,10 @@ class EpisodeRecord:
         infractions: further infraction counts by name (keys of :data:`INFRACTION_PENALTIES`), added to the
             vehicle collision and off-road infraction implied by ``collided`` / ``off_road``.
         episode: episode index within the evaluation, -1 if unknown.
+        ending: how the episode ended, one of :data:`ENDINGS`; ``None`` for records that predate the field.
+        reward: the env's (our) reward summed over the episode's decisions; ``None`` when not recorded.
+        stock_reward: highway-env's own reward summed over the decisions, on a stock env
+            (``envs/stock.py``); ``None`` elsewhere.
         extra: any other keys of a record dict, kept untouched.
     """
 
@@ -72,7 +83,14 @@ class EpisodeRecord:
     completed: bool | None = None
     infractions: Mapping[str, int] = field(default_factory=dict)
     episode: int = -1
+    ending: str | None = None
+    reward: float | None = None
+    stock_reward: float | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.ending is not None and self.ending not in ENDINGS:
+            raise ValueError(f"episode record ending '{self.ending}' is not one of {', '.join(ENDINGS)}")
 
     @classmethod
     def from_dict(cls, record: Mapping[str, Any]) -> EpisodeRecord:
@@ -91,7 +109,8 @@ class EpisodeRecord:
 
     @property
     def failure(self) -> bool:
-        """Any ending that is not the time limit: a collision, leaving the road, or another termination."""
+        """Any ending that is not the time limit or the end of the road: a collision, leaving the road, or another
+        termination (``completed`` says which endings complete: :data:`COMPLETING_ENDINGS`)."""
         return not self.is_completed or self.collided or self.off_road
 
     @property
@@ -117,7 +136,7 @@ class EpisodeRecord:
         return driving_score(self.route_completion, self.infraction_counts(), penalties)
 
 
-_OPTIONAL_FIELDS = {"off_road", "completed", "infractions", "episode", "extra"}
+_OPTIONAL_FIELDS = {"off_road", "completed", "infractions", "episode", "ending", "reward", "stock_reward", "extra"}
 
 
 def route_completion(progress_m: float, route_m: float) -> float:
@@ -188,6 +207,9 @@ def closed_loop_summary(records: Iterable[EpisodeRecord | Mapping[str, Any]],
         ``{"n", "failure", "collision", "off_road", "success"`` (each :func:`rate_with_interval`),
         ``"route_completion", "progress_m", "efficiency", "comfort", "driving_score"}``; the last five are episode
         means (nan-skipping; nan if no episode has a value). failure ⊇ collision ∪ off_road; success = 1 − failure.
+        Where some records carry them: ``"endings"`` (count per :data:`ENDINGS` name, over the records that say),
+        ``"reward"`` and ``"stock_reward"`` (episode means over the records that have one: our reward, and
+        highway-env's own on a stock env).
     """
     group = _as_records(records)
     n = len(group)
@@ -200,7 +222,21 @@ def closed_loop_summary(records: Iterable[EpisodeRecord | Mapping[str, Any]],
             "progress_m": _mean(r.progress_m for r in group),
             "efficiency": _mean(r.efficiency for r in group),
             "comfort": _mean(r.comfort_fraction for r in group),
-            "driving_score": _mean(r.driving_score(penalties) for r in group)}
+            "driving_score": _mean(r.driving_score(penalties) for r in group),
+            **_optional_means(group)}
+
+
+def _optional_means(group: list[EpisodeRecord]) -> dict[str, Any]:
+    """The summary keys only some records can fill: ending counts, mean reward, mean stock reward."""
+    out: dict[str, Any] = {}
+    endings = [r.ending for r in group if r.ending is not None]
+    if endings:
+        out["endings"] = {name: endings.count(name) for name in ENDINGS if name in endings}
+    for key in ("reward", "stock_reward"):
+        values = [getattr(r, key) for r in group if getattr(r, key) is not None]
+        if values:
+            out[key] = _mean(values)
+    return out
 
 
 def closed_loop_table(records: Iterable[EpisodeRecord | Mapping[str, Any]],

@@ -54,16 +54,23 @@ def format_closed_loop_table(table: Mapping[str, Any], style: str = "markdown", 
     Rows: each scenario, then "adversarial" (pooled non-nominal) and "all". Columns: failure first (the
     headline: any ending but the time limit), then its parts collision and off-road, each in percent with a 95 %
     Wilson interval, then route completion, efficiency, comfort, driving score (success = 100 − failure, so it
-    is not repeated). A last line gives the failure and collision increase factors and the mean ability.
+    is not repeated). Where a group has highway-env's own reward (a stock env), two more columns: the mean episode
+    reward, ours and the stock one. A last line gives the failure and collision increase factors and the mean
+    ability.
     """
     header = ["Scenario", "n", "Failure (%) [95% CI]", "Collision (%) [95% CI]", "Off-road (%) [95% CI]",
               "Route compl. (%)", "Efficiency (%)", "Comfort (%)", "DS"]
     groups = list(table["scenarios"].items()) + [("adversarial", table["adversarial"]), ("all", table["all"])]
+    groups = [(name, s) for name, s in groups if s["n"]]
     body = [[name, str(s["n"]), _rate(s.get("failure"), digits), _rate(s["collision"], digits),
              _rate(s.get("off_road"), digits), _number(_percent(s["route_completion"]), digits),
              _number(_percent(s["efficiency"]), digits), _number(_percent(s["comfort"]), digits),
              _number(_percent(s["driving_score"]), digits)]
-            for name, s in groups if s["n"]]
+            for name, s in groups]
+    if any(s.get("stock_reward") is not None for _, s in groups):  # a suite-only table keeps its columns
+        header += ["Reward", "Stock reward"]
+        for row, (_, s) in zip(body, groups):
+            row += [_number(s.get("reward"), 2), _number(s.get("stock_reward"), 2)]
     ability = table.get("abilities", {}).get("mean")
     footer = (f"Failure increase factor (adversarial / nominal): {_factor(table.get('failure_increase_factor'))}; "
               f"Collision increase factor (adversarial / nominal): "
