@@ -13,16 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 from highway_env.envs.common.abstract import AbstractEnv
-from highway_env.envs.common.action import action_factory
-from highway_env.envs.common.observation import observation_factory
 
 from focalad_rl import scene as S
-from focalad_rl.envs import adversaries, registry, rewards
+from focalad_rl.envs import adversaries, registry, rewards, spaces
 from focalad_rl.envs.actions import TrajectoryAction, check_trajectory
 from focalad_rl.envs.config import SECTIONS, check_config_type, check_env_config, default_env_config
 from focalad_rl.envs.ego import EgoVehicle
 from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle, velocity_xy
-from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, stock_velocity_xy, take_snapshot
+from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, append_snapshot, stock_velocity_xy, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
 from focalad_rl.envs.placement import EGO_START_X
 from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane
@@ -60,14 +58,7 @@ class FocalADEnv(AbstractEnv):
         check_env_config(self.config)
 
     def define_spaces(self) -> None:
-        obs_type = self.config["observation"].get("type", "Scene")
-        act_type = self.config["action"].get("type", "Trajectory")
-        self.observation_type = SceneObservation(self) if obs_type == "Scene" else \
-            observation_factory(self, self.config["observation"])
-        self.action_type = TrajectoryAction(self) if act_type == "Trajectory" else \
-            action_factory(self, self.config["action"])
-        self.observation_space = self.observation_type.space()
-        self.action_space = self.action_type.space()
+        spaces.define_spaces(self)
 
     # --- episode setup ------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -200,15 +191,9 @@ class FocalADEnv(AbstractEnv):
                     on_create=self._register)
 
     def _record(self, time: float) -> None:
-        snap = take_snapshot(self.road.vehicles, time, self.config["lanes_count"],
-                             velocity_xy if self.config["fast_simulation"] else stock_velocity_xy)
-        log = self.ground_truth
-        if log.snapshots and snap.crashed.any():  # else no new collision to look for
-            before = dict(zip(log.snapshots[-1].ids.tolist(), log.snapshots[-1].crashed.tolist()))
-            new = [int(i) for i, c in zip(snap.ids, snap.crashed) if c and not before.get(int(i), False)]
-            if new:
-                log.collisions.append({"time": float(time), "ids": new})
-        log.snapshots.append(snap)
+        append_snapshot(self.ground_truth, take_snapshot(
+            self.road.vehicles, time, self.config["lanes_count"],
+            velocity_xy if self.config["fast_simulation"] else stock_velocity_xy))
 
     # --- rewards, termination, info -----------------------------------------------------------------------
     def _jerk(self) -> float:
@@ -231,6 +216,11 @@ class FocalADEnv(AbstractEnv):
     def _is_truncated(self) -> bool:
         return bool(self.time >= self.config["duration"] - 1e-9)
 
+    def _is_end_of_road(self) -> bool:
+        """Whether the episode ended at the end of a finite road (``info["end_of_road"]``): never here, the
+        traffic window moves with the ego along a road without end."""
+        return False
+
     def _info(self, obs, action=None) -> dict:
         info = super()._info(obs, action)
         if isinstance(info.get("action"), np.ndarray):
@@ -247,6 +237,7 @@ class FocalADEnv(AbstractEnv):
             "distance": float(ego.position[0] - self._start_x),  # m along the road since the first decision
             "traffic_speed": float(np.mean(nearby)) if nearby else float(ego.speed),
             "on_road": bool(ego.on_road),
+            "end_of_road": self._is_end_of_road(),
             "seed": self._episode_seed if self._episode_seed is not None else -1,
         })
         if isinstance(self.observation_type, SceneObservation):

@@ -41,6 +41,7 @@ __all__ = [
     "Snapshot",
     "X",
     "Y",
+    "append_snapshot",
     "take_snapshot",
 ]
 
@@ -66,3 +67,14 @@ def take_snapshot(vehicles, time: float, lanes_count: int, velocity_xy=stock_vel
     ids = np.array([v.agent_id for v in vehicles], dtype=np.int64)
     crashed = np.array([v.crashed for v in vehicles], dtype=bool)
     return Snapshot(time=float(time), ids=ids, states=states, crashed=crashed)
+
+
+def append_snapshot(log: EpisodeLog, snap: Snapshot) -> None:
+    """Append ``snap`` to ``log``, first logging (``log.collisions``) the vehicles that crashed since the previous
+    snapshot, once each: ``{"time", "ids"}``."""
+    if log.snapshots and snap.crashed.any():  # else no new collision to look for
+        before = dict(zip(log.snapshots[-1].ids.tolist(), log.snapshots[-1].crashed.tolist()))
+        new = [int(i) for i, c in zip(snap.ids, snap.crashed) if c and not before.get(int(i), False)]
+        if new:
+            log.collisions.append({"time": float(snap.time), "ids": new})
+    log.snapshots.append(snap)

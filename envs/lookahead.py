@@ -56,7 +56,9 @@ def expert_future_poses(env, steps: int = HORIZON_STEPS) -> tuple[np.ndarray, np
     sim = simulator_copy(env)
     ego = sim.vehicle
     ego.driver = "expert"
-    sim.config = {**sim.config, "ego_driver": "expert", "expert_lapses": {**sim.config["expert_lapses"], "rate": 0.0}}
+    sim.config = {**sim.config, "ego_driver": "expert"}
+    # lapse-free: a running lapse is cleared, and none starts since the copy advances by _simulate, not step
+    # (lapses start in the suite env's step; a stock env has none)
     ego.lapse_acceleration = None
     positions, headings = np.zeros((steps, 2)), np.zeros(steps)
     failed = False

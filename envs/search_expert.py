@@ -7,7 +7,8 @@ target lane (keep, left or right neighbour, lanes that exist) and a constant acc
 re-planned at every decision from the copy's own state and executed through the ordinary trajectory action (6
 ego-frame waypoints, the tracker of :mod:`focalad_rl.envs.tracker`), exactly as a learned planner's plan is.
 "Survives" = no termination (collision, leaving the road) within the horizon; reaching the episode's time limit
-inside it counts as surviving. When no candidate survives, the one that survives longest is executed.
+or the end of a finite road (a stock env's, ``_is_end_of_road``) inside it counts as surviving. When no candidate
+survives, the one that survives longest is executed. The lanes are the ego's ``main_lanes`` (the env sets them).
 
 The preference order is "fastest first, then lane changes, then braking" (:data:`PREFERENCE`): keep the lane at
 mild speeds, then change lanes at mild speeds, then brake harder and harder in any lane. The horizon (4 s by
@@ -32,7 +33,6 @@ import numpy as np
 from focalad_rl import scene as S
 from focalad_rl.envs.actions import trajectory_space
 from focalad_rl.envs.lookahead import simulator_copy
-from focalad_rl.envs.road import main_lane
 
 HORIZON_S = 4.0  # s simulated per candidate
 LATERAL_SPEED = 2.0  # m/s: a 4 m lane change in 2 s
@@ -77,13 +77,36 @@ def travelled(speed: float, acceleration: float, t: np.ndarray, top_speed: float
     return speed * tau + 0.5 * acceleration * tau**2 + v_end * (t - tau)
 
 
-def heading_lane(ego, lanes_count: int) -> int:
+def main_lanes_count(ego) -> int:
+    """How many main lanes the road has: the lane ids of the ego's ``main_lanes`` (the lane indices the env lets
+    the experts use: one edge on the suite's road, several in a row on a stock road such as merge-v0's)."""
+    return len({index[2] for index in ego.main_lanes})
+
+
+def heading_lane(ego) -> int:
     """The main lane (0 = leftmost) the ego is heading for: the lane its last plan ends in (``target_lane_index``,
     which the ego announces when a plan arrives), else the lane it is in."""
     for index in (ego.target_lane_index, ego.lane_index):
-        if index is not None and tuple(index[:2]) == main_lane(0)[:2] and 0 <= index[2] < lanes_count:
+        if index is not None and tuple(index) in ego.main_lanes:
             return int(index[2])
-    return min(max(int(ego.lane_index[2]), 0), lanes_count - 1)
+    return min(max(int(ego.lane_index[2]), 0), main_lanes_count(ego) - 1)
+
+
+def main_road_lane(sim, lane: int):
+    """The road lane of main lane ``lane`` on the stretch the ego is on: of the ego's ``main_lanes`` with that id,
+    the one whose extent holds the ego's position (else the nearest). Consecutive main edges are collinear
+    straight lanes (merge-v0's are), so a plan read along one runs on into the next."""
+    position = sim.vehicle.position
+    lanes = [sim.road.network.get_lane(index) for index in sim.vehicle.main_lanes if index[2] == lane]
+    if len(lanes) == 1:  # the suite's road
+        return lanes[0]
+    return min(lanes, key=lambda road_lane: _beyond(road_lane, position))
+
+
+def _beyond(road_lane, position: np.ndarray) -> float:
+    """Metres ``position`` lies before the lane's start or past its end; 0 alongside it."""
+    s, _ = road_lane.local_coordinates(position)
+    return max(-s, s - road_lane.length, 0.0)
 
 
 def candidate_action(sim, candidate: Candidate, lane: int) -> np.ndarray:
@@ -91,7 +114,7 @@ def candidate_action(sim, candidate: Candidate, lane: int) -> np.ndarray:
     current state of ``sim`` (an unwrapped env): along the lane at the candidate's acceleration, moving over to the
     lane centre at :data:`LATERAL_SPEED`."""
     ego = sim.vehicle
-    road_lane = sim.road.network.get_lane(main_lane(lane))
+    road_lane = main_road_lane(sim, lane)
     s0, lateral0 = road_lane.local_coordinates(ego.position)
     t = S.POLICY_DT * np.arange(1, S.PLAN_STEPS + 1)
     top_speed = max(float(sim.config["speed_limit"]), float(ego.speed))
@@ -107,7 +130,7 @@ def candidate_action(sim, candidate: Candidate, lane: int) -> np.ndarray:
 def rollout(env, candidate: Candidate, lane: int, steps: int, first_action: np.ndarray) -> float:
     """Play ``candidate`` (towards main lane ``lane``) for ``steps`` decisions in a copy of ``env``, its first
     decision with ``first_action``; returns the seconds until the copy's episode terminated, or ``inf`` when it
-    survived the horizon (or reached its time limit inside it)."""
+    survived the horizon (or reached its time limit or the end of the road inside it)."""
     sim = simulator_copy(env)
     dt = 1 / sim.config["policy_frequency"]
     for k in range(steps):
@@ -115,7 +138,7 @@ def rollout(env, candidate: Candidate, lane: int, steps: int, first_action: np.n
         sim.time += dt  # AbstractEnv.step without the observation, the reward and the info
         sim._simulate(action)
         if sim._is_terminated():
-            return k * dt
+            return math.inf if sim._is_end_of_road() else k * dt  # a finite road's end is no failure
         if sim._is_truncated():
             break  # the episode's time limit inside the horizon: nothing can go wrong after it
     return math.inf
@@ -148,8 +171,8 @@ class SearchExpert:
     def plan(self, env) -> np.ndarray:
         base = env.unwrapped
         ego = base.vehicle
-        lanes_count = int(base.config["lanes_count"])
-        lane = heading_lane(ego, lanes_count)
+        lanes_count = main_lanes_count(ego)
+        lane = heading_lane(ego)
         at_top = ego.speed >= float(base.config["speed_limit"])
         best: tuple[float, Candidate, np.ndarray] | None = None
         self.last_tried = 0

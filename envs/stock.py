@@ -9,9 +9,15 @@
   every decision, after a ``warmup`` (s) in which the ego holds its speed and heading so the 4-frame history is
   full at the first decision; the episode clock (and so the stock time limit) starts after it;
 - action: the 12 ego-frame waypoints at 2 Hz, executed by our tracker (``EgoVehicle`` + ``TrajectoryAction``);
+  the ego's ``main_lanes`` are the stock road's main lanes (what the privileged experts may drive in: never a
+  ramp, nor merge-v0's acceleration lane, which ends in an obstacle);
 - timing: ``policy_frequency`` 2 Hz and ``simulation_frequency`` 10 Hz (the stock ids use 1 Hz / 15 Hz): the
   scene history and the plan are 0.5 s apart, which 15 Hz cannot step in whole frames. ``duration`` (s) is the
-  stock id's, so an episode of ``highway-v0`` is 40 s = 80 decisions;
+  stock id's, so an episode of ``highway-v0`` is 40 s = 80 decisions; merge-v0 has none (``None``: no time
+  limit, its stock rule), and a set one truncates it as well (our action can stop the ego short of the end);
+- endings: the stock ``_is_terminated``; a stock termination without a collision or leaving the road (merge-v0
+  past x = 370 m) is the end of the road, ``info["end_of_road"]``, which our closed-loop record counts as
+  completed;
 - reward: ours (``envs/rewards.py``, weights under ``reward``); the stock reward is ``info["stock_reward"]`` and
   its terms ``info["stock_rewards"]``, computed as if the ego's action were the stock ``DiscreteMetaAction`` IDLE,
   or LANE_LEFT on a decision where the ego's lane changed (merge-v0 penalises lane changes by action).
@@ -30,11 +36,11 @@ from highway_env.envs.merge_env import MergeEnv
 from focalad_rl import scene as S
 from focalad_rl.config import to_dict
 from focalad_rl.constants import SPEED_LIMIT
-from focalad_rl.envs import rewards
-from focalad_rl.envs.actions import TrajectoryAction, check_trajectory
+from focalad_rl.envs import rewards, spaces
+from focalad_rl.envs.actions import check_trajectory
 from focalad_rl.envs.config import DetectionNoiseParams, RewardParams
-from focalad_rl.envs.ground_truth import LANE, EpisodeLog, take_snapshot
-from focalad_rl.envs.observation import MAP_AHEAD, MAP_BEHIND, SceneObservation
+from focalad_rl.envs.ground_truth import LANE, EpisodeLog, append_snapshot, take_snapshot
+from focalad_rl.envs.observation import MAP_AHEAD, MAP_BEHIND
 
 #: stock id → stock env class
 STOCK_CLASSES = {"highway-v0": HighwayEnv, "highway-fast-v0": HighwayEnvFast, "merge-v0": MergeEnv}
@@ -92,6 +98,7 @@ class StockAdapter:
             "adversary": {},  # no adversary: closed-loop evaluation reads the key
             "difficulty": 0.0,  # unused: closed-loop evaluation sets it
         })
+        config.setdefault("duration", None)  # s; merge-v0 has no time limit of its own
         return config
 
     def configure(self, config: dict | None) -> None:
@@ -106,12 +113,16 @@ class StockAdapter:
                              "(only 'policy': the action drives the ego)")
         if not 0.0 <= self.config["warmup"] <= 10.0:
             raise ValueError(f"{self.STOCK_ID}: warmup = {self.config['warmup']!r} s is out of range [0, 10]")
+        duration = self.config["duration"]
+        if duration is not None and not (isinstance(duration, (int, float)) and duration > 0):
+            raise ValueError(f"{self.STOCK_ID}: duration = {duration!r} must be a positive number of s or None")
+        for key, ours in (("observation", spaces.SCENE), ("action", spaces.TRAJECTORY)):
+            if self.config[key].get("type", ours) != ours:  # the log, the map lanes and the info read ours
+                raise ValueError(f"{self.STOCK_ID}: {key} type {self.config[key]['type']!r} is not supported "
+                                 f"(only {ours!r})")
 
     def define_spaces(self) -> None:
-        self.observation_type = SceneObservation(self)
-        self.action_type = TrajectoryAction(self)
-        self.observation_space = self.observation_type.space()
-        self.action_space = self.action_type.space()
+        spaces.define_spaces(self)
 
     # --- episode setup ------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -126,6 +137,7 @@ class StockAdapter:
         ego = self.vehicle
         ego.simulation_frequency = self.config["simulation_frequency"]
         ego.role = "ego"
+        ego.main_lanes = self._main_lanes()
         self.ground_truth = EpisodeLog(scenario=scenario_name(self.STOCK_ID), seed=getattr(self, "_episode_seed", None),
                                        adversary_id=-1, adversary_params={})
         self._warm_up()
@@ -160,16 +172,17 @@ class StockAdapter:
         # take_snapshot knows our road's main edge only: the stock roads name theirs differently
         snap.states[:, LANE] = [v.lane_index[2] if tuple(v.lane_index[:2]) in MAIN_EDGES and
                                 v.lane_index[2] < lanes_count else lanes_count for v in vehicles]
-        log = self.ground_truth
-        if log.snapshots and snap.crashed.any():
-            before = dict(zip(log.snapshots[-1].ids.tolist(), log.snapshots[-1].crashed.tolist()))
-            new = [int(i) for i, c in zip(snap.ids, snap.crashed) if c and not before.get(int(i), False)]
-            if new:
-                log.collisions.append({"time": float(time), "ids": new})
-        log.snapshots.append(snap)
+        append_snapshot(self.ground_truth, snap)
 
     def _lanes_count(self) -> int:
         return int(self.config.get("lanes_count", 2))  # merge-v0's main road has 2 lanes and no such key
+
+    def _main_lanes(self) -> list[tuple[str, str, int]]:
+        """Every lane index of the main road's edges (:data:`MAIN_EDGES`, in network order), lane ids below the
+        main lanes count: merge-v0's 2 lanes on each of its 3 edges, highway-v0's ``lanes_count`` on one."""
+        count = self._lanes_count()
+        return [(start, end, i) for start, to in self.road.network.graph.items() for end, lanes in to.items()
+                if (start, end) in MAIN_EDGES for i in range(min(len(lanes), count))]
 
     # --- stepping -----------------------------------------------------------------------------------------
     def step(self, action):
@@ -210,6 +223,16 @@ class StockAdapter:
         terms = rewards.reward_terms(self, self.config["reward"], 0.0)
         return rewards.total_reward(terms, self.config["reward"])
 
+    def _is_truncated(self) -> bool:
+        duration = self.config["duration"]  # None: no time limit (the stock one is not asked: highway's needs one)
+        return duration is not None and bool(self.time >= duration - 1e-9 or super()._is_truncated())
+
+    def _is_end_of_road(self) -> bool:
+        """A stock termination that is neither a collision nor leaving the road: the end of a finite road
+        (merge-v0: past x = 370 m, its merge behind the ego; highway-v0 has none)."""
+        offroad_end = self.config.get("offroad_terminal", False) and not self.vehicle.on_road
+        return bool(super()._is_terminated() and not self.vehicle.crashed and not offroad_end)
+
     def _info(self, obs, action=None) -> dict:
         info = super()._info(obs, self._stock_action())
         ego = self.vehicle
@@ -224,6 +247,7 @@ class StockAdapter:
             "distance": float(ego.position[0] - self._start_x),
             "traffic_speed": float(np.mean(nearby)) if nearby else float(ego.speed),
             "on_road": bool(ego.on_road),
+            "end_of_road": self._is_end_of_road(),
             "seed": self._episode_seed if getattr(self, "_episode_seed", None) is not None else -1,
             "agent_ids": self.observation_type.agent_ids.copy(),
         })

@@ -28,7 +28,8 @@ from focalad_rl.metrics.episode_metrics import EpisodeRecord
 from focalad_rl.model import FocalAD
 
 RECORD_KEYS = {"scenario", "seed", "collided", "progress_m", "route_m", "mean_speed", "traffic_speed",
-               "comfort_fraction", "off_road", "completed", "failure", "infractions", "episode", "extra"}
+               "comfort_fraction", "off_road", "completed", "failure", "infractions", "episode", "ending", "reward",
+               "stock_reward", "extra"}
 ALL_SCENARIOS = ["nominal", "cut-in", "sudden-brake", "tailgate", "blind-spot", "merge"]
 
 
@@ -57,6 +58,8 @@ def test_records_have_every_field_and_sane_values(baselines):
             assert r["mean_speed"] > 0.0 and r["traffic_speed"] > 0.0
             assert r["completed"] == (not r["collided"] and not r["off_road"])
             assert r["failure"] == (not r["completed"])
+            assert r["ending"] == ("collision" if r["collided"] else "off_road" if r["off_road"] else "time_limit")
+            assert r["stock_reward"] is None and math.isfinite(r["reward"])  # the suite has no stock reward
             assert r["extra"]["steps"] >= 1
     json.dumps(baselines, allow_nan=False)  # strict JSON: metrics.json must open in a browser
 

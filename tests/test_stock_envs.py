@@ -39,6 +39,10 @@ def test_stock_config_kept():
         make_stock("highway-v0", {"policy_frequency": 1}).reset(seed=0)
     with pytest.raises(ValueError, match="ego_driver"):  # the privileged expert needs our suite's road
         make_stock("highway-v0", {"ego_driver": "expert"})
+    with pytest.raises(ValueError, match="observation type 'Kinematics' is not supported"):  # was ignored
+        make_stock("highway-v0", {"observation": {"type": "Kinematics"}})
+    with pytest.raises(ValueError, match="duration = -1"):
+        make_stock("merge-v0", {"duration": -1})
 
 
 def _hand_built(env, others):
@@ -180,3 +184,68 @@ def test_merge_map_shows_the_lanes_around_the_ego():
         obs, _, terminated, truncated, _ = env.step(constant_velocity_plan(obs))
         if terminated or truncated:
             break
+
+
+# ---------------------------------------------------------------- references, rewards and endings in our records
+
+MERGE_END_X = 370.0  # m: merge-v0's stock _is_terminated fires past it (highway_env/envs/merge_env.py)
+
+
+@pytest.mark.parametrize("spec", ["lookahead-expert", "search-expert", "escape-rule", "idm-mobil-planner"])
+def test_references_drive_merge_v0_to_its_end_and_the_record_says_so(spec):
+    """merge-v0 terminates past x = 370 m without a collision: our record names that ending and counts it as
+    completed, not as a failure; the privileged experts keep off the acceleration lane that ends in an obstacle."""
+    from focalad_rl.evaluation.policies import policy_from_spec
+    lanes = []
+    record = play_episode(policy_from_spec(spec), EpisodeJob(policy=0, scenario="stock-merge", seed=2, episode=0,
+                                                             difficulty=0.0, duration=30.0),
+                          on_decision=lambda obs, info, action, env: lanes.append(env.unwrapped.vehicle.lane_index))
+    assert record.ending == "end_of_road" and record.completed and not record.failure, record
+    assert record.extra["time_s"] < 30.0 and record.progress_m > 250.0
+    if spec in ("lookahead-expert", "search-expert"):
+        assert ("b", "c", 2) not in lanes
+
+
+@pytest.mark.parametrize("spec", ["lookahead-expert", "search-expert"])
+def test_privileged_references_play_stock_highway(spec):
+    from focalad_rl.evaluation.policies import policy_from_spec
+    record = play_episode(policy_from_spec(spec), EpisodeJob(policy=0, scenario="stock-highway-fast", seed=1,
+                                                             episode=0, difficulty=0.0, duration=3.0))
+    assert record.ending == "time_limit" and record.completed and record.extra["steps"] == 6
+
+
+def test_a_standing_ego_on_merge_v0_ends_at_the_duration():
+    """merge-v0 has no time limit of its own, and our action can stop the ego short of the end of the road:
+    a set ``duration`` truncates it (the closed loop always sets one); without it the stock rule stands."""
+    env = make_stock("merge-v0", {"duration": 5.0})
+    env.reset(seed=0)
+    stop = np.zeros(12, dtype=np.float32)  # every waypoint at the ego: brake to a standstill
+    for steps in range(1, 41):
+        _, _, terminated, truncated, info = env.step(stop)
+        if terminated or truncated:
+            break
+    assert truncated and not terminated and steps == 10 and not info["end_of_road"]
+    assert make_stock("merge-v0").unwrapped.config["duration"] is None
+
+
+def test_records_sum_our_reward_and_the_stock_reward():
+    """The closed-loop record of a stock episode carries highway-env's episode reward beside ours (per-step
+    rewards summed), the table their means; a suite episode has no stock reward."""
+    job = EpisodeJob(policy=0, scenario="stock-highway-fast", seed=4, episode=0, difficulty=0.0, duration=4.0)
+    record = play_episode(ConstantVelocity(), job)
+    env = gym.make("focalad/stock-highway-fast-v0", config={"difficulty": 0.0, "duration": 4.0})
+    obs, _ = env.reset(seed=4)
+    ours, stock, done = 0.0, 0.0, False
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(constant_velocity_plan(obs))
+        ours, stock, done = ours + reward, stock + info["stock_reward"], terminated or truncated
+    assert record.stock_reward == pytest.approx(stock) and record.reward == pytest.approx(ours)
+    assert 0.0 < record.stock_reward <= record.extra["steps"]  # highway-v0's reward lies in [0, 1] per step
+    from focalad_rl.metrics.episode_metrics import closed_loop_table
+    nominal = play_episode(ConstantVelocity(), EpisodeJob(policy=0, scenario="nominal", seed=4, episode=0,
+                                                          difficulty=0.0, duration=1.0))
+    assert nominal.stock_reward is None and nominal.reward is not None
+    table = closed_loop_table([record, nominal])
+    assert table["scenarios"]["stock-highway-fast"]["stock_reward"] == pytest.approx(stock)
+    assert "stock_reward" not in table["scenarios"]["nominal"]
+    assert table["all"]["stock_reward"] == pytest.approx(stock)  # the mean over the records that have one

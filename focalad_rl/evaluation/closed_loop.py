@@ -8,8 +8,11 @@ so differences are paired.
 
 Per episode an :class:`~focalad_rl.metrics.episode_metrics.EpisodeRecord`:
 
-* collided: the ego crashed; off_road: it left the road; completed: ran to ``duration`` (truncated, not
-  terminated);
+* collided: the ego crashed; off_road: it left the road; ending: how it ended (:func:`episode_ending`);
+  completed: the ending is the time limit (``duration``: truncated, not terminated) or the end of a finite road
+  (a stock env's own termination without a collision, ``info["end_of_road"]``: merge-v0 past its merge);
+* reward: our reward summed over the decisions; stock_reward: highway-env's own (``info["stock_reward"]``) summed
+  the same way, on a stock env only (None elsewhere);
 * progress_m: ego x at the end minus ego x at the first decision (t = 0), m, from the ground-truth log (the env's
   ``info["distance"]`` also counts the 1.5 s warm-up);
 * route_m: ``speed_limit × duration`` — the distance a car at the limit covers in the episode's time. Chosen over
@@ -59,7 +62,7 @@ from focalad_rl.evaluation.protocol import (
     check_evaluation_seeds,
 )
 from focalad_rl.metrics.comfort import comfort_fraction
-from focalad_rl.metrics.episode_metrics import EpisodeRecord, closed_loop_table
+from focalad_rl.metrics.episode_metrics import COMPLETING_ENDINGS, EpisodeRecord, closed_loop_table
 from focalad_rl.scene import POLICY_DT, env_id
 
 #: the adversarial suite is every registered scenario with an adversary (envs/registry.py)
@@ -218,7 +221,7 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
     # a cached env keeps its config: set the adversary when this job has one or the last job left one
     options = {"config": {"adversary": overrides}} if overrides or env.unwrapped.config["adversary"] else None
     obs, info = env.reset(seed=job.seed, options=options)
-    speeds, traffic = [], []
+    speeds, traffic, rewards, stock_rewards = [], [], [], []
     terminated = truncated = False
     if hasattr(policy, "reset"):  # a policy with memory (the escape rule's lane change) starts afresh
         policy.reset()
@@ -227,24 +230,43 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
         action = policy.act(obs, env) if privileged else policy.act(obs)
         if on_decision is not None:
             on_decision(obs, info, action, env)
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         speeds.append(float(info["speed"]))
         traffic.append(float(info["traffic_speed"]))
+        rewards.append(float(reward))
+        if "stock_reward" in info:  # a stock env (envs/stock.py): highway-env's own reward beside ours
+            stock_rewards.append(float(info["stock_reward"]))
     base = env.unwrapped
     log = base.ground_truth
     if log.scenario != job.scenario:
         raise RuntimeError(f"{env_id(job.scenario)} played scenario '{log.scenario}'")
     ego = np.array([s.states[0, [X, Y, HEADING]] for s in log.snapshots if s.time >= -1e-9])  # [T, 3] world
+    ending = episode_ending(terminated, info)
     return EpisodeRecord(
         scenario=job.scenario, seed=job.seed, episode=job.episode,
         collided=bool(info["crashed"]), off_road=not bool(info["on_road"]),
-        completed=bool(truncated and not terminated),
+        completed=ending in COMPLETING_ENDINGS, ending=ending,
+        reward=float(np.sum(rewards)), stock_reward=float(np.sum(stock_rewards)) if stock_rewards else None,
         progress_m=float(ego[-1, 0] - ego[0, 0]),
         route_m=float(base.config["speed_limit"] * job.duration),
         mean_speed=float(np.mean(speeds)), traffic_speed=float(np.mean(traffic)),
         comfort_fraction=float(comfort_fraction(ego, POLICY_DT)),
         extra={"steps": len(speeds), "time_s": float(info["time"]), "wall_s": time.perf_counter() - start},
     )
+
+
+def episode_ending(terminated: bool, info: dict) -> str:
+    """How an episode ended (one of :data:`~focalad_rl.metrics.episode_metrics.ENDINGS`), from its last step's
+    ``terminated`` and info: a collision first; then, for a termination, the end of a finite road (the env's
+    ``info["end_of_road"]``: a stock env's own ending without a collision), leaving the road, or any other;
+    an episode not terminated ended at its time limit."""
+    if info["crashed"]:
+        return "collision"
+    if not terminated:
+        return "time_limit"
+    if info["end_of_road"]:
+        return "end_of_road"
+    return "off_road" if not info["on_road"] else "terminated"
 
 
 def _record_dict(record: EpisodeRecord) -> dict[str, Any]:
