@@ -54,7 +54,7 @@ def test_quick_demo_end_to_end_on_a_tiny_checkpoint(tmp_path, capsys):
     assert f"report: {report / 'index.html'}" in printed
     m = json.loads((report / "metrics.json").read_text())
     assert m["order"] == ["before", "after", "shipped-ppo", "expert", "lookahead-expert", "idm-planner",
-                          "constant-velocity"]  # every closed-loop table carries the four references
+                          "idm-mobil-planner", "escape-rule", "constant-velocity"]  # every table's references
     assert m["policies"]["before"]["source"] == str(pretrained)
     assert m["policies"]["after"]["source"] == str(out / "finetune" / "checkpoints" / "last")
     assert m["training"]["run"] == str(out / "finetune")

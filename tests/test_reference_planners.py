@@ -81,7 +81,8 @@ def test_idm_planner_brakes_behind_a_braking_leader_and_keeps_its_lane():
 
 def test_reference_rows_by_name_in_the_evaluator():
     policies = [policy_from_spec(name) for name in REFERENCE_POLICIES]
-    assert [p.name for p in policies] == ["expert", "lookahead-expert", "idm-planner", "constant-velocity"]
+    assert [p.name for p in policies] == ["expert", "lookahead-expert", "idm-planner", "idm-mobil-planner",
+                                          "escape-rule", "constant-velocity"]
     result = compare_closed_loop(policies, suites=["sudden-brake"], episodes_per_scenario=2)
     failures = {name: r["table"]["scenarios"]["sudden-brake"]["failure"]["events"]
                 for name, r in result["policies"].items()}

@@ -412,9 +412,12 @@ class LookaheadExpertPolicy:
         return self._planner.plan(env)
 
 
-#: the reference rows every closed-loop table carries, by name
-REFERENCE_POLICIES = ("expert", "lookahead-expert", "idm-planner", "constant-velocity")
-BASELINE_NAMES = (*REFERENCE_POLICIES, "idm-mobil-planner", "escape-rule", "search-expert")
+#: the reference rows every closed-loop table carries by default, by name: privileged (expert, lookahead), rule-based
+#: and PPO-free (idm, idm-mobil, the escape rule on the pretrained plan), and the trivial floor
+REFERENCE_POLICIES = ("expert", "lookahead-expert", "idm-planner", "idm-mobil-planner", "escape-rule",
+                      "constant-velocity")
+#: every policy buildable by name; search-expert (the solvable bound) is opt-in: ~3x a network's cost per episode
+BASELINE_NAMES = (*REFERENCE_POLICIES, "search-expert")
 
 
 def policy_from_spec(spec: str, device: str = "cpu", trust_pickle: bool = False) -> EvaluablePolicy:

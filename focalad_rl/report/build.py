@@ -60,6 +60,7 @@ from focalad_rl.data.shards import DatasetError
 from focalad_rl.envs.config import check_env_section
 from focalad_rl.evaluation.checkpoint_scoring import EvaluateConfig
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig, suite_scenarios
+from focalad_rl.evaluation.policies import BASELINE_NAMES
 from focalad_rl.evaluation.scenario_file import load_scenario_file
 from focalad_rl.metrics.episode_metrics import collision_increase_factor
 from focalad_rl.report.cache import EvaluationCache, dataset_fingerprint
@@ -74,7 +75,7 @@ from focalad_rl.report.results import REFERENCES, PolicySpec, closed_loop_result
 from focalad_rl.runs import write_json_atomic
 
 FORMAT_VERSION = 1
-RESERVED_NAMES = ("before", "after", *REFERENCES)
+RESERVED_NAMES = ("before", "after", *BASELINE_NAMES)
 NOMINAL_SPLIT, ADVERSARIAL_SPLIT = "nominal-val", "adversarial-val"
 
 
@@ -89,8 +90,8 @@ class ReportConfig:
     suites: list[str] = param(default_factory=lambda: ["nominal", "adversarial"],  # noqa: RUF009
                               doc="closed-loop suites, or one scenario file mined by `focalad-rl mine` (replayed)")
     references: list[str] = param(  # noqa: RUF009
-        default_factory=lambda: list(REFERENCES), choices=REFERENCES,
-        doc="reference policies driven on the same episodes")
+        default_factory=lambda: list(REFERENCES), choices=BASELINE_NAMES,
+        doc="reference policies driven on the same episodes (search-expert, the solvable bound, on request)")
     closed_loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
     batch_size: int = param(256, low=1, doc="open-loop batch size")
     device: str = param("cpu", choices=("auto", "cpu", "cuda"), doc="open-loop device")

@@ -24,21 +24,13 @@ from focalad_rl.evaluation.closed_loop import (
     suite_scenarios,
 )
 from focalad_rl.evaluation.escape_rule import DEFAULT_CHECKPOINT
-from focalad_rl.evaluation.policies import BASELINE_NAMES, SB3Policy, policy_from_spec
+from focalad_rl.evaluation.policies import BASELINE_NAMES, REFERENCE_POLICIES, SB3Policy, policy_from_spec
 from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
 from focalad_rl.report.cache import EvaluationCache, checkpoint_fingerprint, dataset_fingerprint, file_sha256
 
 ROLES = ("before", "after", "after-seed", "baseline", "reference")
-#: the reference rows every closed-loop table carries, in report order, kept to those the evaluation package can
-#: build by name (``focalad_rl.evaluation.policies.BASELINE_NAMES``)
-REFERENCE_ORDER = ("expert", "lookahead-expert", "idm-planner", "constant-velocity")
-
-
-def _available_references() -> tuple[str, ...]:
-    return tuple(name for name in REFERENCE_ORDER if name in BASELINE_NAMES)
-
-
-REFERENCES = _available_references()
+#: the reference rows every closed-loop table carries by default, in report order
+REFERENCES = REFERENCE_POLICIES
 
 
 @dataclass(frozen=True)
