@@ -65,8 +65,9 @@ def main() -> None:
         proto = block["protocol"]
         scenarios = sorted(next(iter(block["policies"].values()))["table"]["scenarios"])
         lines += [f"## Closed-loop failure rate (%), difficulty {proto['difficulty']}", "",
-                  (f"{proto['episodes_per_scenario']} held-out episodes per scenario (seeds {proto['seed_base']}+, "
-                   f"difficulty {proto['difficulty']}, {proto['duration']} s), 95% Wilson intervals. Failure = any "
+                  (f"{proto['episodes_per_scenario']} held-out episodes per scenario ({_block(proto)}seeds "
+                   f"{proto['seed_base']}+, difficulty {proto['difficulty']}, {proto['duration']} s), 95% Wilson "
+                   "intervals. Failure = any "
                    "ending but the time limit (collision, off-road, other); the last column gives collisions / "
                    f"off-road endings over all episodes. Raw: `{path}`."),
                   "", "| policy | " + " | ".join(scenarios) + " | adversarial pooled | collisions / off-road |",
@@ -82,6 +83,14 @@ def main() -> None:
         lines += ["## Notes", "", args.notes, ""]
     (args.checkpoint / "README.md").write_text("\n".join(lines))
     print(args.checkpoint / "README.md")
+
+
+def _block(protocol: dict) -> str:
+    """The protocol block's words: the test block is played once per checkpoint and logged."""
+    block = protocol.get("block")
+    if block == "test":
+        return "the test block, played once and logged in docs/results/test_log.jsonl; "
+    return f"the {block} block; " if block else ""
 
 
 def _rate(r: dict) -> str:
