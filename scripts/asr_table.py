@@ -4,7 +4,8 @@
 
 One row per file (the policy it was mined against): attack success rate (%) per scenario and pooled with the
 95 % Wilson interval, base episodes, draws played, certificate failures among the draws it played, and wall time.
-Adaptive ASR: every file mined against its own policy with the same budget and base seeds (checked).
+Adaptive ASR: every file mined against its own policy on the same base seeds (checked). Files that differ in
+attacker (``--attacker``), budget or certificate get one row each, those columns saying which.
 """
 
 from __future__ import annotations
@@ -28,28 +29,33 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args()
     data = [(path, load_scenario_file(path)) for path in args.files]
-    searches = {(tuple(d["search"]["base_seeds"]), d["search"]["budget"], tuple(d["search"]["scenarios"]))
-                for _, d in data}
+    searches = {(tuple(d["search"]["base_seeds"]), tuple(d["search"]["scenarios"])) for _, d in data}
     if len(searches) != 1:
-        raise SystemExit(f"asr_table: the files were not mined with the same base seeds, budget and scenarios: "
+        raise SystemExit(f"asr_table: the files were not mined on the same base seeds and scenarios: "
                          f"{sorted(searches)}")
-    (seeds, budget, _scenarios), = searches
-    lines = [f"# Adaptive attack success rate at budget B = {budget}", "",
+    (seeds, _scenarios), = searches
+    budgets = sorted({d["search"]["budget"] for _, d in data})
+    certificates = sorted({d.get("certificate", "lookahead-expert") for _, d in data})
+    lines = [f"# Adaptive attack success rate at budget B = {', '.join(map(str, budgets))}", "",
              (f"Each policy mined on the same held-out base seeds {seeds[0]} … {seeds[1] - 1} of each adversarial "
-             f"scenario ({seeds[1] - seeds[0]} per scenario), {budget} severity-stratified draws per base, a draw "
-             "kept only when the policy fails it and the lookahead expert survives it. Attack success rate (%) "
-             "with 95% Wilson interval; \"certificate failed\" counts the lookahead expert's failures among the "
-             "draws it was asked to certify (the policy's failures)."), "",
-             "| policy | " + " | ".join(SCENARIOS) + " | pooled | bases | draws | certificate failed | wall (s) |",
-             "|---|" + "---:|" * (len(SCENARIOS) + 5)]
+              f"scenario ({seeds[1] - seeds[0]} per scenario), B draws per base by the row's attacker (random: "
+              "severity-stratified random search, the one fine-tuning's adversary pool uses; cem: the cross-entropy "
+              "method, never used in training), a draw kept only when the policy fails it and the row's certificate "
+              f"({' or '.join(certificates)}) survives it. Attack success rate (%) with 95% Wilson interval; "
+              "\"certificate failed\" counts the certificate's failures among the draws it was asked to certify "
+              "(the policy's failures)."), "",
+             "| policy | attacker | B | certificate | " + " | ".join(SCENARIOS)
+             + " | pooled | bases | draws | certificate failed | wall (s) |",
+             "|---|---|---:|---|" + "---:|" * (len(SCENARIOS) + 5)]
     for path, d in data:
         asr = d["asr"]
         pooled = asr["pooled"]
-        lines.append(f"| {d['mined_against']['name']} | " + " | ".join(cell(asr[s]) if s in asr else "–"
+        lines.append(f"| {d['mined_against']['name']} | {d['search'].get('method', 'random')} | "
+                     f"{d['search']['budget']} | {d.get('certificate', 'lookahead-expert')} | " + " | ".join(cell(asr[s]) if s in asr else "–"
                                                                   for s in SCENARIOS)
                      + f" | **{cell(pooled)}** | {pooled['n']} | {pooled['draws']} | "
                        f"{pooled['certificate_failed']}/{pooled['certified_draws']} | {d['wall_s']:.0f} |")
-    lines += ["", ("The lookahead expert is its own certificate, so its attack success rate is 0 by construction; its "
+    lines += ["", ("A certificate mined against itself has attack success 0 by construction; its "
               "\"certificate failed\" column is then its own failure count over every draw it played. A policy "
               "whose failures the certificate also fails (the expert's) is beaten less often than its raw failure "
               "count suggests: those draws are discarded as unfair."), "",
