@@ -17,10 +17,19 @@ import json
 import re
 from pathlib import Path
 
+from focalad_rl.runs import read_json
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 EXPERIMENTS = ROOT / "experiments"  # the studies whose results the summary quotes
 SUMMARY = RESULTS / "summary.md"
+README = ROOT / "README.md"
+#: the test block's files per difficulty (scripts/test_block.sh and the commands atop test_d1.0.md)
+TEST_FILES = {"0.5": ("test_d0.5.json.gz",), "0.75": ("test_d0.75.json.gz",),
+              "1.0": ("test_d1.0.json.gz", "test_d1.0_bounds.json.gz")}
+#: row order of the test-block table: the shipped planners, the PPO-free references, the privileged ones
+TEST_ROWS = ("focalad-highway", "focalad-highway-ppo", "sparsedrive-highway", "escape-rule", "idm-mobil-planner",
+             "idm-planner", "lookahead-expert", "search-expert")
 #: row order of the closed-loop table: the shipped planners, then the references (best first)
 ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "sb3-discrete", "sb3-trajectory",
         "idm-planner", "lookahead-expert", "expert", "constant-velocity")
@@ -43,6 +52,39 @@ def closed_loop_block() -> str:
                 cells.append(pct(group["failure"]["rate"], group["failure"]["ci"]))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def test_tables() -> dict[str, dict[str, dict]]:
+    """difficulty → policy → its test-block table (``closed_loop.policies.<name>.table``), every file merged."""
+    out: dict[str, dict[str, dict]] = {}
+    for difficulty, files in TEST_FILES.items():
+        out[difficulty] = {}
+        for name in files:
+            if (RESULTS / name).is_file():
+                block = read_json(RESULTS / name)["closed_loop"]
+                out[difficulty].update({k: v["table"] for k, v in block["policies"].items()})
+    return out
+
+
+def test_block() -> str:
+    """Adversarial failure on the test block per planner and difficulty, nominal failure at 1.0."""
+    tables = test_tables()
+    lines = ["| planner | adversarial, d 0.5 | adversarial, d 0.75 | adversarial, d 1.0 | nominal, d 1.0 |",
+             "|---|---:|---:|---:|---:|"]
+    for name in TEST_ROWS:
+        cells = []
+        for difficulty in TEST_FILES:
+            table = tables[difficulty].get(name)
+            cells.append(pct(**_failure(table["adversarial"])) if table else "–")
+        table = tables["1.0"].get(name)
+        cells.append(pct(**_failure(table["scenarios"]["nominal"])) if table else "–")
+        if any(c != "–" for c in cells):
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _failure(group: dict) -> dict:
+    return {"rate": group["failure"]["rate"], "ci": group["failure"]["ci"]}
 
 
 def bite_block() -> str:
@@ -101,10 +143,10 @@ def leader_block() -> str:
     return "\n".join(lines)
 
 
-BLOCKS = {"closed-loop": closed_loop_block, "bite": bite_block, "asr": asr_block, "ablation": ablation_block,
+BLOCKS = {"test-block": test_block, "closed-loop": closed_loop_block, "bite": bite_block, "asr": asr_block, "ablation": ablation_block,
           "leader": leader_block}
-#: the page → the blocks it holds (the README has a few sentences instead, checked by tests/test_readme_results.py)
-PAGES = {SUMMARY: tuple(BLOCKS)}
+#: the page → the blocks it holds (the README's sentences around its table: tests/test_readme_results.py)
+PAGES = {SUMMARY: tuple(BLOCKS), README: ("test-block",)}
 
 
 def block_pattern(name: str) -> re.Pattern:
@@ -119,30 +161,29 @@ FIGURE = RESULTS / "failure_by_planner.png"
 
 
 def failure_figure(path: Path = FIGURE) -> Path:
-    """Adversarial failure (pooled, 95% Wilson interval) per planner at difficulty 0.5 and 1.0, from the committed
-    standard suite (docs/results/closed_loop_d*.json), as a small PNG."""
+    """Adversarial failure (pooled, 95% Wilson interval) per planner at difficulty 0.5, 0.75 and 1.0 on the test
+    block (docs/results/test_d*.json.gz), as a small PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    tables = {d: json.loads((RESULTS / f"closed_loop_d{d}.json").read_text())["closed_loop"] for d in ("0.5", "1.0")}
-    names = [n for n in ROWS if all(n in t["policies"] for t in tables.values())]
+    tables = test_tables()
+    names = [n for n in TEST_ROWS if all(n in t for t in tables.values())]
     fig, ax = plt.subplots(figsize=(7.5, 3.0), dpi=100)
-    width = 0.38
+    width = 0.27
     for k, (difficulty, table) in enumerate(tables.items()):
         rates, low, high = [], [], []
         for name in names:
-            row = table["policies"][name]["table"]["adversarial"]["failure"]
+            row = table[name]["adversarial"]["failure"]
             rates.append(100 * row["rate"])
             low.append(100 * (row["rate"] - row["ci"][0]))
             high.append(100 * (row["ci"][1] - row["rate"]))
-        xs = [i + (k - 0.5) * width for i in range(len(names))]
+        xs = [i + (k - 1) * width for i in range(len(names))]
         ax.bar(xs, rates, width, yerr=[low, high], capsize=2, label=f"difficulty {difficulty}")
     ax.set_xticks(range(len(names)), names, rotation=20, ha="right", fontsize=8)
     ax.set_ylabel("adversarial failure (%)")
-    ax.set_title("Closed loop, 200 adversarial episodes per planner (validation block), 95% Wilson intervals",
-                 fontsize=9)
+    ax.set_title("Test block, 500 adversarial episodes per planner and difficulty, 95% Wilson intervals", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, metadata={"Software": None})  # no version stamp: the file changes only with the numbers

@@ -63,35 +63,23 @@ def test_ppo_throughput_matches_the_benchmark_output():
     assert f"({runs['sb3_fast']:.1f} frames/s, same envs and cores" in FLAT
 
 
-def test_the_readme_summary_quotes_the_committed_results():
-    """The README's Results paragraph: each rate as scripts/readme_results.py formats it from docs/results."""
-    pct = _script().pct
-    runs = {d: json.loads((RESULTS / f"closed_loop_d{d}.json").read_text())["closed_loop"] for d in ("0.5", "1.0")}
-
-    def adv(name: str, d: str) -> str:
-        failure = runs[d]["policies"][name]["table"]["adversarial"]["failure"]
-        return pct(failure["rate"], failure["ci"])
-
-    def asr(name: str) -> str:
-        pooled = json.loads((RESULTS / "mined" / f"{name}_b8.json").read_text())
-        assert pooled["search"]["budget"] == 8
-        low, high = pooled["asr"]["pooled"]["ci95"]
-        return f"{100 * pooled['asr']['pooled']['rate']:.0f}% [{100 * low:.0f}, {100 * high:.0f}]"
-
-    for run in runs.values():
-        assert run["protocol"]["episodes_per_scenario"] == 40 and run["protocol"]["duration"] == 15.0
-    nominal = runs["0.5"]["policies"]["focalad-highway"]["table"]["scenarios"]["nominal"]["failure"]
-    assert nominal["rate"] == 0.0  # "fails no nominal episode"
-    for phrase in (
-        "40 held-out episodes per scenario",
-        (f"fails no nominal episode and {adv('focalad-highway', '0.5')} of the adversarial ones, against "
-         f"{adv('sparsedrive-highway', '0.5')} for the same recipe without ELAI and FLA (`sparsedrive-highway`) and "
-         f"{adv('idm-planner', '0.5')} for the rule-based `idm-planner`"),
-        (f"at d 1.0 it fails {adv('focalad-highway', '1.0')} (`idm-planner` {adv('idm-planner', '1.0')}, the "
-         f"lookahead expert {adv('lookahead-expert', '1.0')})"),
-        (f"(`pretrained/focalad-highway-ppo`) fails {adv('focalad-highway-ppo', '0.5')} at d 0.5 and "
-         f"{adv('focalad-highway-ppo', '1.0')} at d 1.0"),
-        f"budget 8) is {asr('focalad-highway')} before it and {asr('focalad-highway-ppo')} after",
-        "[docs/results/README.md](docs/results/README.md)",
-    ):
+def test_the_readme_results_are_the_test_block():
+    """The README's Results: the generated test-block table (checked above) over files that really are the test
+    block at 100 episodes per scenario, each logged in test_log.jsonl; no validation number quoted."""
+    module = _script()
+    log = [json.loads(x) for x in (RESULTS / "test_log.jsonl").read_text().splitlines() if x.strip()]
+    logged = {(entry["difficulty"], p["name"]) for entry in log for p in entry["policies"]}
+    for difficulty, files in module.TEST_FILES.items():
+        for name in files:
+            if not (RESULTS / name).is_file():
+                continue
+            block = module.read_json(RESULTS / name)["closed_loop"]
+            assert block["protocol"]["block"] == "test" and block["protocol"]["episodes_per_scenario"] == 100
+            assert block["protocol"]["difficulty"] == float(difficulty)
+            for policy in block["policies"]:
+                assert (float(difficulty), policy) in logged, f"{name}: {policy} is not in the test log"
+    for phrase in ("closed-loop seeds 800000–800099, 100 episodes per scenario",
+                   "[docs/results/test_log.jsonl](docs/results/test_log.jsonl)",
+                   "[docs/results/README.md](docs/results/README.md)"):
         assert phrase in README, f"README.md no longer says: {phrase}"
+    assert "closed_loop_d" not in README  # the validation tables stay in docs/results/summary.md
