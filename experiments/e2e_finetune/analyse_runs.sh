@@ -12,8 +12,9 @@ for RUN in "$@"; do
   ln -sfn "../$RUN/checkpoints/last" "$STUDY/named/$RUN"
   C=$STUDY/named/$RUN
   echo "$(date -u +%FT%TZ) $RUN"
+  INIT=pretrained/$([[ $RUN == sparse-* ]] && echo sparsedrive-highway || echo focalad-highway)
   [[ -e $R/changed_$RUN.json ]] || .venv/bin/python experiments/e2e_finetune/changed_tensors.py "$C" \
-    --out "$R/changed_$RUN.json" > /dev/null
+    --init "$INIT" --out "$R/changed_$RUN.json" > /dev/null
   if [[ ! -e $R/open_loop_$RUN.json ]]; then
     .venv/bin/focalad-rl evaluate --checkpoint "$C" --data data/highway-lapses --open-loop nominal-val adversarial-val \
       --set threads=1 --out "runs/evaluate/e2e-study-ol-$RUN" > "$R/open_loop_$RUN.txt"

@@ -19,6 +19,10 @@ from safetensors.torch import load_file
 
 def changed(checkpoint: Path, init: Path) -> dict:
     after, before = load_file(str(checkpoint / "model.safetensors")), load_file(str(init / "model.safetensors"))
+    missing = [k for k in before if k not in after and not k.startswith(("refinement.", "value_head."))]
+    if missing:
+        raise SystemExit(f"{checkpoint}: has no tensor {missing[0]!r} of --init {init}: another architecture "
+                         "(the no-ELAI twin starts from pretrained/sparsedrive-highway)")
     parts: dict[str, dict] = {}
     for key, value in before.items():
         part = key.split(".", 1)[0]
