@@ -24,7 +24,7 @@ RESULTS = ROOT / "docs" / "results"
 EXPERIMENTS = ROOT / "experiments"  # the studies whose results the summary quotes
 SUMMARY = RESULTS / "summary.md"
 README = ROOT / "README.md"
-#: the test block's files per difficulty (scripts/test_block.sh and the commands atop test_d1.0.md)
+#: the test block's files per difficulty (experiments/shipped_results/test_block.sh and the commands atop test_d1.0.md)
 TEST_FILES = {"0.5": ("test_d0.5.json.gz",), "0.75": ("test_d0.75.json.gz",),
               "1.0": ("test_d1.0.json.gz", "test_d1.0_bounds.json.gz")}
 #: row order of the test-block table: the shipped planners, the PPO-free references, the privileged ones

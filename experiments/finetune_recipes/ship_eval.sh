@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Everything measured for a newly shipped pretrained/focalad-highway-ppo beyond the standard suite:
 #   cp runs/finetune/issue15/T-s0/checkpoints/last/{model.safetensors,config.json} pretrained/focalad-highway-ppo/
-#   bash scripts/standard_suite.sh && bash experiments/finetune_recipes/ship_eval.sh        (about 8 + 10 minutes on 2 cores)
+#   bash experiments/shipped_results/standard_suite.sh && bash experiments/finetune_recipes/ship_eval.sh        (about 8 + 10 minutes on 2 cores)
 # Its training summary; its open loop, and what its head does on the validation splits; its adaptive attack success
 # (B = 8) and the attack table; its deterministic against its stochastic policy at d 1.0; the replay of the set
 # mined against the pretrained planner; the held-out mined set; and tables that put the shipped checkpoint beside
@@ -64,7 +64,7 @@ $PY scripts/finetune_results.py $F/stochastic_d1.0.json --out $F/stochastic_d1.0
 for D in 1.0 0.5; do
   $PY scripts/finetune_results.py $F/safe_d$D.json $R/closed_loop_d$D.json --out $F/shipped_d$D.md \
     --title "Closed loop at difficulty $D: $TITLE" --paired "${PAIRED[@]}" \
-    --commands "bash scripts/standard_suite.sh" "$COMMAND" > /dev/null
+    --commands "bash experiments/shipped_results/standard_suite.sh" "$COMMAND" > /dev/null
 done
 $PY scripts/finetune_results.py $F/safe_mined_heldout40.json $F/shipped_mined_heldout40.json \
   --out $F/shipped_mined_heldout40.md --title "The held-out mined set (mined against the pretrained planner): $TITLE" \

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The standard closed-loop suite of the shipped and reference planners (docs/results/closed_loop_d{0.5,1.0}.*).
-#   bash scripts/standard_suite.sh        (about 4 minutes per difficulty on 2 cores)
+#   bash experiments/shipped_results/standard_suite.sh        (about 4 minutes per difficulty on 2 cores)
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 for D in 0.5 1.0; do
   EVAL="focalad-rl evaluate --checkpoint pretrained/focalad-highway --closed-loop nominal adversarial --baselines lookahead-expert idm-planner constant-velocity expert pretrained/sparsedrive-highway pretrained/focalad-highway-ppo --episodes 40 --workers 2 --set closed_loop.difficulty=$D --out runs/evaluate/closed_loop_d$D"
   COPY="cp runs/evaluate/closed_loop_d$D/metrics.json docs/results/closed_loop_d$D.json"

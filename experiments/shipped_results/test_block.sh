@@ -3,9 +3,9 @@
 # shipped checkpoint and reference and logged in docs/results/test_log.jsonl: docs/results/test_d{0.5,0.75}.*
 # (the shipped planners beside every reference) and test_d1.0_bounds.* (the no-ELAI twin, the lookahead expert and
 # the search-expert bound at 1.0, beside test_d1.0.*, which holds the rest at 1.0).
-#   bash scripts/test_block.sh [0.5] [0.75] [bounds]     (default: all three; ~15-25 min each on 2 idle cores)
+#   bash experiments/shipped_results/test_block.sh [0.5] [0.75] [bounds]     (default: all three; ~15-25 min each on 2 idle cores)
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 R=docs/results
 PAIRS="focalad-highway:focalad-highway-ppo focalad-highway-ppo:escape-rule focalad-highway-ppo:idm-mobil-planner focalad-highway-ppo:lookahead-expert focalad-highway:sparsedrive-highway"
 for WHAT in "${@:-0.5 0.75 bounds}"; do

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Regenerate the three shipped model cards from committed result files (no number typed by hand).
-#   bash scripts/model_cards.sh
+#   bash experiments/shipped_results/model_cards.sh
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 PY=.venv/bin/python
 R=docs/results
 DATA='focalad-rl collect --out data/highway-lapses --set nominal_train.episodes=1600 --set nominal_train.expert_lapse_rate=0.1 --set nominal_val.episodes=40 --set adversarial_val.episodes=60'
-# the test block only (scripts/test_block.sh and the commands atop test_d1.0.md): played once, logged
+# the test block only (experiments/shipped_results/test_block.sh and the commands atop test_d1.0.md): played once, logged
 CLOSED=(--closed-loop $R/test_d0.5.json.gz --closed-loop $R/test_d0.75.json.gz --closed-loop $R/test_d1.0.json.gz --closed-loop $R/test_d1.0_bounds.json.gz)
 RECIPE="--set data=data/highway-lapses --set optim.epochs=4 --set model.lane_features=true --set model.plan_attention=true --set model.plan_modes=1 --set model.lane_prior=true --set threads=1 --set progress=false"
 VERDICT="Closed loop (tables below; failure = any ending but the time limit): see experiments/planner_ablation/README.md for the 3-seed comparison with the no-ELAI baseline and experiments/leader_sensitivity/leader_sensitivity.jsonl for whether the plan responds to its leader. Changes from the paper's recipe, all measured in experiments/planner_that_drives/: each agent's relation to the ego lane (lateral offset, same-lane flag, gap, relative speed, inverse TTC) feeds the agent encoder and ELAI's edges (model.lane_features); the plan query cross-attends the ego and agent tokens (model.plan_attention); one plan mode (model.plan_modes=1: with six, the argmax mode was the wrong one behind a close leader); plans are residuals on a lane-following prior (model.lane_prior). Trained on nominal traffic only: the five adversarial types are held out."

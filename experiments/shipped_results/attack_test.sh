@@ -4,9 +4,9 @@
 # one (cem), at budgets 8 and 32, certified by the search-expert (it escapes by changing lane, so it rejects fewer
 # fair draws than the lookahead expert). Outputs docs/results/mined/test_<policy>_<attacker>_b<B>.json and the table
 # docs/results/asr_test.md.
-#   [BUDGETS="8 32"] bash scripts/attack_test.sh [POLICY ...]    (default: the two shipped planners, B = 8 and 32)
+#   [BUDGETS="8 32"] bash experiments/shipped_results/attack_test.sh [POLICY ...]    (default: the two shipped planners, B = 8 and 32)
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 M=docs/results/mined
 for P in "${@:-pretrained/focalad-highway pretrained/focalad-highway-ppo}"; do
   for POLICY in $P; do
