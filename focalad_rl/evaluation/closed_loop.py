@@ -22,7 +22,9 @@ Per episode an :class:`~focalad_rl.metrics.episode_metrics.EpisodeRecord`:
 * mean_speed / traffic_speed: means over decision steps of ``info["speed"]`` and ``info["traffic_speed"]``
   (mean speed of vehicles within 60 m), m/s;
 * comfort_fraction: :func:`~focalad_rl.metrics.comfort.comfort_fraction` of the ego's 2 Hz ground-truth trajectory
-  (x, y, heading of snapshot row 0 for t >= 0), dt = 0.5 s.
+  (x, y, heading of snapshot row 0 for t >= 0), dt = 0.5 s;
+* extra["lane_changes"]: decisions after which the ego's lane id (``vehicle.lane_index[2]``) differs from the one
+  before it (:func:`count_lane_changes`), with extra["steps"] and extra["time_s"] (s driven after t = 0).
 
 Aggregates come from :func:`~focalad_rl.metrics.episode_metrics.closed_loop_table`: per scenario the collision and
 success rates with 95 % Wilson intervals, route completion, progress, efficiency, comfort, driving score; the
@@ -278,6 +280,7 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
     if hasattr(policy, "reset"):  # a policy with memory (the escape rule's lane change) starts afresh
         policy.reset()
     privileged = getattr(policy, "privileged", False)  # e.g. the lookahead expert copies the simulator
+    lanes = [env.unwrapped.vehicle.lane_index[2]]
     while not (terminated or truncated):
         action = policy.act(obs, env) if privileged else policy.act(obs)
         if on_decision is not None:
@@ -286,6 +289,7 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
         speeds.append(float(info["speed"]))
         traffic.append(float(info["traffic_speed"]))
         rewards.append(float(reward))
+        lanes.append(env.unwrapped.vehicle.lane_index[2])
         if "stock_reward" in info:  # a stock env (envs/stock.py): highway-env's own reward beside ours
             stock_rewards.append(float(info["stock_reward"]))
     base = env.unwrapped
@@ -304,8 +308,14 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
         mean_speed=float(np.mean(speeds)), traffic_speed=float(np.mean(traffic)),
         comfort_fraction=float(comfort_fraction(ego, POLICY_DT)),
         extra={"steps": len(speeds), "time_s": float(info["time"]), "wall_s": time.perf_counter() - start,
-               **({"shift": job.shift} if job.shift else {})},
+               "lane_changes": count_lane_changes(lanes), **({"shift": job.shift} if job.shift else {})},
     )
+
+
+def count_lane_changes(lane_ids: Sequence[int]) -> int:
+    """How many times the lane id changes between successive decisions (``lane_ids``: one per decision, the
+    first before the first action): a move across two lanes between two decisions counts 1."""
+    return int(sum(a != b for a, b in zip(lane_ids[:-1], lane_ids[1:])))
 
 
 def episode_ending(terminated: bool, info: dict) -> str:
