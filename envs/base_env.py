@@ -23,7 +23,7 @@ from focalad_rl.envs.fast import enable_fast_simulation, fast_vehicle, velocity_
 from focalad_rl.envs.ground_truth import SPEED, EpisodeLog, append_snapshot, stock_velocity_xy, take_snapshot
 from focalad_rl.envs.observation import SceneObservation
 from focalad_rl.envs.placement import EGO_START_X
-from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane
+from focalad_rl.envs.road import build_road, drop_far_vehicles, fill_window, main_lane, traffic_speed
 
 
 class FocalADEnv(AbstractEnv):
@@ -226,8 +226,6 @@ class FocalADEnv(AbstractEnv):
         if isinstance(info.get("action"), np.ndarray):
             info["action"] = info["action"].copy()  # a caller reusing one action buffer must not alias infos
         ego = self.vehicle
-        ego_x = ego.position[0]
-        nearby = [v.speed for v in self.road.vehicles if v is not ego and abs(v.position[0] - ego_x) < 60]
         info.update({
             "crashed": np.bool_(ego.crashed),  # a numpy scalar, so torchrl's info reader can store it
             "scenario": self.scenario,
@@ -235,7 +233,7 @@ class FocalADEnv(AbstractEnv):
             "adversary": {"id": self.ground_truth.adversary_id, **self.ground_truth.adversary_params},
             "time": float(self.time),
             "distance": float(ego.position[0] - self._start_x),  # m along the road since the first decision
-            "traffic_speed": float(np.mean(nearby)) if nearby else float(ego.speed),
+            "traffic_speed": traffic_speed(self.road, ego),
             "on_road": bool(ego.on_road),
             "end_of_road": self._is_end_of_road(),
             "seed": self._episode_seed if self._episode_seed is not None else -1,

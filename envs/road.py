@@ -19,7 +19,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
-from focalad_rl.constants import LANE_WIDTH, MAX_BRAKING
+from focalad_rl.constants import LANE_WIDTH, MAX_BRAKING, TRAFFIC_WINDOW
 
 ROAD_LENGTH = 10_000.0  # m
 MAIN_EDGE = ("0", "1")
@@ -84,6 +84,13 @@ def build_road(lanes_count: int, speed_limit: float, np_random: np.random.Genera
                                                   line_types=(LineType.STRIPED, LineType.CONTINUOUS_LINE),
                                                   forbidden=False, speed_limit=speed_limit))
     return Road(network=network, np_random=np_random, record_history=False)
+
+
+def traffic_speed(road: Road, ego) -> float:
+    """Mean speed (m/s) of the vehicles within :data:`TRAFFIC_WINDOW` m of the ego along x; the ego's own
+    speed on an empty stretch."""
+    nearby = [v.speed for v in road.vehicles if v is not ego and abs(v.position[0] - ego.position[0]) < TRAFFIC_WINDOW]
+    return float(np.mean(nearby)) if nearby else float(ego.speed)
 
 
 def main_lane(lane: int) -> tuple[str, str, int]:

@@ -39,8 +39,10 @@ from focalad_rl.constants import SPEED_LIMIT
 from focalad_rl.envs import rewards, spaces
 from focalad_rl.envs.actions import check_trajectory
 from focalad_rl.envs.config import DetectionNoiseParams, RewardParams
+from focalad_rl.envs.fast import FastSimulation
 from focalad_rl.envs.ground_truth import LANE, EpisodeLog, append_snapshot, take_snapshot
 from focalad_rl.envs.observation import MAP_AHEAD, MAP_BEHIND
+from focalad_rl.envs.road import traffic_speed
 
 #: stock id → stock env class
 STOCK_CLASSES = {"highway-v0": HighwayEnv, "highway-fast-v0": HighwayEnvFast, "merge-v0": MergeEnv}
@@ -72,6 +74,26 @@ def stock_scenario(name: str) -> str | None:
         return scenario_name(name)
     known = {scenario_name(stock): stock for stock in STOCK_CLASSES}
     return name if name in known else None
+
+
+def native_id(scenario: str) -> str:
+    """The stock highway-env id a stock scenario name stands for, ``stock-highway`` → ``highway-v0``; a one-line
+    ``ValueError`` for a name that is not a stock scenario."""
+    known = {scenario_name(stock): stock for stock in STOCK_CLASSES}
+    if scenario not in known:
+        raise ValueError(f"scenario '{scenario}' is not one of highway-env's own envs ({', '.join(known)})")
+    return known[scenario]
+
+
+def make_native(stock: str, config: dict | None = None, fast_simulation: bool = True) -> gym.Env:
+    """highway-env's own env ``stock`` (e.g. ``highway-v0``) as it ships, its config updated by ``config``:
+    Kinematics observation, DiscreteMetaAction, its reward and endings (what SB3 agents of highway-env's users
+    train in). ``fast_simulation``: our fast layer (:class:`~focalad_rl.envs.fast.FastSimulation`, bit-identical
+    episodes). One-line ``ValueError`` for an id that is not one of :data:`STOCK_CLASSES`."""
+    if stock not in STOCK_CLASSES:
+        raise ValueError(f"unknown stock highway-env id '{stock}' (known: {', '.join(STOCK_CLASSES)})")
+    env = gym.make(stock, config=dict(config or {}))
+    return FastSimulation(env) if fast_simulation else env
 
 
 #: every registered stock adapter id
@@ -236,7 +258,6 @@ class StockAdapter:
     def _info(self, obs, action=None) -> dict:
         info = super()._info(obs, self._stock_action())
         ego = self.vehicle
-        nearby = [v.speed for v in self.road.vehicles if v is not ego and abs(v.position[0] - ego.position[0]) < 60]
         info.update({
             "action": None if action is None else np.array(action, dtype=np.float32),
             "crashed": np.bool_(ego.crashed),
@@ -245,7 +266,7 @@ class StockAdapter:
             "scenario": self.ground_truth.scenario,
             "time": float(self.time),
             "distance": float(ego.position[0] - self._start_x),
-            "traffic_speed": float(np.mean(nearby)) if nearby else float(ego.speed),
+            "traffic_speed": traffic_speed(self.road, ego),
             "on_road": bool(ego.on_road),
             "end_of_road": self._is_end_of_road(),
             "seed": self._episode_seed if getattr(self, "_episode_seed", None) is not None else -1,

@@ -47,6 +47,8 @@ COMMANDS: dict[str, Command] = {
     "demo": Command("focalad_rl.commands.demo", "the main job on the shipped defaults (what `make demo` runs)"),
     "bench": Command("focalad_rl.commands.bench", "run the speed benchmarks under benchmarks/"),
     "baseline-sb3": Command("focalad_rl.commands.baseline_sb3", "stable-baselines3 PPO baseline (from scratch or a clone)"),
+    "baseline-stock": Command("focalad_rl.commands.baseline_stock", "SB3 DQN or PPO in highway-env's own env, with "
+                              "highway-env's documented settings"),
 }
 
 

@@ -14,6 +14,7 @@ POLICY_FREQUENCY = 2  # Hz
 # --- road ------------------------------------------------------------------------------------------------------
 LANE_WIDTH = 4.0  # m: every lane of the suite (straight lanes; highway-env's default width)
 SPEED_LIMIT = 30.0  # m/s: the road's default limit (env key speed_limit), and what a lane without one reads
+TRAFFIC_WINDOW = 60.0  # m: vehicles within this |dx| of the ego make the traffic speed of infos and records
 
 # --- ego dynamics and the rule-based drivers -------------------------------------------------------------------
 MAX_BRAKING = 9.0  # m/s²: the hardest the ego brakes (tracker, expert, IDM planner; a hard but physical stop)

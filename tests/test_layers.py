@@ -343,10 +343,12 @@ def test_only_the_fast_layers_public_api_is_imported():
     assert not bad, f"import {FAST} (its __init__), not its modules:\n" + "\n".join(bad)
     assert "fast" not in {path.stem.partition("_")[0] for path in (ROOT / "envs").glob("*.py")}, \
         "fast-layer modules belong in envs/fast/"
-    # behind one switch: only the env that reads config["fast_simulation"] imports the fast layer at all
+    # behind one switch: only the env that reads config["fast_simulation"] imports the fast layer at all, and
+    # the maker of highway-env's own envs played as they ship (envs/stock.make_native's fast_simulation)
     users = {source for source, target in EDGES if (target == FAST or target.startswith(FAST + "."))
              and not _within(source, (FAST,))}
-    assert users == {"focalad_rl.envs.base_env"}, f"{FAST} is imported outside base_env: {sorted(users)}"
+    assert users == {"focalad_rl.envs.base_env", "focalad_rl.envs.stock"}, \
+        f"{FAST} is imported outside base_env and stock: {sorted(users)}"
 
 
 @pytest.mark.parametrize("name", ["focalad_rl.envs", "focalad_rl.algos"])

@@ -1,8 +1,8 @@
 """Exact fast simulation for highway-env: same seeds and actions, bit-identical episodes, several times faster.
 
 This subpackage is the fast layer; the env switches it on with ``fast_simulation`` (default true) and nothing
-outside imports its modules, only the names below; only the env (``envs/base_env.py``, which holds the switch)
-imports it at all.
+outside imports its modules, only the names below: the env (``envs/base_env.py``, which holds the switch) and,
+for highway-env's own envs played as they ship, :class:`FastSimulation` (an env wrapper).
 
 Opt in on an already-built road (e.g. right after an env's ``_create_vehicles``)::
 
@@ -23,6 +23,7 @@ or build roads directly with :class:`FastRoad` / :class:`FastRoadNetwork`. What 
 
 from __future__ import annotations
 
+import gymnasium as gym
 from highway_env.road.road import Road
 
 from focalad_rl.envs.fast.network import (
@@ -40,6 +41,7 @@ __all__ = [
     "AxisAlignedStraightLane",
     "FastRoad",
     "FastRoadNetwork",
+    "FastSimulation",
     "accelerate_lane",
     "accelerate_network",
     "clip_scalar",
@@ -63,3 +65,15 @@ def enable_fast_simulation(road: Road) -> Road:
         fast_vehicle(vehicle)
     road.invalidate_scene_cache()
     return road
+
+
+class FastSimulation(gym.Wrapper):
+    """A stock highway-env env with the fast layer: its road is converted after every ``reset`` (which builds a
+    new one). The stock ids spawn no vehicle during an episode, so one conversion per episode covers it; the
+    whole-episode identity with stock code holds for ``highway-v0``, ``highway-fast-v0`` and ``merge-v0``
+    (tests/test_fast_sim.py)."""
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        enable_fast_simulation(self.env.unwrapped.road)
+        return obs, info

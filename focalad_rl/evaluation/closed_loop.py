@@ -80,9 +80,15 @@ from focalad_rl.evaluation.protocol import (
     RESERVED_SEEDS,  # noqa: F401  (its home moved; old imports still work)
     check_evaluation_seeds,
 )
+from focalad_rl.evaluation.stock_agent import play_native_episode
 from focalad_rl.metrics.comfort import comfort_fraction
 from focalad_rl.metrics.degradation import shift_degradation
-from focalad_rl.metrics.episode_metrics import COMPLETING_ENDINGS, EpisodeRecord, closed_loop_table
+from focalad_rl.metrics.episode_metrics import (
+    COMPLETING_ENDINGS,
+    EpisodeRecord,
+    closed_loop_table,
+    count_lane_changes,
+)
 from focalad_rl.scene import POLICY_DT, env_id
 
 #: the adversarial suite is every registered scenario with an adversary (envs/registry.py)
@@ -184,6 +190,11 @@ def compare_closed_loop(policies: Sequence[EvaluablePolicy], suites: Sequence[st
     check_env_section(env, OWN_ENV_KEYS, "closed loop")
     scenarios = suite_scenarios(suites, allow_shifts=True)
     _, shifts = split_shifts(suites)
+    native = [p.name for p in policies if getattr(p, "native_stock", False)]
+    ours = [s for s in scenarios if stock_scenario(s) is None]
+    if native and (ours or env):
+        raise ValueError(f"{native[0]} acts in highway-env's own envs only (stock:<id> suites, no env section); "
+                         f"got {', '.join(ours) or 'an env section'}")
     check_shift_env(env, shifts)
     seeds = held_out_seeds(episodes_per_scenario, seed_base, allow_test)
     jobs = [EpisodeJob(k, scenario, seed, i, float(difficulty), float(duration), env=shifted_env(env, shift),
@@ -267,7 +278,12 @@ DecisionObserver = Callable[[dict, dict, Any, Any], None]
 def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: DecisionObserver | None = None
                  ) -> EpisodeRecord:
     """Play ``job``'s episode with ``policy`` (``job.policy`` is not read) and measure it; ``on_decision`` sees
-    every decision (e.g. a measurement of where the policy looks) and changes nothing."""
+    every decision (e.g. a measurement of where the policy looks) and changes nothing. An agent of highway-env's
+    own interface (``native_stock``: :mod:`focalad_rl.evaluation.stock_agent`) plays the stock env itself."""
+    if getattr(policy, "native_stock", False):
+        if on_decision is not None:
+            raise ValueError(f"{policy.name} plays highway-env's own env: it has no scene to observe decisions in")
+        return play_native_episode(policy, job)
     config = {**policy.env_config, "difficulty": job.difficulty, "duration": job.duration, **job.env}
     env = _env(job.scenario, config)
     start = time.perf_counter()
@@ -311,11 +327,6 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
                "lane_changes": count_lane_changes(lanes), **({"shift": job.shift} if job.shift else {})},
     )
 
-
-def count_lane_changes(lane_ids: Sequence[int]) -> int:
-    """How many times the lane id changes between successive decisions (``lane_ids``: one per decision, the
-    first before the first action): a move across two lanes between two decisions counts 1."""
-    return int(sum(a != b for a, b in zip(lane_ids[:-1], lane_ids[1:])))
 
 
 def episode_ending(terminated: bool, info: dict) -> str:

@@ -23,6 +23,8 @@ adapter                     env_config                                   action
 :class:`EscapeRulePolicy`   ``{}``                                       [12] the pretrained plan, one lane over
                                                                          when a car closes fast (escape_rule.py)
 :class:`SB3Policy`          ``{}`` or ``{"action": DiscreteMetaAction}``  [12] waypoints, or a meta-action index
+:class:`StockAgentPolicy`   ``{}`` (plays the stock env itself)           a meta-action index for highway-env's
+                                                                         Kinematics (stock_agent.py)
 ==========================  ===========================================  ===========================================
 """
 
@@ -51,6 +53,7 @@ from focalad_rl.envs.simple_plans import constant_velocity_plan, null_action
 from focalad_rl.envs.wrappers import flatten_scene, normalised_to_waypoints
 from focalad_rl.evaluation.escape_rule import EscapeRulePolicy
 from focalad_rl.evaluation.search_expert_policy import SearchExpertPolicy
+from focalad_rl.evaluation.stock_agent import StockAgentPolicy
 from focalad_rl.process_setup import resolve_device
 
 DISCRETE_ACTION = {"type": "DiscreteMetaAction"}
@@ -443,6 +446,8 @@ def policy_from_spec(spec: str, device: str = "cpu", trust_pickle: bool = False)
     if spec == "search-expert":
         return SearchExpertPolicy()
     path = Path(spec)
+    if StockAgentPolicy.handles(path):
+        return StockAgentPolicy(path, device=device)
     if SB3Policy.handles(path):
         return SB3Policy(path, device=device, trust_pickle=trust_pickle)
     if (path / "config.json").is_file():

@@ -12,8 +12,9 @@ surrounding traffic; Bench2Drive prints x100).
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -300,3 +301,9 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, np.bool_):
         return bool(value)
     return value
+
+
+def count_lane_changes(lane_ids: Sequence[Any]) -> int:
+    """How many times the lane id changes between successive decisions (``lane_ids``: one per decision, the
+    first before the first action): a move across two lanes between two decisions counts 1."""
+    return int(sum(a != b for a, b in itertools.pairwise(lane_ids)))
