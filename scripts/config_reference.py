@@ -13,6 +13,7 @@ from focalad_rl.algos.dagger import DaggerConfig
 from focalad_rl.algos.finetune import FinetuneConfig
 from focalad_rl.algos.pretrain import PretrainConfig
 from focalad_rl.algos.sb3_baseline import SB3BaselineConfig
+from focalad_rl.algos.sb3_stock import StockAgentConfig
 from focalad_rl.commands.attention import AttentionConfig
 from focalad_rl.commands.demo import DemoConfig
 from focalad_rl.commands.mine import MineConfig
@@ -25,6 +26,7 @@ from focalad_rl.report.build import ReportConfig
 OUT = Path(__file__).resolve().parents[1] / "docs" / "config.md"
 SCHEMAS = {"collect": CollectConfig, "pretrain": PretrainConfig, "finetune": FinetuneConfig,
            "evaluate": EvaluateConfig, "attention": AttentionConfig, "mine": MineConfig, "dagger": DaggerConfig, "baseline-sb3": SB3BaselineConfig,
+           "baseline-stock": StockAgentConfig,
            "report": ReportConfig, "demo": DemoConfig}
 #: the paragraph on the env section every env-building command shares
 ENV_SECTION = (
