@@ -122,6 +122,19 @@ def test_log_writer_outside_a_checkout(tmp_path):
     assert json.loads(lines[0])["seeds"] == [650_000, 650_003]
 
 
+def test_the_log_names_the_commit_a_run_started_on(tiny_checkpoint, tmp_path, monkeypatch):
+    """A long test run can end after the checkout moved on: the line keeps the state read when it started."""
+    monkeypatch.setattr(evaluate_command, "TEST_MIN_EPISODES", 1)
+    states = iter([{"commit": "start", "dirty": False}, {"commit": "later", "dirty": True}])
+    monkeypatch.setattr(evaluate_command, "git_state", lambda *a, **k: next(states))
+    log = tmp_path / "log.jsonl"
+    assert main(["evaluate", "--checkpoint", str(tiny_checkpoint), "--closed-loop", "nominal", "--episodes", "1",
+                 "--protocol", "test", "--test-log", str(log), "--set", "closed_loop.duration=1",
+                 "--out", str(tmp_path / "run")]) == 0
+    entry = json.loads(log.read_text())
+    assert (entry["commit"], entry["dirty"]) == ("start", False)
+
+
 def test_mine_keeps_the_test_bases_for_protocol_test(tmp_path, capsys):
     log = tmp_path / "log.jsonl"
     base = ["mine", "--policy", "constant-velocity", "--scenarios", "sudden-brake", "--budget", "1", "--set",

@@ -46,6 +46,7 @@ from focalad_rl.evaluation.protocol import (
     TEST_MIN_EPISODES,
     append_test_log,
     check_mining_seeds,
+    git_state,
     log_entry,
 )
 from focalad_rl.evaluation.scenario_file import load_scenario_file, replay
@@ -174,6 +175,7 @@ def _check_protocol(protocol: str, config: ClosedLoopConfig, mined: dict | None)
 
 
 def run(args, config: EvaluateConfig, run_dir) -> int:
+    started = git_state() if getattr(args, "protocol", None) == "test" else None  # the commit that runs
     if args.episodes is not None:
         config.closed_loop.episodes_per_scenario = args.episodes
     if args.workers is not None:
@@ -215,11 +217,11 @@ def run(args, config: EvaluateConfig, run_dir) -> int:
     run_dir.write_metrics(metrics)
     print(f"\nmetrics: {run_dir.metrics_path}")
     if args.closed_loop and getattr(args, "protocol", None) == "test":
-        print(f"test log: {_log_test_run(args, metrics['closed_loop']['protocol'], run_dir.metrics_path)}")
+        print(f"test log: {_log_test_run(args, metrics['closed_loop']['protocol'], run_dir.metrics_path, started)}")
     return 0
 
 
-def _log_test_run(args, protocol: dict[str, Any], output) -> Path:
+def _log_test_run(args, protocol: dict[str, Any], output, started: dict[str, Any] | None = None) -> Path:
     """Append this run of the test block to ``args.test_log``: the checkpoint and every baseline with its
     weights' sha256, and what was played (suites, or a mined file's bases)."""
     tested = [("--checkpoint", args.checkpoint, FocalADPolicy(args.checkpoint)),
@@ -233,5 +235,6 @@ def _log_test_run(args, protocol: dict[str, Any], output) -> Path:
         seeds = next(iter(protocol["seeds"].values()))
         low, high = seeds[0], seeds[-1] + 1
     entry = log_entry("evaluate", who, args.closed_loop, protocol.get("difficulty"),
-                      protocol.get("episodes_per_scenario", protocol.get("episodes")), output, [low, high - 1])
+                      protocol.get("episodes_per_scenario", protocol.get("episodes")), output, [low, high - 1],
+                      state=started)
     return append_test_log(args.test_log, entry)

@@ -51,6 +51,7 @@ from focalad_rl.evaluation.protocol import (
     TEST_LOG,
     append_test_log,
     check_mining_seeds,
+    git_state,
     log_entry,
 )
 from focalad_rl.evaluation.scenario_file import scenario_file
@@ -116,6 +117,7 @@ def format_asr_table(asr: dict) -> str:
 
 
 def run(args, config: MineConfig, run_dir) -> int:
+    started = git_state() if getattr(args, "protocol", None) == "test" else None  # the commit that runs
     try:  # bad words on the command line: one line, not a traceback
         scenarios = suite_scenarios(args.scenarios)
         if "nominal" in scenarios:
@@ -142,7 +144,7 @@ def run(args, config: MineConfig, run_dir) -> int:
     print(f"\n{len(data['scenarios'])} certified scenarios in {out} ({result['wall_s']:.0f} s)")
     if getattr(args, "protocol", None) == "test":
         who = [{"spec": f"--policy {args.policy}", "name": policy.name, "weights_sha256": tested_weights(policy)}]
-        entry = log_entry("mine", who, scenarios, None, len(seeds), out, seeds)
+        entry = log_entry("mine", who, scenarios, None, len(seeds), out, seeds, state=started)
         print(f"test log: {append_test_log(args.test_log, entry)}")
     return 0
 

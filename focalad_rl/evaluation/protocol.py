@@ -109,13 +109,15 @@ def git_state(root: str | Path = ".", log: str | Path = TEST_LOG) -> dict[str, A
 
 def log_entry(command: str, policies: Sequence[dict[str, Any]], suites: Sequence[str],
                    difficulty: float | None, episodes_per_scenario: int | None, output: str | Path,
-                   seeds: Sequence[int], root: str | Path = ".") -> dict[str, Any]:
+                   seeds: Sequence[int], root: str | Path = ".", state: dict[str, Any] | None = None
+              ) -> dict[str, Any]:
     """One test-log line: who was tested (``policies``: per policy ``{"spec": the command-line word, "name": its
     row, "weights_sha256": of its weights, None for a rule}``), when (UTC, ISO 8601), on which commit (and
     whether the tree was dirty), what was played (command, suites, difficulty, episodes per scenario, the seed
-    range [low, high)) and where the result went."""
+    range [low, high)) and where the result went. ``state``: :func:`git_state` taken when the run started (the
+    code that ran; the tree may have moved on by the end), else read now."""
     return {"utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            **git_state(root), "command": command, "policies": [dict(p) for p in policies],
+            **(state if state is not None else git_state(root)), "command": command, "policies": [dict(p) for p in policies],
             "suites": list(suites), "difficulty": difficulty, "episodes_per_scenario": episodes_per_scenario,
             "seeds": [int(min(seeds)), int(max(seeds)) + 1], "output": str(output)}
 
