@@ -61,6 +61,8 @@ from focalad_rl.checkpoint import load_checkpoint, load_refinement, load_trainin
 from focalad_rl.config import ConfigError, param
 from focalad_rl.envs import SUITE_IDS
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.envs.stock import PREFIX as STOCK_PREFIX
+from focalad_rl.envs.stock import STOCK_CLASSES, STOCK_IDS, stock_env_id
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.losses.config import LossConfig
@@ -83,7 +85,9 @@ BRAKING = -2.0  # m/s²: a refinement below this counts as braking in the logged
 class FinetuneConfig:
     """``focalad-rl finetune``: what to fine-tune on, and PPO's hyper-parameters."""
 
-    env_id: str = param("focalad/adversarial-v0", choices=SUITE_IDS, doc="the scenario mixture PPO trains in")
+    env_id: str = param("focalad/adversarial-v0", choices=(*SUITE_IDS, *STOCK_IDS),
+                        doc="the scenario mixture PPO trains in, or a stock highway-env id behind our interface "
+                            "(focalad/stock-highway-fast-v0: its own traffic; no adversary, curriculum or pool)")
     difficulty: float = param(0.5, low=0.0, high=1.0, doc="adversary difficulty of the training episodes")
     difficulties: list[float] = param(default_factory=list,  # noqa: RUF009
                                       doc="a difficulty per training env, cycled over ppo.num_envs (e.g. [0.5, "
@@ -107,15 +111,31 @@ class FinetuneConfig:
     progress: bool = param(True, doc="show a progress bar")
 
     def __post_init__(self) -> None:
-        # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
-        check_env_section(self.env, OWN_ENV_KEYS, "finetune")
+        if self.stock is not None:  # highway-env's own env: its keys, checked when the env is built
+            if self.pool.enabled or self.difficulties:
+                raise ConfigError(f"finetune: env_id={self.env_id} has no adversary: set pool.enabled=false and "
+                                  "difficulties=[] (the curriculum is ignored there)")
+        else:  # the env layer's validator (ConfigError): a typo fails before any model loads or episode runs
+            check_env_section(self.env, OWN_ENV_KEYS, "finetune")
         for value in self.difficulties:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
                 raise ConfigError(f"finetune: difficulties: {value!r} is not a difficulty in [0.0, 1.0]")
 
+    @property
+    def stock(self) -> str | None:
+        """The stock highway-env id of ``env_id`` (``highway-fast-v0``), None for our suite's ids."""
+        return next((name for name in STOCK_CLASSES if stock_env_id(name) == self.env_id), None)
+
     def env_config(self) -> dict[str, Any]:
-        """The training envs' config (before the curriculum and the pool are added)."""
+        """The training envs' config (before the curriculum and the pool are added); a stock env has no
+        difficulty."""
+        if self.stock is not None:
+            return {**self.env, "duration": self.duration}
         return {**self.env, "difficulty": self.difficulty, "duration": self.duration}
+
+    def eval_suites(self) -> tuple[str, ...]:
+        """The closed-loop suites of the evaluation during training: the stock env, or our suite's default."""
+        return (STOCK_PREFIX + self.stock,) if self.stock is not None else ("nominal", "adversarial")
 
 
 def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -> dict:
@@ -192,7 +212,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
         pool.refresh(model, iteration, extra_modules={"refinement": actor_critic.refinement},
                      meta={"head": ppo.head.to_dict()})
     factories = env_factories(config.env_id, {**config.env_config(), **(pool.env_config() if pool else {})},
-                              ppo.num_envs, curriculum=asdict(ppo.curriculum), frames_done=frames_done,
+                              ppo.num_envs, curriculum=asdict(ppo.curriculum) if config.stock is None else None,
+                              frames_done=frames_done,
                               total_frames=ppo.total_frames, difficulties=config.difficulties)
     collector = make_collector(ppo, factories, collection_policy(actor_critic, ppo.hold_decisions,
                                                                  ppo.hold_mode_decisions),
@@ -324,7 +345,8 @@ def evaluate_during_training(actor_critic: FocalADActorCritic, config: FinetuneC
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # one scene at a time: more threads only add overhead
     try:
-        result = compare_closed_loop(policies, episodes_per_scenario=config.ppo.eval_episodes,
+        result = compare_closed_loop(policies, suites=config.eval_suites(),
+                                     episodes_per_scenario=config.ppo.eval_episodes,
                                      seed_base=VALIDATION_SEED_BASE, difficulty=config.difficulty,
                                      duration=config.duration, workers=1)
     finally:

@@ -60,8 +60,14 @@ def load_config(schema: type[T], path: str | Path | None = None, overrides: list
 
 
 #: a config file may start from another one: ``base: finetune.yaml`` (relative to the file), then list only what
-#: differs; sections merge key by key, a value (or a list) replaces the base's
+#: differs; sections merge key by key, a value (or a list) replaces the base's, and a section tagged ``!replace``
+#: (e.g. ``env: !replace {}``) replaces the base's section whole
 BASE_KEY = "base"
+REPLACE_TAG = "!replace"
+
+
+class ReplacingSection(dict):
+    """A mapping tagged ``!replace`` in a config file: it replaces the base file's section instead of merging."""
 
 
 def read_config_file(path: Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
@@ -102,7 +108,9 @@ def _overlay(base: dict[str, Any], overlay: dict[str, Any]) -> dict[str, Any]:
     """``base`` with ``overlay`` on top: mappings merge key by key, anything else replaces."""
     out = dict(base)
     for key, value in overlay.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
+        if isinstance(value, ReplacingSection):
+            out[key] = dict(value)
+        elif isinstance(value, dict) and isinstance(out.get(key), dict):
             out[key] = _overlay(out[key], value)
         else:
             out[key] = value
@@ -132,6 +140,16 @@ class _UniqueKeySafeLoader(yaml.SafeLoader):
                 except TypeError:
                     continue  # an unhashable key: SafeLoader reports it below
         return super().construct_mapping(node, deep=deep)
+
+
+def _construct_replacing(loader: _UniqueKeySafeLoader, node) -> ReplacingSection:
+    if not isinstance(node, yaml.MappingNode):
+        raise yaml.constructor.ConstructorError(None, None, f"{REPLACE_TAG} tags a mapping, not a "
+                                                f"{node.id}", node.start_mark)
+    return ReplacingSection(loader.construct_mapping(node, deep=True))
+
+
+_UniqueKeySafeLoader.add_constructor(REPLACE_TAG, _construct_replacing)
 
 
 def safe_load_unique(text: str) -> Any:
