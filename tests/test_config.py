@@ -132,3 +132,15 @@ class BadPreset:
 def test_a_presets_own_values_are_checked_against_the_bounds():
     with pytest.raises(ConfigError, match=r"defaults: key 'ppo.epochs' = 0 is out of range"):
         load_config(BadPreset, None, ["ppo.lr=0.5"])
+
+
+def test_a_replace_tag_drops_the_base_files_section(tmp_path):
+    (tmp_path / "base.yaml").write_text("seed: 1\nppo:\n  epochs: 8\n  lr: 1.0e-5\n")
+    (tmp_path / "merged.yaml").write_text("base: base.yaml\nppo:\n  epochs: 2\n")
+    (tmp_path / "replaced.yaml").write_text("base: base.yaml\nppo: !replace\n  epochs: 2\n")
+    merged, replaced = (load_config(Root, tmp_path / f"{n}.yaml") for n in ("merged", "replaced"))
+    assert (merged.ppo.epochs, merged.ppo.lr) == (2, pytest.approx(1e-5))
+    assert (replaced.ppo.epochs, replaced.ppo.lr, replaced.seed) == (2, pytest.approx(3e-4), 1)
+    (tmp_path / "bad.yaml").write_text("base: base.yaml\nseed: !replace 3\n")
+    with pytest.raises(ConfigError, match="bad.yaml: not valid YAML at line 2"):
+        load_config(Root, tmp_path / "bad.yaml")

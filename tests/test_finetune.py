@@ -156,3 +156,29 @@ def test_a_gap_reading_lane_head_round_trips_and_a_mismatched_resume_is_refused(
     code = main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS,
                  "--set", "ppo.head.lane_change=true", "--set", "ppo.total_frames=32", "--resume"])
     assert code == 2 and "gap_features" in capsys.readouterr().err
+
+
+def test_a_tiny_finetune_in_a_stock_env_trains_and_evaluates_there(pretrained, tmp_path):
+    """finetune --set env_id=focalad/stock-highway-fast-v0: highway-env's traffic behind our interface, no
+    adversary (no pool, no curriculum); the evaluation during training plays the stock env."""
+    run = tmp_path / "stock"
+    assert main(["finetune", "--config", str(ROOT / "configs" / "finetune_stock.yaml"), "--init", str(pretrained),
+                 "--out", str(run), *ARGS, "--set", "ppo.total_frames=32", "--set", "ppo.anchor_coeff=0",
+                 "--set", "ppo.head.lane_safety=false"]) == 0
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["config"]["env_id"] == "focalad/stock-highway-fast-v0" and metrics["frames"] == 32
+    assert set(metrics["evaluations"][-1]) >= {"deterministic_failure_stock-highway-fast"}
+    assert not any(k.endswith("_failure_nominal") for k in metrics["evaluations"][-1])
+
+
+def test_a_stock_finetune_refuses_what_needs_an_adversary():
+    from focalad_rl.algos.finetune import FinetuneConfig
+    from focalad_rl.config import ConfigError, load_config
+
+    path = ROOT / "configs" / "finetune_stock.yaml"
+    config = load_config(FinetuneConfig, path)
+    assert config.stock == "highway-fast-v0" and config.env == {} and config.env_config() == {"duration": 30.0}
+    assert config.eval_suites() == ("stock:highway-fast-v0",)
+    for bad in ("pool.enabled=true", "difficulties=[0.5]"):
+        with pytest.raises(ConfigError, match="has no adversary"):
+            load_config(FinetuneConfig, path, [bad])
