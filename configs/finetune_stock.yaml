@@ -10,3 +10,4 @@ pool:
   enabled: false
 ppo:
   total_frames: 20000           # 0.5 s decisions; the SB3 anchors' documented budget is 2e4 steps
+  frames_per_batch: 4000        # 5 whole batches: exactly the anchors' frames (4096 would collect 20480)
