@@ -39,7 +39,7 @@ from focalad_rl.constants import SPEED_LIMIT
 from focalad_rl.envs import rewards, spaces
 from focalad_rl.envs.actions import check_trajectory
 from focalad_rl.envs.config import DetectionNoiseParams, RewardParams
-from focalad_rl.envs.fast import FastSimulation
+from focalad_rl.envs.fast import FastSimulation, enable_fast_simulation
 from focalad_rl.envs.ground_truth import LANE, EpisodeLog, append_snapshot, take_snapshot
 from focalad_rl.envs.observation import MAP_AHEAD, MAP_BEHIND
 from focalad_rl.envs.road import traffic_speed
@@ -119,6 +119,7 @@ class StockAdapter:
             "speed_limit": SPEED_LIMIT,  # m/s: what closed-loop evaluation's route length reads (the roads' 30)
             "adversary": {},  # no adversary: closed-loop evaluation reads the key
             "difficulty": 0.0,  # unused: closed-loop evaluation sets it
+            "fast_simulation": True,  # our fast layer on the stock road and vehicles: bit-identical episodes
         })
         config.setdefault("duration", None)  # s; merge-v0 has no time limit of its own
         return config
@@ -160,6 +161,8 @@ class StockAdapter:
         ego.simulation_frequency = self.config["simulation_frequency"]
         ego.role = "ego"
         ego.main_lanes = self._main_lanes()
+        if self.config["fast_simulation"]:  # after the ego exists: it is converted with the traffic
+            enable_fast_simulation(self.road)
         self.ground_truth = EpisodeLog(scenario=scenario_name(self.STOCK_ID), seed=getattr(self, "_episode_seed", None),
                                        adversary_id=-1, adversary_params={})
         self._warm_up()

@@ -249,3 +249,20 @@ def test_records_sum_our_reward_and_the_stock_reward():
     assert table["scenarios"]["stock-highway-fast"]["stock_reward"] == pytest.approx(stock)
     assert "stock_reward" not in table["scenarios"]["nominal"]
     assert table["all"]["stock_reward"] == pytest.approx(stock)  # the mean over the records that have one
+
+
+@pytest.mark.parametrize("scenario", ["stock-highway-fast", "stock-merge"])
+def test_the_fast_layer_changes_no_record_of_the_adapter(scenario):
+    """fast_simulation (on by default) converts the stock road and vehicles, our ego among them: the same
+    records, bit for bit, as highway-env's own code."""
+    from focalad_rl.evaluation.closed_loop import _record_dict
+    from focalad_rl.evaluation.policies import IDMPlannerPolicy
+
+    for policy in (ConstantVelocity(), IDMPlannerPolicy(lane_change=True)):
+        records = []
+        for fast in (False, True):
+            record = _record_dict(play_episode(policy, EpisodeJob(0, scenario, 500_001, 0, 0.5, 6.0,
+                                                                  env={"fast_simulation": fast})))
+            record["extra"].pop("wall_s")
+            records.append(record)
+        assert records[0] == records[1]
