@@ -2,8 +2,9 @@
 # focalad-rl baseline-sb3 --config configs/sb3_baseline.yaml --set variant=discrete --out runs/sb3/discrete
 # stable-baselines3 PPO from scratch on the adversarial mixture (schema: algos/sb3_baseline.py); from a behaviour
 # clone of the expert instead: configs/sb3_bc.yaml.
-# Speed: `python benchmarks/ppo_speed.py --config configs/finetune_safe.yaml --repeats 3 --json` runs SB3 PPO beside
-# our loop (experiments/e2e_finetune/results/ppo_speed_recipes.jsonl: 220 steps/s, median of 3, idle 2-core box),
+# Speed: `python benchmarks/ppo_speed.py --frames 8192 --envs 4 --workers 1 --repeats 3 --json --config
+# configs/finetune_safe.yaml ...` runs SB3 PPO beside our loop (experiments/e2e_finetune/results/
+# ppo_speed_recipes.jsonl: 220 steps/s, median of 3, idle 2-core box),
 # so the 100k steps below take ~8 minutes alone, longer when other jobs share the cores.
 variant: trajectory          # trajectory: 12 waypoints normalised to [-1, 1]; discrete: DiscreteMetaAction
 env_id: focalad/adversarial-v0
