@@ -6,7 +6,8 @@ Reads results/zero_shot_<id>.json.gz (zero_shot.sh) and, where present, results/
 (evaluate.sh). Per stock id and policy: episodes, crash rate (collision) and failure rate (collision, off-road or
 any non-time-limit ending other than merge-v0's end of road) with 95 % Wilson intervals, mean speed (m/s),
 distance driven (m), lane changes per minute, highway-env's own episode reward (its step rewards summed), and our
-reward where the policy drives our adapter. Rows of several seeds (``<group>-s<seed>``) are pooled per group, with
+reward where the policy drives our adapter. The stock return is put on the stock 1 Hz cadence (the episode's mean
+step reward times the seconds driven): our planners decide at 2 Hz, and summing twice the decisions would double it. Rows of several seeds (``<group>-s<seed>``) are pooled per group, with
 the per-seed crash rates beside.
 
 Comparisons, each family Holm-corrected (focalad_rl/metrics/multiple_comparisons.py):
@@ -54,7 +55,10 @@ def summary(records: list[dict]) -> dict:
     crashes = sum(bool(r["collided"]) for r in records)
     failures = sum(bool(r["failure"]) for r in records)
     minutes = sum(r["extra"]["time_s"] for r in records) / 60.0
-    stock = [r["stock_reward"] for r in records if r.get("stock_reward") is not None]
+    # highway-env's reward is a per-decision rate: our planners decide at 2 Hz, the SB3 agents at the stock 1 Hz, so
+    # the episode sum is put on the stock cadence (mean per decision x seconds driven, 1 decision per s)
+    stock = [r["stock_reward"] / r["extra"]["steps"] * r["extra"]["time_s"] for r in records
+             if r.get("stock_reward") is not None and r["extra"]["steps"]]
     ours = [r["reward"] for r in records if r.get("reward") is not None]
     return {"n": n, "crashes": crashes, "failures": failures,
             "crash": crashes / n, "crash_ci": wilson_interval(crashes, n),
@@ -93,7 +97,7 @@ def row(name: str, by_seed: dict, s: dict) -> str:
 
 
 HEADER = ("| policy | episodes | crash % [95% CI] | per seed | failure % [95% CI] | speed (m/s) | distance (m) | "
-          "lane changes / min | stock reward | our reward |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "lane changes / min | stock return (1 Hz) | our reward |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 
 
 def table(path: Path, title: str) -> tuple[str, dict]:
