@@ -266,3 +266,18 @@ def test_the_fast_layer_changes_no_record_of_the_adapter(scenario):
             record["extra"].pop("wall_s")
             records.append(record)
         assert records[0] == records[1]
+
+
+def test_the_privileged_expert_is_refused_on_stock_envs_in_one_line():
+    from focalad_rl.config import ConfigError, load_config
+    from focalad_rl.evaluation.closed_loop import compare_closed_loop
+    from focalad_rl.evaluation.policies import ExpertPolicy
+    from focalad_rl.report.build import ReportConfig
+
+    with pytest.raises(ValueError, match="expert drives the ego inside our suite's simulator") as err:
+        compare_closed_loop([ExpertPolicy()], suites=("stock:merge-v0",), episodes_per_scenario=1)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ConfigError, match=r"'expert' cannot play stock-highway-fast.*references=\[lookahead-expert"):
+        load_config(ReportConfig, overrides=["suites=[stock:highway-fast-v0]"])
+    kept = load_config(ReportConfig, overrides=["suites=[stock:highway-fast-v0]", "references=[idm-planner]"])
+    assert kept.references == ["idm-planner"]

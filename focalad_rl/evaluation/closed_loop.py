@@ -195,6 +195,11 @@ def compare_closed_loop(policies: Sequence[EvaluablePolicy], suites: Sequence[st
     if native and (ours or env):
         raise ValueError(f"{native[0]} acts in highway-env's own envs only (stock:<id> suites, no env section); "
                          f"got {', '.join(ours) or 'an env section'}")
+    stock = [s for s in scenarios if stock_scenario(s) is not None]
+    drivers = [p.name for p in policies if p.env_config.get("ego_driver", "policy") != "policy"]
+    if stock and drivers:
+        raise ValueError(f"{drivers[0]} drives the ego inside our suite's simulator and cannot play {stock[0]} "
+                         "(highway-env's own env): leave it out (report: --set references=[...])")
     check_shift_env(env, shifts)
     seeds = held_out_seeds(episodes_per_scenario, seed_base, allow_test)
     jobs = [EpisodeJob(k, scenario, seed, i, float(difficulty), float(duration), env=shifted_env(env, shift),

@@ -58,6 +58,7 @@ from focalad_rl.config import ConfigError, param
 from focalad_rl.data.dataset import load_manifest
 from focalad_rl.data.shards import DatasetError
 from focalad_rl.envs.config import check_env_section
+from focalad_rl.envs.stock import stock_scenario
 from focalad_rl.evaluation.checkpoint_scoring import EvaluateConfig
 from focalad_rl.evaluation.closed_loop import OWN_ENV_KEYS, ClosedLoopConfig, suite_scenarios
 from focalad_rl.evaluation.policies import BASELINE_NAMES
@@ -111,9 +112,14 @@ class ReportConfig:
         check_env_section(self.env, OWN_ENV_KEYS, "report")
         if not (len(self.suites) == 1 and str(self.suites[0]).endswith(".json")):  # a mined file is read later
             try:  # an unknown word (or a shift, which only evaluate plays) fails before any model loads
-                suite_scenarios(self.suites)
+                scenarios = suite_scenarios(self.suites)
             except ValueError as err:
                 raise ConfigError(f"report: suites: {err}") from None
+            stock = [s for s in scenarios if stock_scenario(s) is not None]
+            if stock and "expert" in self.references:  # it drives the ego inside our suite's simulator
+                others = [r for r in self.references if r != "expert"]
+                raise ConfigError(f"report: references: 'expert' cannot play {stock[0]} (highway-env's own env); "
+                                  f"leave it out, e.g. --set 'references=[{', '.join(others)}]'")
 
 
 def policy_specs(before: str, after: str, baselines: dict[str, str], references: list[str],
