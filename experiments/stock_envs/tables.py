@@ -2,8 +2,8 @@
 
     .venv/bin/python experiments/stock_envs/tables.py > experiments/stock_envs/results/tables.md
 
-Reads results/zero_shot_<id>.json.gz (zero_shot.sh) and, where present, results/anchors_<id>.json.gz
-(evaluate.sh). Per stock id and policy: episodes, crash rate (collision) and failure rate (collision, off-road or
+Reads results/zero_shot_<id>.json.gz (zero_shot.sh) and, where present, results/anchors_<id>_<budget>.json.gz
+(evaluate.sh, one file per frame budget; the shipped planner's row is in each, identical). Per stock id and policy: episodes, crash rate (collision) and failure rate (collision, off-road or
 any non-time-limit ending other than merge-v0's end of road) with 95 % Wilson intervals, mean speed (m/s),
 distance driven (m), lane changes per minute, highway-env's own episode reward (its step rewards summed), and our
 reward where the policy drives our adapter. The stock return is put on the stock 1 Hz cadence (the episode's mean
@@ -100,14 +100,26 @@ HEADER = ("| policy | episodes | crash % [95% CI] | per seed | failure % [95% CI
           "lane changes / min | stock return (1 Hz) | our reward |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 
 
-def table(path: Path, title: str) -> tuple[str, dict]:
-    data = read_json(path)
-    closed = data["closed_loop"]
-    p = closed["protocol"]
-    grouped = groups(closed["policies"])
+def table(paths: list[Path], title: str) -> tuple[str, dict]:
+    """One stock id's table from its files (the same seeds and episode length: checked); a row in several files
+    (the shipped planner, replayed beside each budget's runs) must be the same in each and is shown once."""
+    policies: dict[str, dict] = {}
+    protocols = []
+    for path in paths:
+        closed = read_json(path)["closed_loop"]
+        protocols.append(closed["protocol"])
+        for name, entry in closed["policies"].items():
+            if name in policies and policies[name]["records"] != entry["records"]:
+                raise SystemExit(f"{path}: row {name} differs from the same row of another file")
+            policies[name] = entry
+    p = protocols[0]
+    if any((q["seeds"], q["duration"]) != (p["seeds"], p["duration"]) for q in protocols):
+        raise SystemExit(f"{title}: the files played different seeds or episode lengths")
+    grouped = groups(policies)
     seeds = next(iter(p["seeds"].values()))
+    sources = ", ".join(f"`{path.relative_to(ROOT)}`" for path in paths)
     lines = [f"### {title}", "", (f"{p['episodes_per_scenario']} episodes, seeds {seeds[0]}…{seeds[-1]}, "
-             f"{p['duration']:.0f} s; from `{path.relative_to(ROOT)}`"), "", HEADER]
+             f"{p['duration']:.0f} s; from {sources}"), "", HEADER]
     for name, by_seed in grouped.items():
         pooled = [r for k in sorted(by_seed, key=lambda k: (k is None, k or 0)) for r in by_seed[k]]
         lines.append(row(name, by_seed, summary(pooled)))
@@ -166,13 +178,13 @@ def main() -> None:
     for stock in IDS:
         path = RESULTS / f"zero_shot_{stock}.json.gz"
         if path.is_file():
-            text, _ = table(path, stock)
+            text, _ = table([path], stock)
             parts += [text, ""]
     anchor_parts = []
     for stock in IDS:
-        path = RESULTS / f"anchors_{stock}.json.gz"
-        if path.is_file():
-            text, grouped = table(path, stock)
+        paths = sorted(RESULTS.glob(f"anchors_{stock}_*.json.gz"))
+        if paths:
+            text, grouped = table(paths, stock)
             anchor_parts += [text, "", *comparisons(stock, grouped)]
     if anchor_parts:
         parts += ["## SB3 anchors and fine-tuning in highway-fast-v0", "", *anchor_parts]
