@@ -164,7 +164,7 @@ def comparisons(stock: str, grouped: dict) -> list[str]:
         paired.append((group, fixed, broken, exact_binomial_p(fixed, broken)))
     if paired:
         adjusted, reject = holm([t[3] for t in paired])
-        out += [(f"**{stock}: before → after fine-tuning** (the shipped planner vs each fine-tuned seed on the same "
+        out += [(f"**{stock}: before → after fine-tuning** (the shipped planner vs the fine-tuned seeds, pooled, on the same "
                 f"episodes; crash; exact McNemar, Holm over {len(paired)})"), "",
                 "| after | crashes fixed | crashes new | p | Holm p | significant |", "|---|---:|---:|---:|---:|---|"]
         out += [f"| {g} | {f} | {b} | {p:.3g} | {q:.3g} | {'yes' if r else 'no'} |"
