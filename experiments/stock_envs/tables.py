@@ -1,6 +1,7 @@
 """The tables of docs/stock_envs.md from the committed closed-loop outputs of this study.
 
     .venv/bin/python experiments/stock_envs/tables.py > experiments/stock_envs/results/tables.md
+    .venv/bin/python experiments/stock_envs/tables.py --write   # also into docs/stock_envs.md, between its markers
 
 Reads results/zero_shot_<id>.json.gz (zero_shot.sh) and, where present, results/anchors_<id>_<budget>.json.gz
 (evaluate.sh, one file per frame budget; the shipped planner's row is in each, identical). Per stock id and policy: episodes, crash rate (collision) and failure rate (collision, off-road or
@@ -173,7 +174,12 @@ def comparisons(stock: str, grouped: dict) -> list[str]:
     return out
 
 
-def main() -> None:
+DOC = ROOT / "docs" / "stock_envs.md"
+START, END = "<!-- stock tables: start (experiments/stock_envs/tables.py --write) -->", "<!-- stock tables: end -->"
+
+
+def render() -> str:
+    """Every table, as markdown."""
     parts = ["## Zero-shot", ""]
     for stock in IDS:
         path = RESULTS / f"zero_shot_{stock}.json.gz"
@@ -188,7 +194,28 @@ def main() -> None:
             anchor_parts += [text, "", *comparisons(stock, grouped)]
     if anchor_parts:
         parts += ["## SB3 anchors and fine-tuning in highway-fast-v0", "", *anchor_parts]
-    print("\n".join(parts).rstrip() + "\n")
+    return "\n".join(parts).rstrip() + "\n"
+
+
+def doc_section(text: str) -> str:
+    """The tables as docs/stock_envs.md holds them (its headings one level down)."""
+    return text.replace("\n### ", "\n#### ").replace("\n## ", "\n### ").replace("## Zero-shot", "### Zero-shot", 1)
+
+
+def write_doc(text: str, path: Path = DOC) -> None:
+    doc = path.read_text()
+    if START not in doc or END not in doc:
+        raise SystemExit(f"{path}: the markers {START!r} and {END!r} are missing")
+    head, rest = doc.split(START, 1)
+    _, tail = rest.split(END, 1)
+    path.write_text(f"{head}{START}\n\n{doc_section(text)}\n{END}{tail}")
+
+
+def main() -> None:
+    text = render()
+    if "--write" in sys.argv[1:]:
+        write_doc(text)
+    print(text, end="")
 
 
 if __name__ == "__main__":
