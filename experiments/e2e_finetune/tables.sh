@@ -8,7 +8,7 @@ cd "$(dirname "$0")/../.."
 R=experiments/e2e_finetune/results
 PY=.venv/bin/python
 REFS="pretrained=focalad-highway shipped=focalad-highway-ppo escape-rule idm-mobil-planner"
-PAIRS="e2e:scene e2e:shipped e2e:sparse-e2e e2e:sb3-bc e2e:pretrained e2e:escape-rule scene:shipped"
+PAIRS="e2e:scene e2e:head e2e:shipped e2e:sparse-e2e e2e:sb3-bc e2e:pretrained e2e:escape-rule scene:head scene:shipped head:shipped"
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
   FILES=$(ls $R/test_*_d$D.json.gz)  # each run or group of runs played on the test block
