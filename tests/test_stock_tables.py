@@ -13,7 +13,7 @@ def test_the_stock_tables_in_the_docs_are_current():
     tables = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(tables)
     text = tables.render()
-    assert "### highway-v0" in text and "focalad-highway-ppo" in text, "the committed zero-shot outputs are gone"
+    assert "### highway-v0" in text and "sb3-dqn-20000" in text, "the committed outputs are gone"
     doc = (ROOT / "docs" / "stock_envs.md").read_text()
     assert f"{tables.START}\n\n{tables.doc_section(text)}\n{tables.END}" in doc, \
         "docs/stock_envs.md is stale: run .venv/bin/python experiments/stock_envs/tables.py --write and commit it"

@@ -101,16 +101,22 @@ HEADER = ("| policy | episodes | crash % [95% CI] | per seed | failure % [95% CI
           "lane changes / min | stock return (1 Hz) | our reward |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 
 
+def _played(records: list[dict]) -> list[dict]:
+    """The records without their wall-clock seconds (what a replay may change)."""
+    return [{**r, "extra": {k: v for k, v in r["extra"].items() if k != "wall_s"}} for r in records]
+
+
 def table(paths: list[Path], title: str) -> tuple[str, dict]:
     """One stock id's table from its files (the same seeds and episode length: checked); a row in several files
-    (the shipped planner, replayed beside each budget's runs) must be the same in each and is shown once."""
+    (the shipped planner, replayed beside each budget's runs and in the zero-shot run, on later commits) must be the
+    same in each, wall-clock seconds aside, and is shown once."""
     policies: dict[str, dict] = {}
     protocols = []
     for path in paths:
         closed = read_json(path)["closed_loop"]
         protocols.append(closed["protocol"])
         for name, entry in closed["policies"].items():
-            if name in policies and policies[name]["records"] != entry["records"]:
+            if name in policies and _played(policies[name]["records"]) != _played(entry["records"]):
                 raise SystemExit(f"{path}: row {name} differs from the same row of another file")
             policies[name] = entry
     p = protocols[0]
@@ -175,31 +181,26 @@ def comparisons(stock: str, grouped: dict) -> list[str]:
 
 
 DOC = ROOT / "docs" / "stock_envs.md"
+TITLE = "## Per stock id: zero-shot, the SB3 anchors, and our planner fine-tuned in highway-fast-v0"
 START, END = "<!-- stock tables: start (experiments/stock_envs/tables.py --write) -->", "<!-- stock tables: end -->"
 
 
 def render() -> str:
-    """Every table, as markdown."""
-    parts = ["## Zero-shot", ""]
+    """Every table, as markdown: per stock id, every policy played on its test seeds (the zero-shot run and the
+    runs of each frame budget), then the comparisons."""
+    parts = [TITLE, ""]
     for stock in IDS:
-        path = RESULTS / f"zero_shot_{stock}.json.gz"
-        if path.is_file():
-            text, _ = table([path], stock)
-            parts += [text, ""]
-    anchor_parts = []
-    for stock in IDS:
-        paths = sorted(RESULTS.glob(f"anchors_{stock}_*.json.gz"))
+        paths = [*sorted(RESULTS.glob(f"anchors_{stock}_*.json.gz")), RESULTS / f"zero_shot_{stock}.json.gz"]
+        paths = [p for p in paths if p.is_file()]
         if paths:
             text, grouped = table(paths, stock)
-            anchor_parts += [text, "", *comparisons(stock, grouped)]
-    if anchor_parts:
-        parts += ["## SB3 anchors and fine-tuning in highway-fast-v0", "", *anchor_parts]
+            parts += [text, "", *comparisons(stock, grouped)]
     return "\n".join(parts).rstrip() + "\n"
 
 
 def doc_section(text: str) -> str:
     """The tables as docs/stock_envs.md holds them (its headings one level down)."""
-    return text.replace("\n### ", "\n#### ").replace("\n## ", "\n### ").replace("## Zero-shot", "### Zero-shot", 1)
+    return text.replace("\n### ", "\n#### ").replace(TITLE, "#" + TITLE, 1)
 
 
 def write_doc(text: str, path: Path = DOC) -> None:
