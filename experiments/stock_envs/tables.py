@@ -137,18 +137,15 @@ def comparisons(stock: str, grouped: dict) -> list[str]:
     """Fine-tuned vs the anchors at equal frames (Fisher) and vs the shipped planner (McNemar), Holm each."""
     out = []
     anchors = [(g, int(g.rsplit("-", 1)[1])) for g in grouped if g.startswith("sb3-")]
+    finetuned = [(g, int(g.rsplit("-", 1)[1])) for g in grouped if g.startswith("finetuned-")]
     tests = []
-    for frames in sorted({f for _, f in anchors}):
-        ft = grouped.get(f"finetuned-{frames}")
-        if not ft:
-            continue
-        a = summary([r for rs in ft.values() for r in rs])
-        for group, f in anchors:
+    for group, frames in finetuned:
+        a = summary([r for rs in grouped[group].values() for r in rs])
+        for anchor, f in anchors:
             if f != frames:
                 continue
-            b = summary([r for rs in grouped[group].values() for r in rs])
-            tests.append((f"finetuned-{frames} vs {group}", a, b,
-                          fisher_exact_p(a["crashes"], a["n"], b["crashes"], b["n"])))
+            b = summary([r for rs in grouped[anchor].values() for r in rs])
+            tests.append((f"{group} vs {anchor}", a, b, fisher_exact_p(a["crashes"], a["n"], b["crashes"], b["n"])))
     if tests:
         adjusted, reject = holm([t[3] for t in tests])
         out += [(f"**{stock}: fine-tuned vs the SB3 anchors at equal frames** (crash; Fisher exact, Holm over "
@@ -157,23 +154,25 @@ def comparisons(stock: str, grouped: dict) -> list[str]:
         out += [f"| {name} | {pct(a['crash'])} | {pct(b['crash'])} | {p:.3g} | {q:.3g} | {'yes' if r else 'no'} |"
                 for (name, a, b, p), q, r in zip(tests, adjusted, reject, strict=True)]
         out.append("")
-    shipped = grouped.get("focalad-highway-ppo", {}).get(None)
     paired = []
-    for group in (g for g in grouped if g.startswith("finetuned-")):
+    for group, _ in finetuned:
+        # before: the checkpoint the recipe starts from (the end-to-end recipe: the pretrained planner)
+        start = "focalad-highway" if group.startswith("finetuned-e2e-") else "focalad-highway-ppo"
+        shipped = grouped.get(start, {}).get(None)
         if shipped is None:
-            break
+            continue
         before = {r["seed"]: bool(r["collided"]) for r in shipped}
         fixed = broken = 0
         for records in grouped[group].values():
             for r in records:
                 fixed += before[r["seed"]] and not r["collided"]
                 broken += (not before[r["seed"]]) and bool(r["collided"])
-        paired.append((group, fixed, broken, exact_binomial_p(fixed, broken)))
+        paired.append((f"{start} → {group}", fixed, broken, exact_binomial_p(fixed, broken)))
     if paired:
         adjusted, reject = holm([t[3] for t in paired])
-        out += [(f"**{stock}: before → after fine-tuning** (the shipped planner vs the fine-tuned seeds, pooled, on the same "
-                f"episodes; crash; exact McNemar, Holm over {len(paired)})"), "",
-                "| after | crashes fixed | crashes new | p | Holm p | significant |", "|---|---:|---:|---:|---:|---|"]
+        out += [(f"**{stock}: before → after fine-tuning** (the checkpoint a recipe starts from vs its fine-tuned seeds, "
+                f"pooled, on the same episodes; crash; exact McNemar, Holm over {len(paired)})"), "",
+                "| before → after | crashes fixed | crashes new | p | Holm p | significant |", "|---|---:|---:|---:|---:|---|"]
         out += [f"| {g} | {f} | {b} | {p:.3g} | {q:.3g} | {'yes' if r else 'no'} |"
                 for (g, f, b, p), q, r in zip(paired, adjusted, reject, strict=True)]
         out.append("")
