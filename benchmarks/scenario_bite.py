@@ -5,7 +5,7 @@ collision, off-road, other) and the collision rate of a constant-velocity lane-k
 adversary bites), of the rule-based IDM planner (observation only) and of the privileged expert (should be low:
 the scenario is solvable), with 95% Wilson intervals, plus the per-episode records.
 
-    python benchmarks/scenario_bite.py --seeds 50 --out docs/results/scenario_bite.json
+    python benchmarks/scenario_bite.py --seeds 50 --out experiments/shipped_results/results/scenario_bite.json
 
 Prints one JSON line per scenario and a summary line; ``--out`` keeps the raw per-episode records.
 Targets (on failures): constant velocity fails >= 50% of cut-in and sudden-brake episodes; the

@@ -1,6 +1,6 @@
 """Markdown table of attack success rates from mined scenario files (``focalad-rl mine`` outputs).
 
-    .venv/bin/python scripts/asr_table.py docs/results/mined/*_b8.json --out docs/results/asr_b8.md
+    .venv/bin/python scripts/asr_table.py experiments/shipped_results/results/mined/*_b8.json --out experiments/shipped_results/results/asr_b8.md
 
 One row per file (the policy it was mined against): attack success rate (%) per scenario and pooled with the
 95 % Wilson interval, base episodes, draws played, certificate failures among the draws it played, and wall time.

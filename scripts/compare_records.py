@@ -1,7 +1,7 @@
 """Do two closed-loop results hold the same episodes? Per policy pair: records that differ, outcomes that differ.
 
-    git show 765a46d:docs/results/closed_loop_d1.0.json > /tmp/before.json
-    .venv/bin/python scripts/compare_records.py /tmp/before.json docs/results/closed_loop_d1.0.json \
+    git show 765a46d:experiments/shipped_results/results/closed_loop_d1.0.json > /tmp/before.json
+    .venv/bin/python scripts/compare_records.py /tmp/before.json experiments/shipped_results/results/closed_loop_d1.0.json \
         focalad-highway:focalad-highway idm-planner:idm-planner
 
 Reads two ``focalad-rl evaluate`` metrics files (or ``compare_closed_loop`` results) and, for each ``OLD:NEW``

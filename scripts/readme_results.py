@@ -22,6 +22,7 @@ from focalad_rl.runs import read_json
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "docs" / "results"
 EXPERIMENTS = ROOT / "experiments"  # the studies whose results the summary quotes
+SHIPPED = EXPERIMENTS / "shipped_results" / "results"  # validation-block tables and raw outputs of the shipped planners
 SUMMARY = RESULTS / "summary.md"
 README = ROOT / "README.md"
 #: the test block's files per difficulty (experiments/shipped_results/test_block.sh and the commands atop test_d1.0.md)
@@ -40,7 +41,7 @@ def pct(rate: float, ci) -> str:
 
 
 def closed_loop_block() -> str:
-    tables = {d: json.loads((RESULTS / f"closed_loop_d{d}.json").read_text())["closed_loop"] for d in ("0.5", "1.0")}
+    tables = {d: json.loads((SHIPPED / f"closed_loop_d{d}.json").read_text())["closed_loop"] for d in ("0.5", "1.0")}
     names = [n for n in ROWS if all(n in t["policies"] for t in tables.values())]
     lines = ["| policy | nominal, d 0.5 | adversarial, d 0.5 | nominal, d 1.0 | adversarial, d 1.0 |",
              "|---|---:|---:|---:|---:|"]
@@ -88,7 +89,7 @@ def _failure(group: dict) -> dict:
 
 
 def bite_block() -> str:
-    summary = json.loads((RESULTS / "scenario_bite.json").read_text())["summary"]
+    summary = json.loads((SHIPPED / "scenario_bite.json").read_text())["summary"]
     lines = ["| scenario | constant velocity fails | idm-planner fails | privileged expert fails |",
              "|---|---:|---:|---:|"]
     for scenario, row in summary.items():
@@ -98,7 +99,7 @@ def bite_block() -> str:
     return "\n".join(lines)
 
 
-#: the adaptive attack-success rows, in this order (docs/results/mined/<name>_b8.json, focalad-rl mine)
+#: the adaptive attack-success rows, in this order (experiments/shipped_results/results/mined/<name>_b8.json, focalad-rl mine)
 ASR_ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "sb3-discrete", "sb3-trajectory",
             "constant-velocity", "idm-planner", "expert", "lookahead-expert")
 
@@ -106,7 +107,7 @@ ASR_ROWS = ("focalad-highway", "sparsedrive-highway", "focalad-highway-ppo", "sb
 def asr_block() -> str:
     lines = ["| policy | attack success at B = 8 |", "|---|---:|"]
     for name in ASR_ROWS:
-        pooled = json.loads((RESULTS / "mined" / f"{name}_b8.json").read_text())["asr"]["pooled"]
+        pooled = json.loads((SHIPPED / "mined" / f"{name}_b8.json").read_text())["asr"]["pooled"]
         low, high = pooled["ci95"]
         note = " (its own certificate)" if name == "lookahead-expert" else ""
         lines.append(f"| {name} | {100 * pooled['rate']:.0f}% [{100 * low:.0f}, {100 * high:.0f}]{note} |")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 FINETUNE = Path("experiments/finetune_recipes/results")
 PRETRAINED_OPEN_LOOP = Path("docs/results/open_loop_focalad-highway.json")
-PRETRAINED_ASR = Path("docs/results/mined/focalad-highway_b8.json")
+PRETRAINED_ASR = Path("experiments/shipped_results/results/mined/focalad-highway_b8.json")
 #: label, what its anchor does, file prefix of its closed-loop / mined / open-loop files, its row label there
 RECIPES = (
     ("pool", "KL, weight 0.5, the mean shift at the exploration σ (≈ 1 m/s²)", "", "pool"),

@@ -55,7 +55,7 @@ $PY scripts/finetune_results.py $OUT/mined_heldout40.json --out $OUT/mined_heldo
   --title "PPO fine-tuning on the held-out mined set (mined against the pretrained planner)" \
   --paired "${PAIRED[@]}" > /dev/null
 
-# 3. adaptive attack success rate at B = 8 (same base seeds as docs/results/asr_b8.md), after fine-tuning
+# 3. adaptive attack success rate at B = 8 (same base seeds as experiments/shipped_results/results/asr_b8.md), after fine-tuning
 for S in 0 1 2; do
   for R in "${RECIPES[@]}"; do
     L=${R%%:*}; RUN=${R##*:}
@@ -69,7 +69,7 @@ for V in discrete trajectory; do  # SB3 PPO from scratch at the fine-tuning's fr
   $CLI mine --policy sb3-$V=runs/sb3/$V-100k-d1.0-s0 --scenarios adversarial --base-seeds 600000:600010 \
     --budget 8 --workers 1 --out $OUT/mined/sb3-${V}-100k_b8.json --name asr-sb3-$V-100k > $OUT/mined/sb3-${V}-100k_b8.txt
 done
-$PY scripts/asr_table.py docs/results/mined/focalad-highway_b8.json $OUT/mined/accel-s{0,1,2}_b8.json \
+$PY scripts/asr_table.py experiments/shipped_results/results/mined/focalad-highway_b8.json $OUT/mined/accel-s{0,1,2}_b8.json \
   $OUT/mined/lane-s{0,1,2}_b8.json $OUT/mined/anchor-s{0,1,2}_b8.json $OUT/mined/pool-s{0,1,2}_b8.json \
   $OUT/mined/sb3-{discrete,trajectory}-100k_b8.json --out $OUT/asr_b8.md > /dev/null
 

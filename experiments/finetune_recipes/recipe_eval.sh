@@ -60,5 +60,5 @@ for S in 0 1 2; do
   $CLI mine --policy $L-s$S=$R/$RUN-s$S/checkpoints/last --scenarios adversarial --base-seeds 600000:600010 \
     --budget 8 --workers 2 --out $OUT/mined/$L-s${S}_b8.json --name asr-$L-s$S > $OUT/mined/$L-s${S}_b8.txt
 done
-$PY scripts/asr_table.py docs/results/mined/focalad-highway_b8.json $OUT/mined/pool-s{0,1,2}_b8.json \
+$PY scripts/asr_table.py experiments/shipped_results/results/mined/focalad-highway_b8.json $OUT/mined/pool-s{0,1,2}_b8.json \
   $OUT/mined/$L-s{0,1,2}_b8.json --out $OUT/${L}_asr_b8.md > /dev/null

@@ -9,10 +9,10 @@ cd "$(dirname "$0")/../.."
 .venv/bin/focalad-rl evaluate --checkpoint pretrained/focalad-highway-ppo --closed-loop shift --protocol validation \
   --episodes 40 --workers 2 --set closed_loop.difficulty=1.0 \
   --baselines escape-rule idm-mobil-planner idm-planner lookahead-expert --out runs/evaluate/shift_d1.0 \
-  > docs/results/shift_d1.0.txt
-gzip -c runs/evaluate/shift_d1.0/metrics.json > docs/results/shift_d1.0.json.gz
+  > experiments/shipped_results/results/shift_d1.0.txt
+gzip -c runs/evaluate/shift_d1.0/metrics.json > experiments/shipped_results/results/shift_d1.0.json.gz
 # the pretrained planner under the same shifts (its own file: the run above predates it)
 .venv/bin/focalad-rl evaluate --checkpoint pretrained/focalad-highway --closed-loop shift --protocol validation \
   --episodes 40 --workers "${WORKERS:-2}" --set closed_loop.difficulty=1.0 --out runs/evaluate/shift_pretrained_d1.0 \
-  > docs/results/shift_pretrained_d1.0.txt
-gzip -c runs/evaluate/shift_pretrained_d1.0/metrics.json > docs/results/shift_pretrained_d1.0.json.gz
+  > experiments/shipped_results/results/shift_pretrained_d1.0.txt
+gzip -c runs/evaluate/shift_pretrained_d1.0/metrics.json > experiments/shipped_results/results/shift_pretrained_d1.0.json.gz
