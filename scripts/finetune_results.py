@@ -1,4 +1,4 @@
-"""Closed-loop tables (before / after / references) from committed evaluate outputs, e.g. docs/results/closed_loop_d0.5.md.
+"""Closed-loop tables (before / after / references) from committed evaluate outputs, e.g. experiments/shipped_results/results/closed_loop_d0.5.md.
 
     .venv/bin/python scripts/finetune_results.py experiments/shipped_results/results/closed_loop_d0.5.json --out experiments/shipped_results/results/closed_loop_d0.5.md \
         --title "..." --paired focalad-highway:focalad-highway-ppo [--ppo RUN/metrics.json]

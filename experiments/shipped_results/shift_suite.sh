@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The shipped fine-tuned planner beside the references under every shifted condition (detection noise, denser
 # traffic, 3 / 5 lanes, ego speed 20 / 32 m/s) and unshifted, on the same VALIDATION seeds (40 episodes per
-# adversarial type, difficulty 1.0): docs/results/shift_d1.0.{txt,json.gz}. The last table of the .txt is the
+# adversarial type, difficulty 1.0): experiments/shipped_results/results/shift_d1.0.{txt,json.gz}. The last table of the .txt is the
 # summary: each policy's failure per shift, its unshifted failure and their ratio.
 #   bash experiments/shipped_results/shift_suite.sh        (about 20 minutes on 2 idle cores)
 set -euo pipefail
