@@ -1,7 +1,7 @@
 """How each agent relates to the ego's lane: lateral offset, same-lane flag, gap, closing speed, inverse TTC.
 
 Part of the scene contract's vocabulary (pure functions of contract tensors, any batch shape): the model reads
-these as inputs, the imitation loss uses :func:`in_lane_leader` as a supervision target for ELAI, and the
+these as inputs, the imitation loss uses :func:`in_lane_leader` (and optionally :func:`adjacent_rear`) as a supervision target for ELAI, and the
 diagnostics measure against it. Why it exists: positions enter the network in one 50 m scale, where "same lane"
 and "next lane" differ by 0.04 vs 0.08 input units, so nothing told the planner which car is its leader.
 
@@ -21,6 +21,7 @@ GAP_SCALE = 30.0  # m
 RELATIVE_SPEED_SCALE = 10.0  # m/s: speeds relative to the ego (relative vx, closing, lateral) enter divided by it
 MAX_INVERSE_TTC = 2.0  # 1/s (a TTC of 0.5 s or less)
 LEADER_RANGE = 60.0  # m of bumper gap within which the in-lane leader counts
+REAR_RANGE = 30.0  # m of bumper gap within which the car behind in a next lane counts (3 s at 10 m/s closing)
 FEATURES = ("lane_dy", "same_lane", "gap", "relative_vx", "inverse_ttc")
 NUM_FEATURES = len(FEATURES)
 
@@ -67,6 +68,20 @@ def in_lane_leader(agents_now: torch.Tensor, present: torch.Tensor, ego_status: 
     nearest = distance.argmin(dim=-1, keepdim=True)
     return torch.zeros_like(candidate).scatter(-1, nearest, True) & candidate
 
+
+def adjacent_rear(agents_now: torch.Tensor, present: torch.Tensor, ego_status: torch.Tensor,
+                  ego_length: torch.Tensor, max_gap: float = REAR_RANGE) -> torch.Tensor:
+    """[..., N] bool: in each next lane (left and right), the nearest present agent behind the ego whose centre is
+    in that lane, within ``max_gap`` m of bumper gap: the car a lane change into that lane must let pass."""
+    dy, gap, _ = lane_geometry(agents_now, ego_status, ego_length)
+    behind = present.bool() & (agents_now[..., 0] < 0) & (gap >= -max_gap)
+    out = torch.zeros_like(behind)
+    for centre in (2 * LANE_HALF_WIDTH, -2 * LANE_HALF_WIDTH):
+        candidate = behind & ((dy - centre).abs() < LANE_HALF_WIDTH)
+        distance = torch.where(candidate, -agents_now[..., 0], torch.full_like(gap, float("inf")))
+        nearest = distance.argmin(dim=-1, keepdim=True)
+        out = out | (torch.zeros_like(candidate).scatter(-1, nearest, True) & candidate)
+    return out
 
 #: the lanes :func:`side_lane_gaps` describes, by their centre's offset from the ego lane's centre (y left)
 GAP_LANES = (("own", 0.0), ("left", 2 * LANE_HALF_WIDTH), ("right", -2 * LANE_HALF_WIDTH))

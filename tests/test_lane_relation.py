@@ -12,6 +12,8 @@ from focalad_rl.lane_relation import (
     GAP_NAMES,
     MAX_GAP,
     MAX_INVERSE_TTC,
+    REAR_RANGE,
+    adjacent_rear,
     in_lane_leader,
     lane_relation,
     side_lane_cut_ins,
@@ -155,6 +157,31 @@ def test_score_target_adds_the_leader():
     assert target[:, 1].tolist() == [0.0, 0.0]
     loss = imitation_loss(FocalAD(TINY)(scene), scene,
                           LossConfig(score=1.0, score_target="critical_or_leader"))
+    assert torch.isfinite(loss["total"]) and loss["score"] > 0
+
+
+def test_adjacent_rear_is_the_nearest_car_behind_in_each_next_lane_within_range():
+    a = agents((-12.0, 4.0, 28.0),    # left lane, behind: the nearest there
+               (-25.0, 4.0, 30.0),    # left lane, farther behind
+               (-8.0, -4.0, 26.0),    # right lane, behind
+               (10.0, 4.0, 25.0),     # left lane, ahead: not behind
+               (-6.0, 0.0, 25.0),     # own lane, behind: not a next lane
+               (-10.0, 8.0, 25.0),    # two lanes left
+               (-(REAR_RANGE + 9.0), -4.0, 30.0))  # right lane, out of range (bumper gap > REAR_RANGE)
+    present = torch.ones(1, 7, dtype=torch.bool)
+    rear = adjacent_rear(a, present, status(), torch.tensor([5.0]))
+    assert rear[0].tolist() == [True, False, True, False, False, False, False]
+    present[0, 0] = False  # the nearest is gone: the next one behind takes its place
+    assert adjacent_rear(a, present, status(), torch.tensor([5.0]))[0].tolist()[:3] == [False, True, True]
+
+
+def test_score_target_adds_the_car_behind_in_the_next_lane():
+    scene = example_scene(batch_size=2)
+    scene["agents"][:, 1, -1, 0] = -6.0  # the next-lane car drops 6 m behind the ego
+    with_rear = score_target(scene, "critical_leader_or_rear")
+    assert with_rear[:, 0].tolist() == [1.0, 1.0] and with_rear[:, 1].tolist() == [1.0, 1.0]
+    assert score_target(scene, "critical_or_leader")[:, 1].tolist() == [0.0, 0.0]
+    loss = imitation_loss(FocalAD(TINY)(scene), scene, LossConfig(score=1.0, score_target="critical_leader_or_rear"))
     assert torch.isfinite(loss["total"]) and loss["score"] > 0
 
 

@@ -7,7 +7,7 @@ from collections.abc import Callable
 import torch
 from tensordict import TensorDict
 
-from focalad_rl.lane_relation import in_lane_leader
+from focalad_rl.lane_relation import adjacent_rear, in_lane_leader
 from focalad_rl.losses.config import LossConfig
 from focalad_rl.losses.fla import fla_loss
 from focalad_rl.losses.score import score_bce
@@ -22,15 +22,21 @@ _COUNTED_BY = {"motion": 0, "motion_cls": 0, "plan": 1, "plan_cls": 1, "fla": 2}
 
 
 def score_target(scene: TensorDict, target: str) -> torch.Tensor:
-    """[B, N] in [0, 1]: the ``critical`` labels, or with ``"critical_or_leader"`` also 1 for the in-lane leader
+    """[B, N] in [0, 1]: the ``critical`` labels; with ``"critical_or_leader"`` also 1 for the in-lane leader
     (:func:`focalad_rl.lane_relation.in_lane_leader`): the car the expert follows is rarely "critical" in nominal
-    data (a 1.5 s gap scores 0.25), so without it ELAI had no signal to select its leader."""
+    data (a 1.5 s gap scores 0.25), so without it ELAI had no signal to select its leader; with
+    ``"critical_leader_or_rear"`` also 1 for the nearest car behind in each next lane
+    (:func:`focalad_rl.lane_relation.adjacent_rear`): the car a lane change must respect, which otherwise gets
+    almost no attention although ELAI usually keeps it in its top-k."""
     critical = scene.get("critical")
     if target == "critical":
         return critical
     agents_now, ego_now = scene.get("agents")[..., -1, :], scene.get("ego_hist")[..., -1, :]
-    leader = in_lane_leader(agents_now, scene.get("agents_valid")[..., -1], scene.get("ego_status"), ego_now[..., 6])
-    return torch.maximum(critical.to(agents_now.dtype), leader.to(agents_now.dtype))
+    present, ego_status = scene.get("agents_valid")[..., -1], scene.get("ego_status")
+    marked = in_lane_leader(agents_now, present, ego_status, ego_now[..., 6])
+    if target == "critical_leader_or_rear":
+        marked = marked | adjacent_rear(agents_now, present, ego_status, ego_now[..., 6])
+    return torch.maximum(critical.to(agents_now.dtype), marked.to(agents_now.dtype))
 
 
 def imitation_loss(output: TensorDict, scene: TensorDict, config: LossConfig | None = None,
