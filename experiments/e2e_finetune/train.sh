@@ -7,6 +7,9 @@
 #   scene      (b) the head alone learns, reading only FocalAD's outputs (configs/finetune_scene.yaml)
 #   e2e        (c) FocalAD itself learns too, same inputs and action space (configs/finetune_e2e.yaml)
 #   sparse-e2e (e) recipe (c) from the no-ELAI twin pretrained/sparsedrive-highway
+#   e2e-rear   recipe (c) with ELAI's scores also supervised with the car behind in each next lane, in pretraining
+#              and in the imitation term (configs/finetune_e2e_rear.yaml from runs/pretrain/focalad-rear/checkpoints/last, made by
+#              focalad-rl pretrain --config configs/pretrain_rear.yaml --out runs/pretrain/focalad-rear)
 #   sb3-bc     (f) SB3 PPO warm-started by behaviour cloning on the same data, trained where (c) trains
 #              (configs/sb3_bc.yaml; training envs seeded 100*SEED ...; the closed-loop scoring is left to the study)
 # Each run writes runs/finetune/e2e-study/RECIPE-sSEED/ and RECIPE-sSEED.log; a run directory that already holds
@@ -22,8 +25,9 @@ one() {
     scene) config=configs/finetune_scene.yaml ;;
     e2e) config=configs/finetune_e2e.yaml ;;
     sparse-e2e) config=configs/finetune_e2e.yaml; init=pretrained/sparsedrive-highway ;;
+    e2e-rear) config=configs/finetune_e2e_rear.yaml; init=runs/pretrain/focalad-rear/checkpoints/last ;;
     sb3-bc) config=configs/sb3_bc.yaml ;;
-    *) echo "unknown recipe '$recipe' (head, scene, e2e, sparse-e2e, sb3-bc)" >&2; return 2 ;;
+    *) echo "unknown recipe '$recipe' (head, scene, e2e, sparse-e2e, e2e-rear, sb3-bc)" >&2; return 2 ;;
   esac
   local run="$OUT/$recipe-s$seed"
   [[ -e $run/metrics.json ]] && { echo "skip $run (done)"; return 0; }
