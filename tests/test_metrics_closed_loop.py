@@ -233,3 +233,19 @@ def test_stock_reward_is_a_column_only_where_a_record_has_one():
     assert next(line for line in lines if line.startswith("| stock-highway")).endswith("| 20.00 | 12.50 |")
     assert next(line for line in lines if line.startswith("| nominal")).endswith("| 25.00 | – |")
     assert "Stock reward" not in format_closed_loop_table(closed_loop_table(_records()))
+
+
+def test_episode_ending_puts_a_collision_first_and_tells_the_terminations_apart():
+    from focalad_rl.metrics.episode_metrics import COMPLETING_ENDINGS, ENDINGS, episode_ending
+
+    cases = {  # (terminated, crashed, on_road, end_of_road) -> ending
+        (True, True, False, True): "collision",      # a crash off the road, at the road's end: still a collision
+        (False, True, True, False): "collision",     # crashed on the last step before the time limit
+        (False, False, True, False): "time_limit",
+        (True, False, True, True): "end_of_road",
+        (True, False, False, False): "off_road",
+        (True, False, True, False): "terminated",    # any other ending of the env's own
+    }
+    for args, ending in cases.items():
+        assert episode_ending(*args) == ending and ending in ENDINGS
+    assert {episode_ending(*a) for a in cases} & set(COMPLETING_ENDINGS) == {"time_limit", "end_of_road"}

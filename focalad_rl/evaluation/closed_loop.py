@@ -8,7 +8,7 @@ so differences are paired.
 
 Per episode an :class:`~focalad_rl.metrics.episode_metrics.EpisodeRecord`:
 
-* collided: the ego crashed; off_road: it left the road; ending: how it ended (:func:`episode_ending`);
+* collided: the ego crashed; off_road: it left the road; ending: how it ended (:func:`~focalad_rl.metrics.episode_metrics.episode_ending`);
   completed: the ending is the time limit (``duration``: truncated, not terminated) or the end of a finite road
   (a stock env's own termination without a collision, ``info["end_of_road"]``: merge-v0 past its merge);
 * reward: our reward summed over the decisions; stock_reward: highway-env's own (``info["stock_reward"]``) summed
@@ -88,6 +88,7 @@ from focalad_rl.metrics.episode_metrics import (
     EpisodeRecord,
     closed_loop_table,
     count_lane_changes,
+    episode_ending,
 )
 from focalad_rl.scene import POLICY_DT, env_id
 
@@ -318,7 +319,7 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
     if log.scenario != job.scenario:
         raise RuntimeError(f"{env_id(job.scenario)} played scenario '{log.scenario}'")
     ego = np.array([s.states[0, [X, Y, HEADING]] for s in log.snapshots if s.time >= -1e-9])  # [T, 3] world
-    ending = episode_ending(terminated, info)
+    ending = episode_ending(terminated, info["crashed"], info["on_road"], info["end_of_road"])
     return EpisodeRecord(
         scenario=job.scenario, seed=job.seed, episode=job.episode,
         collided=bool(info["crashed"]), off_road=not bool(info["on_road"]),
@@ -332,20 +333,6 @@ def play_episode(policy: EvaluablePolicy, job: EpisodeJob, on_decision: Decision
                "lane_changes": count_lane_changes(lanes), **({"shift": job.shift} if job.shift else {})},
     )
 
-
-
-def episode_ending(terminated: bool, info: dict) -> str:
-    """How an episode ended (one of :data:`~focalad_rl.metrics.episode_metrics.ENDINGS`), from its last step's
-    ``terminated`` and info: a collision first; then, for a termination, the end of a finite road (the env's
-    ``info["end_of_road"]``: a stock env's own ending without a collision), leaving the road, or any other;
-    an episode not terminated ended at its time limit."""
-    if info["crashed"]:
-        return "collision"
-    if not terminated:
-        return "time_limit"
-    if info["end_of_road"]:
-        return "end_of_road"
-    return "off_road" if not info["on_road"] else "terminated"
 
 
 def _record_dict(record: EpisodeRecord) -> dict[str, Any]:

@@ -39,7 +39,12 @@ from focalad_rl.data.shards import sha256_file
 from focalad_rl.envs.road import traffic_speed
 from focalad_rl.envs.stock import make_native, native_id
 from focalad_rl.metrics.comfort import comfort_fraction
-from focalad_rl.metrics.episode_metrics import COMPLETING_ENDINGS, EpisodeRecord, count_lane_changes
+from focalad_rl.metrics.episode_metrics import (
+    COMPLETING_ENDINGS,
+    EpisodeRecord,
+    count_lane_changes,
+    episode_ending,
+)
 
 ALGOS = ("dqn", "ppo")
 #: activations a spec may name (looked up in torch.nn; nothing else is ever resolved from the file)
@@ -213,12 +218,8 @@ def play_native_episode(policy: StockAgentPolicy, job) -> EpisodeRecord:
         stock_rewards.append(float(reward))
         trajectory.append((ego.position[0], ego.position[1], ego.heading))
         lanes.append(ego.lane_index[2])
-    if ego.crashed:
-        ending = "collision"
-    elif not terminated:
-        ending = "time_limit"
-    else:  # a stock termination without a collision: merge-v0's end past the merge, or leaving the road
-        ending = "off_road" if not ego.on_road else "end_of_road"
+    # a stock termination on the road without a collision can only be merge-v0's end past the merge
+    ending = episode_ending(terminated, bool(ego.crashed), bool(ego.on_road), end_of_road=bool(ego.on_road))
     path = np.asarray(trajectory)  # [T + 1, 3] world x, y, heading at each decision
     return EpisodeRecord(
         scenario=job.scenario, seed=job.seed, episode=job.episode, collided=bool(ego.crashed),

@@ -30,6 +30,19 @@ NOMINAL_SCENARIO = "nominal"
 ENDINGS = ("time_limit", "end_of_road", "collision", "off_road", "terminated")
 COMPLETING_ENDINGS = ("time_limit", "end_of_road")
 
+
+def episode_ending(terminated: bool, crashed: bool, on_road: bool, end_of_road: bool) -> str:
+    """How an episode ended (one of :data:`ENDINGS`), from its last step: a collision first; then, for a
+    termination, the end of a finite road (a stock env's own ending without a collision), leaving the road, or any
+    other; an episode not terminated ended at its time limit."""
+    if crashed:
+        return "collision"
+    if not terminated:
+        return "time_limit"
+    if end_of_road:
+        return "end_of_road"
+    return "off_road" if not on_road else "terminated"
+
 #: Multiplicative driving-score penalty per infraction instance. Collision and traffic-rule values are CARLA
 #: leaderboard's; "off_road" is our choice (treated like a collision with the static layout, 0.65), since
 #: highway-env has no route-deviation rule. Pass your own mapping to change or extend them.
