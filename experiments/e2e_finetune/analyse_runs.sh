@@ -12,7 +12,11 @@ for RUN in "$@"; do
   ln -sfn "../$RUN/checkpoints/last" "$STUDY/named/$RUN"
   C=$STUDY/named/$RUN
   echo "$(date -u +%FT%TZ) $RUN"
-  INIT=pretrained/$([[ $RUN == sparse-* ]] && echo sparsedrive-highway || echo focalad-highway)
+  case $RUN in
+    sparse-*) INIT=pretrained/sparsedrive-highway ;;
+    e2e-rear-*) INIT=runs/pretrain/focalad-rear/checkpoints/last ;;  # its own start (train.sh)
+    *) INIT=pretrained/focalad-highway ;;
+  esac
   [[ -e $R/changed_$RUN.json ]] || .venv/bin/python experiments/e2e_finetune/changed_tensors.py "$C" \
     --init "$INIT" --out "$R/changed_$RUN.json" > /dev/null
   if [[ ! -e $R/open_loop_$RUN.json ]]; then
@@ -23,6 +27,10 @@ for RUN in "$@"; do
   if [[ $RUN == e2e-* && ! -e $R/same_scene_attention_$RUN.json ]]; then
     .venv/bin/python experiments/e2e_finetune/same_scene_attention.py "$C" --episodes 20 --difficulty 1.0 \
       --out "$R/same_scene_attention_$RUN.json" > "$R/same_scene_attention_$RUN.txt"
+  fi
+  if [[ $INIT != pretrained/* && ! -e $R/same_scene_attention_${RUN}_vs_start.json ]]; then  # RL's own share
+    .venv/bin/python experiments/e2e_finetune/same_scene_attention.py "$C" --reference "$INIT" --episodes 20 \
+      --difficulty 1.0 --out "$R/same_scene_attention_${RUN}_vs_start.json" > "$R/same_scene_attention_${RUN}_vs_start.txt"
   fi
 done
 echo "$(date -u +%FT%TZ) done"
