@@ -1,6 +1,6 @@
 """The PPO actor-critic around FocalAD: the network that acts (FocalAD + a refinement head) and a value head.
 
-    scene ──► FocalAD (eval mode) ──► plan_traj, plan_logits, h_ego′, c_ego, Σα h, ego_feature   (CACHED_KEYS)
+    scene ──► FocalAD (eval mode) ──► plan_traj, plan_logits, h_ego′, c_ego, Σα h, ego_feature, top-k tokens (CACHED_KEYS)
                                               │
                        ├──► PlanRefinement ──► ExecutedPlan/SegmentDistribution ──► choice ──► action [12]
                        └──► ValueMLP (ELAI features) ──► state_value
@@ -31,13 +31,13 @@ from focalad_rl.model import FocalAD
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, gumbel_noise
 from focalad_rl.model.executed_segment import ExecutedSegmentDistribution
 from focalad_rl.model.head_spec import ALL_PARTS, HeadSpec
-from focalad_rl.model.refinement import FEATURE_KEYS, SCENE_INPUTS, PlanRefinement, with_scene_inputs
+from focalad_rl.model.refinement import FEATURE_KEYS, SCENE_INPUTS, TOKEN_KEYS, PlanRefinement, with_scene_inputs
 
 #: env observation keys the backbone reads (masks arrive as int8 0/1 from the env, bool from datasets)
 SCENE_KEYS = S.OBSERVATION_KEYS
 #: backbone outputs (and the lanes beside the ego and their gaps, from the scene) stored in the batch at collection,
 #: reused by the update
-CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, *SCENE_INPUTS)
+CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, *TOKEN_KEYS, *SCENE_INPUTS)
 CHOICE_KEY = "choice"  # [.., 1 + R]: plan mode, refinement — what PPO's log-prob scores
 LOG_PROB_KEY = "choice_log_prob"
 ACTION_KEY = "action"  # [.., 12]: the waypoints the env executes
@@ -184,6 +184,6 @@ def make_actor_critic(model: FocalAD, spec: HeadSpec | None = None, value_hidden
                       ) -> FocalADActorCritic:
     """A fresh refinement head built from ``spec`` (mean 0 and keep-lane argmax: the pretrained plan exactly) and
     critic around ``model``; the parts ``spec.train`` names learn."""
-    head = PlanRefinement(model.feature_dim, model.config.plan_modes, spec)
+    head = PlanRefinement(model.feature_dim, model.config.plan_modes, spec, model.config.top_k)
     device = next(model.parameters()).device
     return FocalADActorCritic(model, head, value_hidden_dim).to(device)

@@ -181,7 +181,7 @@ def load_refinement(model: FocalAD, info: dict[str, Any], extra: dict[str, torch
     except ConfigError as err:
         raise CheckpointError(str(err)) from None
     try:
-        head = PlanRefinement(model.feature_dim, model.config.plan_modes, spec)
+        head = PlanRefinement(model.feature_dim, model.config.plan_modes, spec, model.config.top_k)
         head.load_state_dict({k.split(".", 1)[1]: v for k, v in extra.items() if k.startswith("refinement.")})
     except (KeyError, ValueError, RuntimeError) as err:
         raise CheckpointError(f"{source}: refinement head does not match its spec {spec.architecture()}: "

@@ -65,7 +65,7 @@ def test_output_keys_shapes_and_dtypes():
     expected = {"plan_traj": (b, 6, PLAN_STEPS, 2), "plan_logits": (b, 6), "motion_traj": (b, n, 6, MOTION_STEPS, 2),
                 "motion_logits": (b, n, 6), "scores": (b, n), "topk_index": (b, k), "topk_valid": (b, k),
                 "alpha": (b, k), "h_ego_prime": (b, d), "c_ego": (b, d), "topk_aggregate": (b, d),
-                "ego_feature": (b, d)}
+                "topk_tokens": (b, k, d), "ego_feature": (b, d)}
     assert set(out.keys()) == set(OUTPUT_KEYS) == set(expected)
     assert out.batch_size == torch.Size([3])
     for key, shape in expected.items():
@@ -81,6 +81,18 @@ def test_trajectories_start_near_constant_velocity():
     out = make_model().eval()(make_scene())
     expected_x = 25.0 * torch.arange(1, PLAN_STEPS + 1) * POLICY_DT
     assert (out["plan_traj"][..., 0] - expected_x).abs().max() < 4.0
+
+
+def test_topk_tokens_are_the_selected_agents_features_best_first_and_zero_on_padding():
+    torch.manual_seed(0)
+    model = make_model(ModelConfig(top_k=5)).eval()
+    scene = make_scene(present=(2, 7, 11))  # 3 of k = 5 picks are real
+    with torch.no_grad():
+        out = model(scene)
+    tokens, valid = out["topk_tokens"], out["topk_valid"]
+    assert valid.sum(-1).tolist() == [3, 3] and torch.all(tokens[~valid] == 0) and torch.all(tokens[valid].abs().sum(-1) > 0)
+    # their α-weighted sum is ELAI's aggregate: the tokens are what the aggregate mixes, one by one
+    torch.testing.assert_close((out["alpha"].unsqueeze(-1) * tokens).sum(1), out["topk_aggregate"])
 
 
 def test_topk_masks_absent_agents_with_fewer_than_k_present():

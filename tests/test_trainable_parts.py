@@ -38,12 +38,13 @@ CHOICES = {("head",): {"head"}, ("head", "planner"): {"head", "planner"},
            ("elai",): {"elai"}}
 
 
-def actor(train, seed: int = 0, lane_change: bool = True, action: str = "executed", use_elai: bool = True):
+def actor(train, seed: int = 0, lane_change: bool = True, action: str = "executed", use_elai: bool = True,
+          agent_tokens: bool = False):
     """The same weights whatever ``train`` says (one seed), a lane-changing head that samples changes."""
     torch.manual_seed(seed)
     model = FocalAD(replace(TINY, use_elai=use_elai))
     spec = HeadSpec(lane_change=lane_change, lane_change_logit=-1.0, action=action, train=list(train),
-                    hidden_dim=32)
+                    hidden_dim=32, agent_tokens=agent_tokens)
     return make_actor_critic(model, spec, value_hidden_dim=32)
 
 
@@ -201,6 +202,43 @@ def test_a_trained_network_saved_and_reloaded_acts_identically(collected, tmp_pa
     env = FinetuneEnvFactory("focalad/adversarial-v0", {"duration": 3.0})().base_env._env
     obs, _ = env.reset(seed=500_001)
     for _ in range(4):
+        action = policy.act(obs)
+        torch.testing.assert_close(torch.as_tensor(action), torch.as_tensor(live.act(obs)), atol=0, rtol=0)
+        obs, *_ = env.step(action)
+
+
+@pytest.mark.parametrize("train", [("head",), ("all",)])
+def test_a_head_reading_elais_top_k_tokens_keeps_the_ratio_learns_from_them_and_reloads(collected, train, tmp_path):
+    from focalad_rl.checkpoint import save_checkpoint
+    from focalad_rl.evaluation.policies import FocalADPolicy
+
+    batch, _ = collected
+    ac = actor(train, agent_tokens=True)
+    k, d = ac.model.config.top_k, ac.model.feature_dim
+    first = ac.refinement.net[0]
+    assert first.in_features == actor(train).refinement.net[0].in_features + k * (d + 1)
+    with torch.no_grad():  # a fresh head is the pretrained plan whatever it reads: the collected log-probs hold
+        dist = ac.distribution(ac.features(batch) if ac.backbone_learns else batch)
+        assert float((dist.log_prob(batch[CHOICE_KEY]) - batch[LOG_PROB_KEY]).abs().max()) < 1e-5
+    inputs, _ = update_inputs(ac, batch, one_step_ppo(), lr=1e-2)
+    stats = ppo_update(inputs)
+    assert stats["first_ratio_max_dev"] < 1e-5
+    for _ in range(2):  # the zero-initialised last layer passes no gradient inward on the first step
+        ppo_update(inputs)
+    token_columns = first.weight.grad[:, -k * (d + 1):]  # the token inputs join last
+    assert float(token_columns.abs().max()) > 0
+    with torch.no_grad():  # what it learned reads the tokens: zeroing them moves the policy
+        cached = ac.features(batch)
+        blind = dict(cached, topk_tokens=torch.zeros_like(cached["topk_tokens"]))
+        assert float((ac.distribution(cached).logits - ac.distribution(blind).logits).abs().max()) > 1e-6
+    path = tmp_path / "tokens"
+    save_checkpoint(path, ac.model, meta={"command": "finetune", "head": ac.refinement.spec.to_dict()},
+                    extra_modules={"refinement": ac.refinement, "value_head": ac.value_head})
+    policy = FocalADPolicy(path)
+    live = FocalADPolicy.from_modules(copy.deepcopy(ac.model), copy.deepcopy(ac.refinement), "live")
+    env = FinetuneEnvFactory("focalad/adversarial-v0", {"duration": 3.0})().base_env._env
+    obs, _ = env.reset(seed=500_002)
+    for _ in range(3):
         action = policy.act(obs)
         torch.testing.assert_close(torch.as_tensor(action), torch.as_tensor(live.act(obs)), atol=0, rtol=0)
         obs, *_ = env.step(action)

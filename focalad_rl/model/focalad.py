@@ -14,7 +14,7 @@ from focalad_rl.model.encoder import SceneEncoder
 
 #: keys of FocalAD's output TensorDict (batch_size = the scene's)
 OUTPUT_KEYS = ("plan_traj", "plan_logits", "motion_traj", "motion_logits", "scores", "topk_index", "topk_valid",
-               "alpha", "h_ego_prime", "c_ego", "topk_aggregate", "ego_feature")
+               "alpha", "h_ego_prime", "c_ego", "topk_aggregate", "topk_tokens", "ego_feature")
 
 
 class FocalAD(nn.Module):
@@ -36,12 +36,13 @@ class FocalAD(nn.Module):
     h_ego_prime     [B, D]             h_ego′ = MLP([h_ego ‖ Σ α h^N])
     c_ego           [B, D]             ego interaction context from the MHCA
     topk_aggregate  [B, D]             Σ_topk α_i h_i^N
+    topk_tokens     [B, k, D]          h_i^N of the top-k agents, best first (0 for padding picks)
     ego_feature     [B, D]             the encoder's ego token
     ==============  =================  ================================================================
 
     With ``use_elai=False`` (the no-ELAI baseline) the queries are not refined and the ELAI fields are
     placeholders of the same shapes: scores 0 for present agents (ABSENT_SCORE for absent), topk_index
-    0 … k-1, topk_valid all false, alpha / h_ego_prime / c_ego / topk_aggregate zeros, so the FLA loss is 0 and a
+    0 … k-1, topk_valid all false, alpha / h_ego_prime / c_ego / topk_aggregate / topk_tokens zeros, so the FLA loss is 0 and a
     value head should also read ego_feature to get anything from the baseline.
 
     Presence: an agent is a key in the encoder if seen in any history frame, and a candidate for ELAI only if
@@ -78,7 +79,7 @@ class FocalAD(nn.Module):
             q_motion, q_plan = elai.q_motion, elai.q_plan
             extras = {"scores": elai.scores, "topk_index": elai.topk_index, "topk_valid": elai.topk_valid,
                       "alpha": elai.alpha, "h_ego_prime": elai.h_ego_prime, "c_ego": elai.c_ego,
-                      "topk_aggregate": elai.topk_aggregate}
+                      "topk_aggregate": elai.topk_aggregate, "topk_tokens": topk_tokens(elai)}
         else:
             extras = self._placeholders(present, enc.ego)
         traj = self.planner(q_motion, q_plan, enc, agents_now, ego_now, ego_status)
@@ -95,7 +96,14 @@ class FocalAD(nn.Module):
         return {"scores": ego_feature.new_zeros(b, n).masked_fill(~present, ABSENT_SCORE),
                 "topk_index": torch.arange(k, device=present.device).expand(b, k),
                 "topk_valid": present.new_zeros(b, k), "alpha": ego_feature.new_zeros(b, k),
-                "h_ego_prime": zeros, "c_ego": zeros.clone(), "topk_aggregate": zeros.clone()}
+                "h_ego_prime": zeros, "c_ego": zeros.clone(), "topk_aggregate": zeros.clone(),
+                "topk_tokens": ego_feature.new_zeros(b, k, self.feature_dim)}
+
+
+def topk_tokens(elai) -> torch.Tensor:
+    """[B, k, D]: ELAI's enhanced features h^N of its top-k agents, best first, zeroed on padding picks."""
+    index = elai.topk_index.unsqueeze(-1).expand(-1, -1, elai.h_enc.shape[-1])
+    return elai.h_enc.gather(1, index) * elai.topk_valid.unsqueeze(-1).to(elai.h_enc.dtype)
 
 
 def make_model(config: ModelConfig | None = None) -> FocalAD:

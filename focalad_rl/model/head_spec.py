@@ -7,7 +7,7 @@ before the spec existed carry ``meta.refinement`` (dims, plan_modes, hidden_dim 
 :meth:`HeadSpec.from_meta` reads both.
 
     spec = HeadSpec(lane_change=True, train=["head", "planner", "elai"])
-    head = PlanRefinement(model.feature_dim, model.config.plan_modes, spec)
+    head = PlanRefinement(model.feature_dim, model.config.plan_modes, spec, model.config.top_k)
 """
 
 from __future__ import annotations
@@ -53,6 +53,9 @@ class HeadSpec:
                                              "ego lane (lane_relation.side_lane_cut_ins)")
     reach_features: bool = param(False, doc="hand-built reading: which lanes exist beside the ego and how far ahead "
                                             "each goes (refinement.lane_reach)")
+    agent_tokens: bool = param(False, doc="also read ELAI's top-k agents one by one (their enhanced features h^N, "
+                                          "best first, and which picks are real), not only their α-weighted sum: "
+                                          "FocalAD's own output, so still scene-only")
     lane_safety: bool = param(False, doc="hand-written rule: with lane_change, mask a change into a lane whose "
                                          "nearest car ahead or behind is closer than 5 m plus 1 s / 2 s of its "
                                          "closing speed (refinement.safe_lanes)")
