@@ -31,7 +31,13 @@ from focalad_rl.model import FocalAD
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, gumbel_noise
 from focalad_rl.model.executed_segment import ExecutedSegmentDistribution
 from focalad_rl.model.head_spec import ALL_PARTS, HeadSpec
-from focalad_rl.model.refinement import FEATURE_KEYS, SCENE_INPUTS, TOKEN_KEYS, PlanRefinement, with_scene_inputs
+from focalad_rl.model.refinement import (
+    FEATURE_KEYS,
+    SCENE_INPUTS,
+    TOKEN_KEYS,
+    PlanRefinement,
+    with_scene_inputs,
+)
 
 #: env observation keys the backbone reads (masks arrive as int8 0/1 from the env, bool from datasets)
 SCENE_KEYS = S.OBSERVATION_KEYS
