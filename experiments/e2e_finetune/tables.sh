@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The study's test-block tables from the committed outputs (results/test_*_dD.json.gz and docs/results/test_*):
-# results/test_d1.0.md and results/test_d0.5.md, every recipe's seeds beside the shipped planner and the references,
+# results/test_d1.0.md and results/test_d0.5.md (and test_followups_d*.md for the follow-up recipes), every recipe's seeds beside the shipped planner and the references,
 # with paired sign tests over the episodes, Holm-corrected as one family per difficulty.
 #   bash experiments/e2e_finetune/tables.sh
 set -euo pipefail
@@ -9,10 +9,17 @@ R=experiments/e2e_finetune/results
 PY=.venv/bin/python
 REFS="pretrained=focalad-highway shipped=focalad-highway-ppo escape-rule idm-mobil-planner"
 PAIRS="e2e:scene e2e:head e2e:shipped e2e:sparse-e2e e2e:sb3-bc e2e:pretrained e2e:escape-rule scene:head scene:shipped head:shipped"
+# the follow-up recipes that passed the validation rule (README): their own family, so the first one's stays as it was
+FOLLOWUPS="e2e-tokens scene-tokens"
+FOLLOWUP_PAIRS="e2e-tokens:e2e scene-tokens:scene e2e-tokens:scene-tokens e2e-tokens:head e2e-tokens:sparse-e2e e2e-tokens:pretrained e2e-tokens:escape-rule"
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  FILES=$(ls $R/test_*_d$D.json.gz)  # each run or group of runs played on the test block
+  FILES=$(ls $R/test_*_d$D.json.gz | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
+  FOLLOW=$(ls $R/test_*_d$D.json.gz)                                                    # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
     --title "Test block, difficulty $D: the study's recipes, every seed's last checkpoint" \
     --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $FILES)" --out $R/test_d$D.md > /dev/null
+  $PY experiments/e2e_finetune/seed_table.py $REF $FOLLOW --recipes $REFS --paired $FOLLOWUP_PAIRS \
+    --title "Test block, difficulty $D: the follow-up recipes beside the study's, every seed's last checkpoint" \
+    --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $FOLLOW)" --out $R/test_followups_d$D.md > /dev/null
 done
