@@ -1,8 +1,8 @@
 """How each agent relates to the ego's lane: lateral offset, same-lane flag, gap, closing speed, inverse TTC.
 
 Part of the scene contract's vocabulary (pure functions of contract tensors, any batch shape): the model reads
-these as inputs, the imitation loss uses :func:`in_lane_leader` (and optionally :func:`adjacent_rear`) as a supervision target for ELAI, and the
-diagnostics measure against it. Why it exists: positions enter the network in one 50 m scale, where "same lane"
+these as inputs, the imitation loss uses :func:`in_lane_leader` (and optionally :func:`adjacent_rear`) as a
+supervision target for ELAI, and the diagnostics measure against it. Why it exists: positions enter the network in one 50 m scale, where "same lane"
 and "next lane" differ by 0.04 vs 0.08 input units, so nothing told the planner which car is its leader.
 
 Geometry in the ego frame (x forward, y left). The ego's lane centre passes ``-lane_offset`` to the side of the
@@ -82,6 +82,7 @@ def adjacent_rear(agents_now: torch.Tensor, present: torch.Tensor, ego_status: t
         nearest = distance.argmin(dim=-1, keepdim=True)
         out = out | (torch.zeros_like(candidate).scatter(-1, nearest, True) & candidate)
     return out
+
 
 #: the lanes :func:`side_lane_gaps` describes, by their centre's offset from the ego lane's centre (y left)
 GAP_LANES = (("own", 0.0), ("left", 2 * LANE_HALF_WIDTH), ("right", -2 * LANE_HALF_WIDTH))

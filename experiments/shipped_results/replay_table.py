@@ -34,7 +34,7 @@ def main() -> None:
                 rows.append(name)
             failed = sum(bool(r["failure"]) for r in part["records"])
             cells[name, column] = (failed, len(part["records"]))
-    lines = [f"# Planners on sets mined against the references (test bases)\n",
+    lines = ["# Planners on sets mined against the references (test bases)\n",
              __doc__.split("\n\n")[2].replace("\n", " ").strip() + "\n",
              "Command: `.venv/bin/python experiments/shipped_results/replay_table.py "
              + " ".join(str(p) for p in args.replays) + f" --out {args.out}`; the sets: "

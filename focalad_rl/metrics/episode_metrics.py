@@ -43,6 +43,7 @@ def episode_ending(terminated: bool, crashed: bool, on_road: bool, end_of_road: 
         return "end_of_road"
     return "off_road" if not on_road else "terminated"
 
+
 #: Multiplicative driving-score penalty per infraction instance. Collision and traffic-rule values are CARLA
 #: leaderboard's; "off_road" is our choice (treated like a collision with the static layout, 0.65), since
 #: highway-env has no route-deviation rule. Pass your own mapping to change or extend them.

@@ -9,7 +9,7 @@ from torch import nn
 from focalad_rl.lane_relation import lane_relation
 from focalad_rl.model.config import ModelConfig
 from focalad_rl.model.decoder import MotionPlanner
-from focalad_rl.model.elai import ABSENT_SCORE, ELAI
+from focalad_rl.model.elai import ABSENT_SCORE, ELAI, ELAIOutput
 from focalad_rl.model.encoder import SceneEncoder
 
 #: keys of FocalAD's output TensorDict (batch_size = the scene's)
@@ -42,8 +42,8 @@ class FocalAD(nn.Module):
 
     With ``use_elai=False`` (the no-ELAI baseline) the queries are not refined and the ELAI fields are
     placeholders of the same shapes: scores 0 for present agents (ABSENT_SCORE for absent), topk_index
-    0 … k-1, topk_valid all false, alpha / h_ego_prime / c_ego / topk_aggregate / topk_tokens zeros, so the FLA loss is 0 and a
-    value head should also read ego_feature to get anything from the baseline.
+    0 … k-1, topk_valid all false, alpha / h_ego_prime / c_ego / topk_aggregate / topk_tokens zeros, so the FLA loss
+    is 0 and a value head should also read ego_feature to get anything from the baseline.
 
     Presence: an agent is a key in the encoder if seen in any history frame, and a candidate for ELAI only if
     present in the current frame (it needs a current state for the graph).
@@ -100,7 +100,7 @@ class FocalAD(nn.Module):
                 "topk_tokens": ego_feature.new_zeros(b, k, self.feature_dim)}
 
 
-def topk_tokens(elai) -> torch.Tensor:
+def topk_tokens(elai: ELAIOutput) -> torch.Tensor:
     """[B, k, D]: ELAI's enhanced features h^N of its top-k agents, best first, zeroed on padding picks."""
     index = elai.topk_index.unsqueeze(-1).expand(-1, -1, elai.h_enc.shape[-1])
     return elai.h_enc.gather(1, index) * elai.topk_valid.unsqueeze(-1).to(elai.h_enc.dtype)
