@@ -182,8 +182,7 @@ def test_naming_a_part_the_model_lacks_or_a_refinement_action_for_a_learning_bac
 
 
 def test_a_trained_network_saved_and_reloaded_acts_identically(collected, tmp_path):
-    from focalad_rl.checkpoint import load_checkpoint, save_checkpoint
-    from focalad_rl.evaluation.policies import FocalADPolicy
+    from focalad_rl.checkpoint import load_checkpoint
 
     batch, _ = collected
     ac = actor(("all",))
@@ -192,26 +191,32 @@ def test_a_trained_network_saved_and_reloaded_acts_identically(collected, tmp_pa
         ppo_update(inputs)
     pretrained = actor(("all",)).model
     assert not all(torch.equal(a, b) for a, b in zip(ac.model.parameters(), pretrained.parameters(), strict=True))
-    path = tmp_path / "tuned"
-    save_checkpoint(path, ac.model, meta={"command": "finetune", "head": ac.refinement.spec.to_dict()},
-                    extra_modules={"refinement": ac.refinement, "value_head": ac.value_head})
+    path = save_and_check_it_acts_as_trained(ac, tmp_path / "tuned", seed=500_001, steps=4)
     model, _, _ = load_checkpoint(path)
     assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(), ac.model.state_dict().values()))
+
+
+def save_and_check_it_acts_as_trained(ac, path, seed: int, steps: int):
+    """Save ``ac`` as finetune does, reload it through FocalADPolicy and assert it acts exactly as the live modules
+    for ``steps`` decisions of an adversarial episode; returns the checkpoint path."""
+    from focalad_rl.checkpoint import save_checkpoint
+    from focalad_rl.evaluation.policies import FocalADPolicy
+
+    save_checkpoint(path, ac.model, meta={"command": "finetune", "head": ac.refinement.spec.to_dict()},
+                    extra_modules={"refinement": ac.refinement, "value_head": ac.value_head})
     policy = FocalADPolicy(path)
     live = FocalADPolicy.from_modules(copy.deepcopy(ac.model), copy.deepcopy(ac.refinement), "live")
     env = FinetuneEnvFactory("focalad/adversarial-v0", {"duration": 3.0})().base_env._env
-    obs, _ = env.reset(seed=500_001)
-    for _ in range(4):
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
         action = policy.act(obs)
         torch.testing.assert_close(torch.as_tensor(action), torch.as_tensor(live.act(obs)), atol=0, rtol=0)
         obs, *_ = env.step(action)
+    return path
 
 
 @pytest.mark.parametrize("train", [("head",), ("all",)])
 def test_a_head_reading_elais_top_k_tokens_keeps_the_ratio_learns_from_them_and_reloads(collected, train, tmp_path):
-    from focalad_rl.checkpoint import save_checkpoint
-    from focalad_rl.evaluation.policies import FocalADPolicy
-
     batch, _ = collected
     ac = actor(train, agent_tokens=True)
     k, d = ac.model.config.top_k, ac.model.feature_dim
@@ -231,14 +236,4 @@ def test_a_head_reading_elais_top_k_tokens_keeps_the_ratio_learns_from_them_and_
         cached = ac.features(batch)
         blind = dict(cached, topk_tokens=torch.zeros_like(cached["topk_tokens"]))
         assert float((ac.distribution(cached).logits - ac.distribution(blind).logits).abs().max()) > 1e-6
-    path = tmp_path / "tokens"
-    save_checkpoint(path, ac.model, meta={"command": "finetune", "head": ac.refinement.spec.to_dict()},
-                    extra_modules={"refinement": ac.refinement, "value_head": ac.value_head})
-    policy = FocalADPolicy(path)
-    live = FocalADPolicy.from_modules(copy.deepcopy(ac.model), copy.deepcopy(ac.refinement), "live")
-    env = FinetuneEnvFactory("focalad/adversarial-v0", {"duration": 3.0})().base_env._env
-    obs, _ = env.reset(seed=500_002)
-    for _ in range(3):
-        action = policy.act(obs)
-        torch.testing.assert_close(torch.as_tensor(action), torch.as_tensor(live.act(obs)), atol=0, rtol=0)
-        obs, *_ = env.step(action)
+    save_and_check_it_acts_as_trained(ac, tmp_path / "tokens", seed=500_002, steps=3)
