@@ -1,6 +1,6 @@
 """The PPO actor-critic around FocalAD: the network that acts (FocalAD + a refinement head) and a value head.
 
-    scene ──► FocalAD (eval mode) ──► plan_traj, plan_logits, h_ego′, c_ego, Σα h, ego_feature, top-k tokens (CACHED_KEYS)
+    scene ──► FocalAD (eval mode) ──► plan_traj, plan_logits, h_ego′, c_ego, Σα h, ego_feature, top-k tokens, motion (CACHED_KEYS)
                                               │
                        ├──► PlanRefinement ──► ExecutedPlan/SegmentDistribution ──► choice ──► action [12]
                        └──► ValueMLP (ELAI features) ──► state_value
@@ -33,6 +33,7 @@ from focalad_rl.model.executed_segment import ExecutedSegmentDistribution
 from focalad_rl.model.head_spec import ALL_PARTS, HeadSpec
 from focalad_rl.model.refinement import (
     FEATURE_KEYS,
+    MOTION_KEY,
     SCENE_INPUTS,
     TOKEN_KEYS,
     PlanRefinement,
@@ -43,7 +44,7 @@ from focalad_rl.model.refinement import (
 SCENE_KEYS = S.OBSERVATION_KEYS
 #: backbone outputs (and the lanes beside the ego and their gaps, from the scene) stored in the batch at collection,
 #: reused by the update
-CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, *TOKEN_KEYS, *SCENE_INPUTS)
+CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, *TOKEN_KEYS, MOTION_KEY, *SCENE_INPUTS)
 CHOICE_KEY = "choice"  # [.., 1 + R]: plan mode, refinement — what PPO's log-prob scores
 LOG_PROB_KEY = "choice_log_prob"
 ACTION_KEY = "action"  # [.., 12]: the waypoints the env executes

@@ -65,7 +65,7 @@ def test_output_keys_shapes_and_dtypes():
     expected = {"plan_traj": (b, 6, PLAN_STEPS, 2), "plan_logits": (b, 6), "motion_traj": (b, n, 6, MOTION_STEPS, 2),
                 "motion_logits": (b, n, 6), "scores": (b, n), "topk_index": (b, k), "topk_valid": (b, k),
                 "alpha": (b, k), "h_ego_prime": (b, d), "c_ego": (b, d), "topk_aggregate": (b, d),
-                "topk_tokens": (b, k, d), "ego_feature": (b, d)}
+                "topk_tokens": (b, k, d), "topk_motion": (b, k, MOTION_STEPS, 2), "ego_feature": (b, d)}
     assert set(out.keys()) == set(OUTPUT_KEYS) == set(expected)
     assert out.batch_size == torch.Size([3])
     for key, shape in expected.items():
@@ -93,6 +93,24 @@ def test_topk_tokens_are_the_selected_agents_features_best_first_and_zero_on_pad
     assert valid.sum(-1).tolist() == [3, 3] and torch.all(tokens[~valid] == 0) and torch.all(tokens[valid].abs().sum(-1) > 0)
     # their α-weighted sum is ELAI's aggregate: the tokens are what the aggregate mixes, one by one
     torch.testing.assert_close((out["alpha"].unsqueeze(-1) * tokens).sum(1), out["topk_aggregate"])
+
+
+def test_topk_motion_is_each_pick_s_most_likely_mode_best_first_and_zero_on_padding():
+    torch.manual_seed(0)
+    model = make_model(ModelConfig(top_k=5)).eval()
+    with torch.no_grad():
+        out = model(make_scene(present=(2, 7, 11)))
+    motion, valid = out["topk_motion"], out["topk_valid"]
+    assert torch.all(motion[~valid] == 0)
+    for b in range(2):
+        for j in range(3):
+            slot = out["topk_index"][b, j]
+            mode = out["motion_logits"][b, slot].argmax()
+            torch.testing.assert_close(motion[b, j], out["motion_traj"][b, slot, mode])
+    # the no-ELAI twin picks nothing, so it has no focal motion to offer
+    sparse = make_model(ModelConfig(top_k=5, use_elai=False)).eval()
+    with torch.no_grad():
+        assert torch.all(sparse(make_scene(present=(2, 7, 11)))["topk_motion"] == 0)
 
 
 def test_topk_masks_absent_agents_with_fewer_than_k_present():

@@ -279,8 +279,8 @@ def test_actor_parameters_leave_log_std_and_the_frozen_backbone_out():
     assert not any(p.requires_grad for p in ac.model.parameters())
     ac.train()
     assert ac.refinement.training and not ac.model.training  # dropout stays off in the backbone
-    assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS, "topk_tokens", "topk_valid", LANE_KEY,
-                                GAP_KEY, CUT_IN_KEY, REACH_KEY}
+    assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS, "topk_tokens", "topk_valid", "topk_motion",
+                                LANE_KEY, GAP_KEY, CUT_IN_KEY, REACH_KEY}
 
 
 def test_the_anchor_pulls_the_head_back_to_the_prior_on_its_states():

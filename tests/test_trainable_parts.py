@@ -39,12 +39,12 @@ CHOICES = {("head",): {"head"}, ("head", "planner"): {"head", "planner"},
 
 
 def actor(train, seed: int = 0, lane_change: bool = True, action: str = "executed", use_elai: bool = True,
-          agent_tokens: bool = False):
+          agent_tokens: bool = False, agent_motion: bool = False):
     """The same weights whatever ``train`` says (one seed), a lane-changing head that samples changes."""
     torch.manual_seed(seed)
     model = FocalAD(replace(TINY, use_elai=use_elai))
     spec = HeadSpec(lane_change=lane_change, lane_change_logit=-1.0, action=action, train=list(train),
-                    hidden_dim=32, agent_tokens=agent_tokens)
+                    hidden_dim=32, agent_tokens=agent_tokens, agent_motion=agent_motion)
     return make_actor_critic(model, spec, value_hidden_dim=32)
 
 
@@ -215,13 +215,24 @@ def save_and_check_it_acts_as_trained(ac, path, seed: int, steps: int):
     return path
 
 
+#: what a head reads of ELAI's top-k agents one by one: its HeadSpec flags, the output it reads last, and how many
+#: inputs per pick that adds (D: the feature width)
+PICK_READINGS = {"tokens": ({"agent_tokens": True}, "topk_tokens", lambda d: d + 1),
+                 "motion": ({"agent_motion": True}, "topk_motion", lambda d: 2 * 6 + 1),
+                 "tokens+motion": ({"agent_tokens": True, "agent_motion": True}, "topk_motion",
+                                   lambda d: d + 1 + 2 * 6)}
+
+
+@pytest.mark.parametrize("reads", sorted(PICK_READINGS))
 @pytest.mark.parametrize("train", [("head",), ("all",)])
-def test_a_head_reading_elais_top_k_tokens_keeps_the_ratio_learns_from_them_and_reloads(collected, train, tmp_path):
+def test_a_head_reading_elais_top_k_one_by_one_keeps_the_ratio_learns_from_them_and_reloads(collected, train, reads,
+                                                                                            tmp_path):
     batch, _ = collected
-    ac = actor(train, agent_tokens=True)
+    flags, last_key, per_pick = PICK_READINGS[reads]
+    ac = actor(train, **flags)
     k, d = ac.model.config.top_k, ac.model.feature_dim
     first = ac.refinement.net[0]
-    assert first.in_features == actor(train).refinement.net[0].in_features + k * (d + 1)
+    assert first.in_features == actor(train).refinement.net[0].in_features + k * per_pick(d)
     with torch.no_grad():  # a fresh head is the pretrained plan whatever it reads: the collected log-probs hold
         dist = ac.distribution(ac.features(batch) if ac.backbone_learns else batch)
         assert float((dist.log_prob(batch[CHOICE_KEY]) - batch[LOG_PROB_KEY]).abs().max()) < 1e-5
@@ -230,10 +241,10 @@ def test_a_head_reading_elais_top_k_tokens_keeps_the_ratio_learns_from_them_and_
     assert stats["first_ratio_max_dev"] < 1e-5
     for _ in range(2):  # the zero-initialised last layer passes no gradient inward on the first step
         ppo_update(inputs)
-    token_columns = first.weight.grad[:, -k * (d + 1):]  # the token inputs join last
-    assert float(token_columns.abs().max()) > 0
-    with torch.no_grad():  # what it learned reads the tokens: zeroing them moves the policy
+    pick_columns = first.weight.grad[:, -k * per_pick(d):]  # the per-pick inputs join last
+    assert float(pick_columns.abs().max()) > 0
+    with torch.no_grad():  # what it learned reads the last of them: zeroing it moves the policy
         cached = ac.features(batch)
-        blind = dict(cached, topk_tokens=torch.zeros_like(cached["topk_tokens"]))
+        blind = dict(cached, **{last_key: torch.zeros_like(cached[last_key])})
         assert float((ac.distribution(cached).logits - ac.distribution(blind).logits).abs().max()) > 1e-6
-    save_and_check_it_acts_as_trained(ac, tmp_path / "tokens", seed=500_002, steps=3)
+    save_and_check_it_acts_as_trained(ac, tmp_path / "picks", seed=500_002, steps=3)

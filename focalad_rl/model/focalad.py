@@ -14,7 +14,7 @@ from focalad_rl.model.encoder import SceneEncoder
 
 #: keys of FocalAD's output TensorDict (batch_size = the scene's)
 OUTPUT_KEYS = ("plan_traj", "plan_logits", "motion_traj", "motion_logits", "scores", "topk_index", "topk_valid",
-               "alpha", "h_ego_prime", "c_ego", "topk_aggregate", "topk_tokens", "ego_feature")
+               "alpha", "h_ego_prime", "c_ego", "topk_aggregate", "topk_tokens", "topk_motion", "ego_feature")
 
 
 class FocalAD(nn.Module):
@@ -37,12 +37,13 @@ class FocalAD(nn.Module):
     c_ego           [B, D]             ego interaction context from the MHCA
     topk_aggregate  [B, D]             Σ_topk α_i h_i^N
     topk_tokens     [B, k, D]          h_i^N of the top-k agents, best first (0 for padding picks)
+    topk_motion     [B, k, 12, 2]      the top-k agents' most likely motion mode, as motion_traj (0 for padding)
     ego_feature     [B, D]             the encoder's ego token
     ==============  =================  ================================================================
 
     With ``use_elai=False`` (the no-ELAI baseline) the queries are not refined and the ELAI fields are
     placeholders of the same shapes: scores 0 for present agents (ABSENT_SCORE for absent), topk_index
-    0 … k-1, topk_valid all false, alpha / h_ego_prime / c_ego / topk_aggregate / topk_tokens zeros, so the FLA loss
+    0 … k-1, topk_valid all false, alpha / h_ego_prime / c_ego / topk_aggregate / topk_tokens / topk_motion zeros, so the FLA loss
     is 0 and a value head should also read ego_feature to get anything from the baseline.
 
     Presence: an agent is a key in the encoder if seen in any history frame, and a candidate for ELAI only if
@@ -83,9 +84,10 @@ class FocalAD(nn.Module):
         else:
             extras = self._placeholders(present, enc.ego)
         traj = self.planner(q_motion, q_plan, enc, agents_now, ego_now, ego_status)
+        motion = topk_motion(traj.motion_traj, traj.motion_logits, extras["topk_index"], extras["topk_valid"])
         out = TensorDict({"plan_traj": traj.plan_traj, "plan_logits": traj.plan_logits,
                           "motion_traj": traj.motion_traj, "motion_logits": traj.motion_logits,
-                          **extras, "ego_feature": enc.ego}, batch_size=scene.batch_size)
+                          **extras, "topk_motion": motion, "ego_feature": enc.ego}, batch_size=scene.batch_size)
         return out if len(batch_size) == 1 else out.reshape(batch_size)
 
     def _placeholders(self, present: torch.Tensor, ego_feature: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -104,6 +106,17 @@ def topk_tokens(elai: ELAIOutput) -> torch.Tensor:
     """[B, k, D]: ELAI's enhanced features h^N of its top-k agents, best first, zeroed on padding picks."""
     index = elai.topk_index.unsqueeze(-1).expand(-1, -1, elai.h_enc.shape[-1])
     return elai.h_enc.gather(1, index) * elai.topk_valid.unsqueeze(-1).to(elai.h_enc.dtype)
+
+
+def topk_motion(motion_traj: torch.Tensor, motion_logits: torch.Tensor, topk_index: torch.Tensor,
+                topk_valid: torch.Tensor) -> torch.Tensor:
+    """[B, k, T, 2]: the most likely mode of motion_traj [B, N, Km, T, 2] (by motion_logits [B, N, Km]) for the
+    slots topk_index [B, k], best first, zeroed where topk_valid [B, k] is false (m, ego frame)."""
+    best = motion_logits.argmax(-1, keepdim=True)  # [B, N, 1]
+    modes = best[..., None, None].expand(*best.shape, *motion_traj.shape[-2:])
+    likeliest = motion_traj.gather(2, modes).squeeze(2)  # [B, N, T, 2]
+    index = topk_index[..., None, None].expand(*topk_index.shape, *likeliest.shape[-2:])
+    return likeliest.gather(1, index) * topk_valid[..., None, None].to(likeliest.dtype)
 
 
 def make_model(config: ModelConfig | None = None) -> FocalAD:

@@ -56,6 +56,10 @@ class HeadSpec:
     agent_tokens: bool = param(False, doc="also read ELAI's top-k agents one by one (their enhanced features h^N, "
                                           "best first, and which picks are real), not only their α-weighted sum: "
                                           "FocalAD's own output, so still scene-only")
+    agent_motion: bool = param(False, doc="also read the top-k agents' most likely predicted motion over the plan's "
+                                          "3 s (FocalAD's motion head, ego frame, m / PLAN_SCALE), best first, and "
+                                          "which picks are real: where each focal agent will be beside the plan; "
+                                          "FocalAD's own output, so still scene-only")
     lane_safety: bool = param(False, doc="hand-written rule: with lane_change, mask a change into a lane whose "
                                          "nearest car ahead or behind is closer than 5 m plus 1 s / 2 s of its "
                                          "closing speed (refinement.safe_lanes)")

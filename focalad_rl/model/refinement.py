@@ -60,6 +60,9 @@ from focalad_rl.model.head_spec import REFINEMENT_BOUNDS, REFINEMENT_DIMS, HeadS
 FEATURE_KEYS = ("h_ego_prime", "c_ego", "topk_aggregate", "ego_feature")
 #: the backbone outputs a head with ``agent_tokens`` also reads: [..., k, D] and [..., k] (bool)
 TOKEN_KEYS = ("topk_tokens", "topk_valid")
+#: the backbone output a head with ``agent_motion`` also reads (with ``topk_valid``): [..., k, 12, 2], m
+MOTION_KEY = "topk_motion"
+MOTION_READ_STEPS = S.PLAN_STEPS  # the head reads the picks' motion over the plan's horizon (0.5 … 3 s)
 LOG_STD_BOUNDS = (-5.0, 2.0)  # log of the refinement's units: entropy bonuses cannot blow σ up
 PLAN_SCALE = 30.0  # m: plan coordinates enter the head divided by this (a 3 s plan at 10 m/s is ~1)
 _TIMES = tuple(S.POLICY_DT * (i + 1) for i in range(S.PLAN_STEPS))  # s: 0.5 … 3.0
@@ -258,7 +261,9 @@ class PlanRefinement(nn.Module):
         feature_dim: D of the backbone's features (``FocalAD.feature_dim``).
         plan_modes: Kp, the number of plan modes (the head corrects their logits).
         top_k: the backbone's k (``ModelConfig.top_k``), needed by ``spec.agent_tokens``: the head then also reads
-            the top-k agents' tokens and validity (:data:`TOKEN_KEYS`), k · (D + 1) more inputs.
+            the top-k agents' tokens and validity (:data:`TOKEN_KEYS`), k · (D + 1) more inputs, and by
+            ``spec.agent_motion``: their likeliest motion over the plan's horizon (:data:`MOTION_KEY`), k · 12 more
+            (and the validity, if the tokens do not bring it).
         spec: the head's options (:class:`~focalad_rl.model.head_spec.HeadSpec`; default: acceleration only).
             ``refinement`` names the dimensions acted on, in order; ``lane_change`` adds keep / left / right
             (:data:`LANE_OPTIONS`): the categorical is then over Kp × 3 (mode, lane) pairs, index
@@ -267,7 +272,8 @@ class PlanRefinement(nn.Module):
             a lane whose gaps are unsafe (:func:`safe_lanes`), a rule beside the learned choice as the ramp mask is.
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
-    lane_available=[..., 3] or None, topk_tokens=[..., k, D] and topk_valid=[..., k] with agent_tokens, and one
+    lane_available=[..., 3] or None, topk_tokens=[..., k, D] and topk_valid=[..., k] with agent_tokens,
+    topk_motion=[..., k, 12, 2] (and topk_valid) with agent_motion, and one
     keyword per reading the head has: lane_gaps=[..., 12], lane_cut_ins=[..., 8], lane_reach=[..., 5])`` returns (mean [..., R], logits [..., Kp·L], log_std [R]),
     L = 3 with lane changes, else 1.
     """
@@ -277,7 +283,10 @@ class PlanRefinement(nn.Module):
         self.spec = spec = spec if spec is not None else HeadSpec()
         if spec.agent_tokens and top_k < 1:
             raise ValueError(f"PlanRefinement(agent_tokens=True) needs the backbone's top_k >= 1, got {top_k}")
+        if spec.agent_motion and top_k < 1:
+            raise ValueError(f"PlanRefinement(agent_motion=True) needs the backbone's top_k >= 1, got {top_k}")
         self.top_k = int(top_k) if spec.agent_tokens else 0
+        self.motion_k = int(top_k) if spec.agent_motion else 0
         self.dims = check_dims(spec.refinement)
         self.plan_modes = int(plan_modes)
         self.hidden_dim = int(spec.hidden_dim)
@@ -287,7 +296,8 @@ class PlanRefinement(nn.Module):
         self.lane_safety = bool(spec.lane_safety)
         self.readings = tuple((flag, key, size) for flag, key, size in READ_OPTIONS if getattr(spec, flag))
         inputs = (feature_dim * len(FEATURE_KEYS) + self.plan_modes * S.PLAN_STEPS * 2
-                  + sum(size for _, _, size in self.readings) + self.top_k * (feature_dim + 1))
+                  + sum(size for _, _, size in self.readings) + self.top_k * (feature_dim + 1)
+                  + self.motion_k * (MOTION_READ_STEPS * 2 + (0 if self.top_k else 1)))
         outputs = len(self.dims) + self.plan_modes + (self.lanes if self.lane_change else 0)
         hidden_dim = self.hidden_dim
         self.net = nn.Sequential(nn.Linear(inputs, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
@@ -306,7 +316,8 @@ class PlanRefinement(nn.Module):
 
     def forward(self, plan_traj: torch.Tensor, plan_logits: torch.Tensor, *features: torch.Tensor,
                 lane_available: torch.Tensor | None = None, topk_tokens: torch.Tensor | None = None,
-                topk_valid: torch.Tensor | None = None, **readings: torch.Tensor | None
+                topk_valid: torch.Tensor | None = None, topk_motion: torch.Tensor | None = None,
+                **readings: torch.Tensor | None
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         unknown = set(readings) - {key for _, key, _ in READ_OPTIONS}
         if unknown:
@@ -325,6 +336,16 @@ class PlanRefinement(nn.Module):
                                  f"{topk_tokens.shape[-2]} tokens")
             valid = topk_valid.to(parts[0].dtype)
             parts += [(topk_tokens * valid.unsqueeze(-1)).flatten(-2), valid]
+        if self.motion_k:
+            if topk_motion is None or topk_valid is None:
+                raise ValueError(f"PlanRefinement(agent_motion=True) needs {MOTION_KEY!r} and 'topk_valid' in its "
+                                 "inputs")
+            if topk_motion.shape[-3] != self.motion_k:
+                raise ValueError(f"PlanRefinement(agent_motion=True) was built for top_k={self.motion_k}, got "
+                                 f"{topk_motion.shape[-3]} agents' motion")
+            valid = topk_valid.to(parts[0].dtype)
+            motion = topk_motion[..., :MOTION_READ_STEPS, :] * valid[..., None, None] / PLAN_SCALE
+            parts += [motion.flatten(-3)] if self.top_k else [motion.flatten(-3), valid]
         raw = self.net(torch.cat(parts, dim=-1))
         r, kp = len(self.dims), self.plan_modes
         mean, logits = raw[..., :r], plan_logits + raw[..., r:r + kp]
@@ -351,6 +372,8 @@ class PlanRefinement(nn.Module):
             extra[key] = outputs[key] if key in outputs else (None if scene is None else SCENE_INPUTS[key](scene))
         if self.top_k:
             extra.update({k: outputs[k] for k in TOKEN_KEYS})
+        if self.motion_k:
+            extra.update({MOTION_KEY: outputs[MOTION_KEY], "topk_valid": outputs["topk_valid"]})
         plan_traj = outputs["plan_traj"]
         mean, logits, log_std = self(plan_traj, outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS), **extra)
         if self.spec.action == "executed":
