@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The study's test-block tables from the committed outputs (results/test_*_dD.json.gz and docs/results/test_*):
-# results/test_d1.0.md and results/test_d0.5.md (and test_followups_d*.md for the follow-up recipes), every recipe's seeds beside the shipped planner and the references,
+# results/test_d1.0.md and results/test_d0.5.md (test_followups_d*.md for the follow-ups, test_round2_d*.md for the
+# second round), every recipe's seeds beside the shipped planner and the references,
 # with paired sign tests over the episodes, Holm-corrected as one family per difficulty.
 #   bash experiments/e2e_finetune/tables.sh
 set -euo pipefail
@@ -12,14 +13,24 @@ PAIRS="e2e:scene e2e:head e2e:shipped e2e:sparse-e2e e2e:sb3-bc e2e:pretrained e
 # the follow-up recipes that passed the validation rule (README): their own family, so the first one's stays as it was
 FOLLOWUPS="e2e-tokens scene-tokens"
 FOLLOWUP_PAIRS="e2e-tokens:e2e scene-tokens:scene e2e-tokens:scene-tokens e2e-tokens:head e2e-tokens:sparse-e2e e2e-tokens:pretrained e2e-tokens:escape-rule"
+# the second round (README): e2e-motion and scene-motion if they passed the validation rule, and (d) e2e-safe
+ROUND2="e2e-motion scene-motion e2e-safe"
+ROUND2_PAIRS="e2e-motion:e2e-tokens e2e-motion:scene-motion e2e-motion:head e2e-motion:sparse-e2e e2e-motion:pretrained e2e-motion:escape-rule e2e-safe:head e2e-safe:shipped e2e-safe:pretrained"
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  FILES=$(ls $R/test_*_d$D.json.gz | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
-  FOLLOW=$(ls $R/test_*_d$D.json.gz)                                                    # ... and the follow-ups
+  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 | sed 's/ /|/g'))-")  # rounds one and two
+  FILES=$(echo "$ALL" | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
+  FOLLOW=$ALL                                                             # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
     --title "Test block, difficulty $D: the study's recipes, every seed's last checkpoint" \
     --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $FILES)" --out $R/test_d$D.md > /dev/null
   $PY experiments/e2e_finetune/seed_table.py $REF $FOLLOW --recipes $REFS --paired $FOLLOWUP_PAIRS \
     --title "Test block, difficulty $D: the follow-up recipes beside the study's, every seed's last checkpoint" \
     --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $FOLLOW)" --out $R/test_followups_d$D.md > /dev/null
+  SECOND=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND2 | sed 's/ /|/g'))-" || true)
+  [[ -z $SECOND ]] && continue
+  PRESENT=$(for P in $ROUND2_PAIRS; do A=${P%%:*}; echo "$SECOND" | grep -q "test_$A-" && echo "$P"; done || true)
+  $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND --recipes $REFS --paired $PRESENT \
+    --title "Test block, difficulty $D: the second round beside the study's recipes, every seed's last checkpoint" \
+    --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND)" --out $R/test_round2_d$D.md > /dev/null
 done
