@@ -43,8 +43,8 @@ class FocalAD(nn.Module):
 
     With ``use_elai=False`` (the no-ELAI baseline) the queries are not refined and the ELAI fields are
     placeholders of the same shapes: scores 0 for present agents (ABSENT_SCORE for absent), topk_index
-    0 … k-1, topk_valid all false, alpha / h_ego_prime / c_ego / topk_aggregate / topk_tokens / topk_motion zeros, so the FLA loss
-    is 0 and a value head should also read ego_feature to get anything from the baseline.
+    0 … k-1, topk_valid all false, alpha / h_ego_prime / c_ego / topk_aggregate / topk_tokens / topk_motion
+    zeros, so the FLA loss is 0 and a value head should also read ego_feature to get anything from the baseline.
 
     Presence: an agent is a key in the encoder if seen in any history frame, and a candidate for ELAI only if
     present in the current frame (it needs a current state for the graph).
