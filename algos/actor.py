@@ -1,6 +1,6 @@
 """The PPO actor-critic around FocalAD: the network that acts (FocalAD + a refinement head) and a value head.
 
-    scene ──► FocalAD (eval mode) ──► plan_traj, plan_logits, h_ego′, c_ego, Σα h, ego_feature, top-k tokens, motion (CACHED_KEYS)
+    scene ──► FocalAD (eval mode) ──► plan_traj, plan_logits, h_ego′, c_ego, Σα h, ego_feature, top-k picks (CACHED_KEYS)
                                               │
                        ├──► PlanRefinement ──► ExecutedPlan/SegmentDistribution ──► choice ──► action [12]
                        └──► ValueMLP (ELAI features) ──► state_value

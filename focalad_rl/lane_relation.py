@@ -2,8 +2,9 @@
 
 Part of the scene contract's vocabulary (pure functions of contract tensors, any batch shape): the model reads
 these as inputs, the imitation loss uses :func:`in_lane_leader` (and optionally :func:`adjacent_rear`) as a
-supervision target for ELAI, and the diagnostics measure against it. Why it exists: positions enter the network in one 50 m scale, where "same lane"
-and "next lane" differ by 0.04 vs 0.08 input units, so nothing told the planner which car is its leader.
+supervision target for ELAI, and the diagnostics measure against it. Why it exists: positions enter the network in
+one 50 m scale, where "same lane" and "next lane" differ by 0.04 vs 0.08 input units, so nothing told the planner
+which car is its leader.
 
 Geometry in the ego frame (x forward, y left). The ego's lane centre passes ``-lane_offset`` to the side of the
 ego and runs at ``-lane_heading`` (``ego_status`` holds the ego's heading relative to the lane).

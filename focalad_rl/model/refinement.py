@@ -281,10 +281,9 @@ class PlanRefinement(nn.Module):
     def __init__(self, feature_dim: int, plan_modes: int, spec: HeadSpec | None = None, top_k: int = 0):
         super().__init__()
         self.spec = spec = spec if spec is not None else HeadSpec()
-        if spec.agent_tokens and top_k < 1:
-            raise ValueError(f"PlanRefinement(agent_tokens=True) needs the backbone's top_k >= 1, got {top_k}")
-        if spec.agent_motion and top_k < 1:
-            raise ValueError(f"PlanRefinement(agent_motion=True) needs the backbone's top_k >= 1, got {top_k}")
+        for flag in ("agent_tokens", "agent_motion"):
+            if getattr(spec, flag) and top_k < 1:
+                raise ValueError(f"PlanRefinement({flag}=True) needs the backbone's top_k >= 1, got {top_k}")
         self.top_k = int(top_k) if spec.agent_tokens else 0
         self.motion_k = int(top_k) if spec.agent_motion else 0
         self.dims = check_dims(spec.refinement)
@@ -328,13 +327,13 @@ class PlanRefinement(nn.Module):
                 raise ValueError(f"PlanRefinement({flag}=True) needs {key!r} in its inputs "
                                  "(distribution(outputs, scene) computes it from the scene)")
             parts.append(readings[key].to(parts[-1].dtype))
+        valid = None if topk_valid is None else topk_valid.to(parts[0].dtype)
         if self.top_k:
             if topk_tokens is None or topk_valid is None:
                 raise ValueError(f"PlanRefinement(agent_tokens=True) needs {TOKEN_KEYS} in its inputs")
             if topk_tokens.shape[-2] != self.top_k:
                 raise ValueError(f"PlanRefinement(agent_tokens=True) was built for top_k={self.top_k}, got "
                                  f"{topk_tokens.shape[-2]} tokens")
-            valid = topk_valid.to(parts[0].dtype)
             parts += [(topk_tokens * valid.unsqueeze(-1)).flatten(-2), valid]
         if self.motion_k:
             if topk_motion is None or topk_valid is None:
@@ -343,7 +342,6 @@ class PlanRefinement(nn.Module):
             if topk_motion.shape[-3] != self.motion_k:
                 raise ValueError(f"PlanRefinement(agent_motion=True) was built for top_k={self.motion_k}, got "
                                  f"{topk_motion.shape[-3]} agents' motion")
-            valid = topk_valid.to(parts[0].dtype)
             motion = topk_motion[..., :MOTION_READ_STEPS, :] * valid[..., None, None] / PLAN_SCALE
             parts += [motion.flatten(-3)] if self.top_k else [motion.flatten(-3), valid]
         raw = self.net(torch.cat(parts, dim=-1))
