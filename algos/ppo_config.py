@@ -82,6 +82,10 @@ class PPOConfig:
     bc_batch_size: int = param(64, low=1, high=100_000, doc="dataset samples per imitation minibatch")
     bc_samples: int = param(4096, low=1, high=10_000_000,
                             doc="dataset samples the imitation term draws its minibatches from (loaded once)")
+    gap_coeff: float = param(1.0, low=0.0, high=1000.0,
+                             doc="weight of the learned gap reading's smooth-L1 regression on the batch's true "
+                                 "gaps (head.learned_gaps), added to every actor step; reaches the gap net and "
+                                 "the backbone parts that learn, never the head's policy layers; 0: off")
     gamma: float = param(0.99, low=0.0, high=1.0,
                          doc="discount per 0.5 s decision: ~50 s horizon, longer than any episode")
     gae_lambda: float = param(0.95, low=0.0, high=1.0, doc="standard GAE bias/variance trade-off")

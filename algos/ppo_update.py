@@ -5,7 +5,8 @@
 
 Per minibatch: the clipped surrogate on log π(choice) — the executed mode and refinement only —, minus the
 entropy bonus, plus ``kl_coeff`` · KL to the pretrained policy, plus the anchor and the imitation term when on,
-plus the L2 value loss; one backward, then the head's, the learning backbone's and the critic's gradients
+plus ``gap_coeff`` · the learned gap reading's regression on the minibatch's true gaps (a head with
+``learned_gaps``), plus the L2 value loss; one backward, then the head's, the learning backbone's and the critic's gradients
 clipped *separately* (one shared norm lets the critic's or the backbone's swamp the head's). With the backbone
 frozen every term reads the outputs cached in the batch; with backbone parts learning the policy terms run
 FocalAD on the minibatch's scenes (eval mode, so an unchanged policy's ratio is 1: ``first_ratio_max_dev``
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
+from torch import nn
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from focalad_rl.algos.actor import CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, VALUE_KEY, FocalADActorCritic
@@ -27,6 +29,7 @@ from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import RefinementPrior, prior_inputs
 from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter, finite_gradients
+from focalad_rl.model.refinement import GAP_KEY
 
 BACKBONE_CHUNK = 1024  # scenes per no-grad backbone pass over the next observations
 
@@ -121,7 +124,8 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
 
             if inputs.train_actor:
                 # actor: clipped surrogate over the executed choice, entropy, KL to the pretrained policy
-                dist = ac.distribution(_policy_inputs(ac, minibatch))
+                policy_inputs = _policy_inputs(ac, minibatch)
+                dist = ac.distribution(policy_inputs)
                 log_ratio = dist.log_prob(minibatch[CHOICE_KEY]) - minibatch[LOG_PROB_KEY]
                 ratio = log_ratio.exp()
                 advantage = minibatch["advantage"]
@@ -146,6 +150,11 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                     actor_terms["bc"] = ppo.bc_coeff * bc["total"]
                     loss = loss + actor_terms["bc"]
                     terms.update({f"bc_{k}": bc[k].detach() for k in ("total", "plan", "motion", "fla", "score")})
+                if ac.refinement.learned_gaps and ppo.gap_coeff > 0:  # the scene's gaps: a target, never an input
+                    error = ac.refinement.predicted_gaps(policy_inputs) - minibatch[GAP_KEY].to(ratio.dtype)
+                    actor_terms["gaps"] = ppo.gap_coeff * nn.functional.smooth_l1_loss(error, torch.zeros_like(error))
+                    loss = loss + actor_terms["gaps"]
+                    terms["gap_abs_error"] = error.detach().abs().mean()
                 if not first_step:  # which term drives the actor: gradient norm of each, once per update
                     first_step = _term_gradient_norms(actor_params, **actor_terms)
                     first_step["first_ratio_max_dev"] = float((ratio.detach() - 1).abs().max())

@@ -60,9 +60,14 @@ class HeadSpec:
                                           "3 s (FocalAD's motion head, ego frame, m / PLAN_SCALE), best first, and "
                                           "which picks are real: where each focal agent will be beside the plan; "
                                           "FocalAD's own output, so still scene-only")
+    learned_gaps: bool = param(False, doc="learned reading: a small net beside the head predicts the gaps ahead and "
+                                          "behind in the ego's and the next lanes (what gap_features reads) from "
+                                          "FocalAD's outputs alone, regressed on the true gaps of the training "
+                                          "batch (ppo.gap_coeff); the head reads the prediction: scene-only")
     lane_safety: bool = param(False, doc="hand-written rule: with lane_change, mask a change into a lane whose "
                                          "nearest car ahead or behind is closer than 5 m plus 1 s / 2 s of its "
-                                         "closing speed (refinement.safe_lanes)")
+                                         "closing speed (refinement.safe_lanes; of the predicted gaps with "
+                                         "learned_gaps)")
     action: str = param("refinement", choices=ACTION_SPACES,
                         doc="what the policy's density scores: refinement (the head's acceleration / offset of a "
                             "fixed plan: exact only while the backbone is frozen) or executed (waypoints 0-1 "
@@ -81,6 +86,8 @@ class HeadSpec:
                               f"{', '.join(REFINEMENT_DIMS)}")
         if self.lane_safety and not self.lane_change:
             raise ConfigError("head: lane_safety=true masks lane changes, so it needs lane_change=true")
+        if self.learned_gaps and self.gap_features:
+            raise ConfigError("head: learned_gaps=true predicts the gaps that gap_features=true reads: choose one")
         if not self.train or len(set(self.train)) != len(self.train):
             raise ConfigError(f"head: train={self.train} must name distinct parts of "
                               f"{', '.join((*TRAINABLE_PARTS, ALL_PARTS))}")
@@ -109,7 +116,8 @@ class HeadSpec:
         return tuple(part for part in self.trained_parts() if part in BACKBONE_PARTS)
 
     def scene_only(self) -> bool:
-        """True when the head reads nothing but FocalAD's outputs (no hand-built reading, no hand-written mask)."""
+        """True when the head reads nothing but FocalAD's outputs (no hand-built reading, no hand-written mask;
+        ``learned_gaps`` is a prediction from those outputs, its true gaps only a training target)."""
         return not (self.gap_features or self.cut_in_features or self.reach_features or self.lane_safety)
 
     def architecture(self) -> dict[str, Any]:

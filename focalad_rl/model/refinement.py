@@ -270,6 +270,10 @@ class PlanRefinement(nn.Module):
             ``mode * 3 + lane``, and the inputs need :data:`LANE_KEY`; ``gap_features``, ``cut_in_features`` and
             ``reach_features`` add hand-built readings (:data:`READ_OPTIONS`); ``lane_safety`` masks a change into
             a lane whose gaps are unsafe (:func:`safe_lanes`), a rule beside the learned choice as the ramp mask is.
+            ``learned_gaps`` adds a gap net that predicts those gaps from FocalAD's outputs alone
+            (:meth:`predicted_gaps`, trained by the update's regression on the batch's true gaps); the head reads
+            the prediction detached (PPO does not reshape what it means) after every other input, and a
+            ``lane_safety`` mask then reads it instead of the scene's gaps.
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
     lane_available=[..., 3] or None, topk_tokens=[..., k, D] and topk_valid=[..., k] with agent_tokens,
@@ -294,11 +298,15 @@ class PlanRefinement(nn.Module):
         self.lanes = len(LANE_OPTIONS) if self.lane_change else 1
         self.lane_safety = bool(spec.lane_safety)
         self.readings = tuple((flag, key, size) for flag, key, size in READ_OPTIONS if getattr(spec, flag))
-        inputs = (feature_dim * len(FEATURE_KEYS) + self.plan_modes * S.PLAN_STEPS * 2
-                  + sum(size for _, _, size in self.readings) + self.top_k * (feature_dim + 1)
-                  + self.motion_k * (MOTION_READ_STEPS * 2 + (0 if self.top_k else 1)))
+        self.learned_gaps = bool(spec.learned_gaps)
+        own = (feature_dim * len(FEATURE_KEYS) + self.plan_modes * S.PLAN_STEPS * 2 + self.top_k * (feature_dim + 1)
+               + self.motion_k * (MOTION_READ_STEPS * 2 + (0 if self.top_k else 1)))  # FocalAD's outputs
+        inputs = own + sum(size for _, _, size in self.readings) + NUM_GAP_FEATURES * self.learned_gaps
         outputs = len(self.dims) + self.plan_modes + (self.lanes if self.lane_change else 0)
         hidden_dim = self.hidden_dim
+        if self.learned_gaps:  # reads what the head reads of FocalAD, nothing of the scene
+            self.gap_net = nn.Sequential(nn.Linear(own, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
+                                         nn.Tanh(), nn.Linear(hidden_dim, NUM_GAP_FEATURES))
         self.net = nn.Sequential(nn.Linear(inputs, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
                                  nn.Tanh(), nn.Linear(hidden_dim, outputs))
         nn.init.zeros_(self.net[-1].weight)  # start exactly at the pretrained plan and mode choice
@@ -311,7 +319,8 @@ class PlanRefinement(nn.Module):
     def scene_keys(self) -> tuple[str, ...]:
         """The :data:`SCENE_INPUTS` keys this head reads."""
         keys = (LANE_KEY,) * self.lane_change + tuple(key for _, key, _ in self.readings)
-        return keys + (GAP_KEY,) if self.lane_safety and GAP_KEY not in keys else keys
+        needs_gaps = self.lane_safety and not self.learned_gaps  # a learned head's mask reads its own prediction
+        return keys + (GAP_KEY,) if needs_gaps and GAP_KEY not in keys else keys
 
     def forward(self, plan_traj: torch.Tensor, plan_logits: torch.Tensor, *features: torch.Tensor,
                 lane_available: torch.Tensor | None = None, topk_tokens: torch.Tensor | None = None,
@@ -321,12 +330,39 @@ class PlanRefinement(nn.Module):
         unknown = set(readings) - {key for _, key, _ in READ_OPTIONS}
         if unknown:
             raise TypeError(f"PlanRefinement got unknown inputs {sorted(unknown)}")
-        parts = [*features, (plan_traj / PLAN_SCALE).flatten(-3)]
+        own = self._own_inputs(plan_traj, features, topk_tokens, topk_valid, topk_motion)
+        parts = [own[0]]
         for flag, key, _ in self.readings:
             if readings.get(key) is None:
                 raise ValueError(f"PlanRefinement({flag}=True) needs {key!r} in its inputs "
                                  "(distribution(outputs, scene) computes it from the scene)")
-            parts.append(readings[key].to(parts[-1].dtype))
+            parts.append(readings[key].to(own[0].dtype))
+        own_input = torch.cat(own, dim=-1)
+        predicted = self.gap_net(own_input).detach() if self.learned_gaps else None  # PPO never reshapes its meaning
+        parts += [*own[1:], *([predicted] if self.learned_gaps else [])]
+        raw = self.net(torch.cat(parts, dim=-1))
+        r, kp = len(self.dims), self.plan_modes
+        mean, logits = raw[..., :r], plan_logits + raw[..., r:r + kp]
+        if self.lane_change:
+            if lane_available is None:
+                raise ValueError(f"PlanRefinement(lane_change=True) needs {LANE_KEY!r} in its inputs "
+                                 "(distribution(outputs, scene) reads it from the scene's map)")
+            allowed = lane_available.bool()
+            if self.lane_safety:
+                gaps = predicted if self.learned_gaps else readings.get(GAP_KEY)
+                if gaps is None:
+                    raise ValueError(f"PlanRefinement(lane_safety=True) needs {GAP_KEY!r} in its inputs")
+                allowed = allowed & safe_lanes(gaps)
+            lane_logits = (self.lane_logit_init + raw[..., r + kp:]).masked_fill(~allowed, _MASKED_LOGIT)
+            logits = (logits.unsqueeze(-1) + lane_logits.unsqueeze(-2)).flatten(-2)  # [..., Kp·3], mode-major
+        return mean, logits, self.log_std.clamp(*LOG_STD_BOUNDS)
+
+    def _own_inputs(self, plan_traj: torch.Tensor, features: Sequence[torch.Tensor],
+                    topk_tokens: torch.Tensor | None, topk_valid: torch.Tensor | None,
+                    topk_motion: torch.Tensor | None) -> list[torch.Tensor]:
+        """What the head reads of FocalAD's outputs, in input order: [features + plan [..., 4D + 12·Kp], then the
+        per-pick readings this head has]; the hand readings go between the two (the layout checkpoints keep)."""
+        parts = [torch.cat([*features, (plan_traj / PLAN_SCALE).flatten(-3)], dim=-1)]
         valid = None if topk_valid is None else topk_valid.to(parts[0].dtype)
         if self.top_k:
             if topk_tokens is None or topk_valid is None:
@@ -344,21 +380,17 @@ class PlanRefinement(nn.Module):
                                  f"{topk_motion.shape[-3]} agents' motion")
             motion = topk_motion[..., :MOTION_READ_STEPS, :] * valid[..., None, None] / PLAN_SCALE
             parts += [motion.flatten(-3)] if self.top_k else [motion.flatten(-3), valid]
-        raw = self.net(torch.cat(parts, dim=-1))
-        r, kp = len(self.dims), self.plan_modes
-        mean, logits = raw[..., :r], plan_logits + raw[..., r:r + kp]
-        if self.lane_change:
-            if lane_available is None:
-                raise ValueError(f"PlanRefinement(lane_change=True) needs {LANE_KEY!r} in its inputs "
-                                 "(distribution(outputs, scene) reads it from the scene's map)")
-            allowed = lane_available.bool()
-            if self.lane_safety:
-                if readings.get(GAP_KEY) is None:
-                    raise ValueError(f"PlanRefinement(lane_safety=True) needs {GAP_KEY!r} in its inputs")
-                allowed = allowed & safe_lanes(readings[GAP_KEY])
-            lane_logits = (self.lane_logit_init + raw[..., r + kp:]).masked_fill(~allowed, _MASKED_LOGIT)
-            logits = (logits.unsqueeze(-1) + lane_logits.unsqueeze(-2)).flatten(-2)  # [..., Kp·3], mode-major
-        return mean, logits, self.log_std.clamp(*LOG_STD_BOUNDS)
+        return parts
+
+    def predicted_gaps(self, outputs) -> torch.Tensor:
+        """[..., 12] the learned gap reading (``spec.learned_gaps``) at the backbone ``outputs``, in
+        :func:`~focalad_rl.lane_relation.side_lane_gaps`' units (gap / GAP_SCALE, closing / RELATIVE_SPEED_SCALE);
+        differentiable in the gap net and in whatever of the backbone produced ``outputs``."""
+        if not self.learned_gaps:
+            raise ValueError("PlanRefinement.predicted_gaps needs a head built with learned_gaps=True")
+        picks = (outputs.get(k, None) for k in (*TOKEN_KEYS, MOTION_KEY))
+        own = self._own_inputs(outputs["plan_traj"], [outputs[k] for k in FEATURE_KEYS], *picks)
+        return self.gap_net(torch.cat(own, dim=-1))
 
     def distribution(self, outputs, scene=None) -> ExecutedPlanDistribution | ExecutedSegmentDistribution:
         """The policy at the backbone ``outputs`` (a mapping with plan_traj, plan_logits, FEATURE_KEYS and the
