@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The study's test-block tables from the committed outputs (results/test_*_dD.json.gz and docs/results/test_*):
-# results/test_d1.0.md and results/test_d0.5.md (test_followups_d*.md for the follow-ups, test_round2_d*.md for the
-# second round), every recipe's seeds beside the shipped planner and the references,
+# results/test_d1.0.md and results/test_d0.5.md (test_followups_d*.md for the follow-ups, test_round2_d*.md and
+# test_round3_d*.md for the second and third rounds), every recipe's seeds beside the shipped planner and the references,
 # with paired sign tests over the episodes, Holm-corrected as one family per difficulty.
 #   bash experiments/e2e_finetune/tables.sh
 set -euo pipefail
@@ -16,9 +16,12 @@ FOLLOWUP_PAIRS="e2e-tokens:e2e scene-tokens:scene e2e-tokens:scene-tokens e2e-to
 # the second round (README): e2e-motion and scene-motion if they passed the validation rule, and (d) e2e-safe
 ROUND2="e2e-motion scene-motion e2e-safe"
 ROUND2_PAIRS="e2e-motion:e2e-tokens e2e-motion:scene-motion e2e-motion:head e2e-motion:sparse-e2e e2e-motion:pretrained e2e-motion:escape-rule e2e-safe:head e2e-safe:shipped e2e-safe:pretrained"
+# the third round (README): the learned gap reading; every arm is named, none gated
+ROUND3="e2e-gaps scene-gaps e2e-gaps-safe"
+ROUND3_PAIRS="e2e-gaps:e2e-motion e2e-gaps:scene-gaps e2e-gaps:head e2e-gaps:sparse-e2e e2e-gaps:pretrained scene-gaps:scene-motion e2e-gaps-safe:e2e-safe e2e-gaps-safe:head e2e-gaps-safe:e2e-gaps"
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 | sed 's/ /|/g'))-")  # rounds one and two
+  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 | sed 's/ /|/g'))-s")  # rounds one, follow-ups
   FILES=$(echo "$ALL" | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
   FOLLOW=$ALL                                                             # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
@@ -27,7 +30,14 @@ for D in 1.0 0.5; do
   $PY experiments/e2e_finetune/seed_table.py $REF $FOLLOW --recipes $REFS --paired $FOLLOWUP_PAIRS \
     --title "Test block, difficulty $D: the follow-up recipes beside the study's, every seed's last checkpoint" \
     --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $FOLLOW)" --out $R/test_followups_d$D.md > /dev/null
-  SECOND=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND2 | sed 's/ /|/g'))-" || true)
+  SECOND=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND2 | sed 's/ /|/g'))-s" || true)
+  THIRD=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND3 | sed 's/ /|/g'))-s" || true)
+  if [[ -n $THIRD ]]; then
+    PRESENT3=$(for P in $ROUND3_PAIRS; do A=${P%%:*}; echo "$THIRD" | grep -q "test_$A-s" && echo "$P"; done || true)
+    $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND $THIRD --recipes $REFS --paired $PRESENT3 \
+      --title "Test block, difficulty $D: the third round beside the earlier recipes, every seed's last checkpoint" \
+      --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND $THIRD)" --out $R/test_round3_d$D.md > /dev/null
+  fi
   [[ -z $SECOND ]] && continue
   PRESENT=$(for P in $ROUND2_PAIRS; do A=${P%%:*}; echo "$SECOND" | grep -q "test_$A-" && echo "$P"; done || true)
   $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND --recipes $REFS --paired $PRESENT \
