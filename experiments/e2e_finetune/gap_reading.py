@@ -80,8 +80,9 @@ def main() -> None:
     order = torch.randperm(len(train), generator=torch.Generator().manual_seed(0))[:BASELINE_SAMPLES]
     _, train_true, _ = readings(None, train[order.sort().values])
     mean_gaps = train_true.mean(0)
-    lines = [f"Learned gap reading on dataset scenes no update read (`{args.data}`), beside the mean nominal-train "
-             "gaps: mean absolute error and the lane-safety rule's decision on the prediction.", "",
+    title = (f"Learned gap reading on dataset scenes no update read (`{args.data}`), beside the mean nominal-train "
+             "gaps: mean absolute error and the lane-safety rule's decision on the prediction.")
+    lines = [title, "",
              "    .venv/bin/python experiments/e2e_finetune/gap_reading.py " + " ".join(map(str, args.checkpoints)), ""]
     header = None
     for split in args.splits:
