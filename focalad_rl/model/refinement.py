@@ -337,9 +337,11 @@ class PlanRefinement(nn.Module):
                 raise ValueError(f"PlanRefinement({flag}=True) needs {key!r} in its inputs "
                                  "(distribution(outputs, scene) computes it from the scene)")
             parts.append(readings[key].to(own[0].dtype))
-        own_input = torch.cat(own, dim=-1)
-        predicted = self.gap_net(own_input).detach() if self.learned_gaps else None  # PPO never reshapes its meaning
-        parts += [*own[1:], *([predicted] if self.learned_gaps else [])]
+        parts += own[1:]
+        predicted = None
+        if self.learned_gaps:  # read detached: PPO never reshapes what the prediction means
+            predicted = self.gap_net(torch.cat(own, dim=-1)).detach()
+            parts.append(predicted)
         raw = self.net(torch.cat(parts, dim=-1))
         r, kp = len(self.dims), self.plan_modes
         mean, logits = raw[..., :r], plan_logits + raw[..., r:r + kp]
