@@ -19,8 +19,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from multiprocessing.pool import Pool
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +69,7 @@ class AdversaryPool:
         self.duration = float(duration)
         self.entries: list[dict[str, Any]] = []
         self.refreshes: list[dict[str, Any]] = []
-        self._executor: ProcessPoolExecutor | None = None
+        self._executor: Pool | None = None
         self._pending = None  # (future, iteration, start time, blocking seconds) of a background refresh
 
     def env_config(self) -> dict[str, Any]:
@@ -102,12 +102,12 @@ class AdversaryPool:
         it is still mining); :meth:`poll` folds a finished one into the pool."""
         self.poll(wait=True)
         if self._executor is None:  # spawn: a fork of a process running torch threads can deadlock
-            self._executor = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+            self._executor = mp.get_context("spawn").Pool(processes=1)
         start = time.perf_counter()
         snapshot = self._snapshot(model, iteration, extra_modules, meta)
-        future = self._executor.submit(mine_snapshot, snapshot, self.config.scenarios,
-                                       self.base_seeds(len(self.refreshes)), self.config.budget, self.duration,
-                                       self.config.workers, 1)
+        future = self._executor.apply_async(mine_snapshot, (snapshot, self.config.scenarios,
+                                                            self.base_seeds(len(self.refreshes)), self.config.budget,
+                                                            self.duration, self.config.workers, 1))
         self._pending = (future, iteration, start, time.perf_counter() - start)
 
     def poll(self, wait: bool = False) -> dict[str, Any] | None:
@@ -116,18 +116,20 @@ class AdversaryPool:
         if self._pending is None:
             return None
         future, iteration, start, blocking = self._pending
-        if not (wait or future.done()):
+        if not (wait or future.ready()):
             return None
         self._pending = None
         waiting = time.perf_counter()
-        result = future.result()  # a worker's exception surfaces here, in the training process
+        result = future.get()  # a worker's exception surfaces here, in the training process
         blocking += time.perf_counter() - waiting
         return self._integrate(result, iteration, time.perf_counter() - start, blocking)
 
     def close(self) -> None:
-        """Stop the background worker (a refresh in flight is abandoned)."""
+        """Stop the background worker; a refresh in flight is abandoned and its process ended, so a stopped run
+        exits at once instead of waiting for the mining to finish."""
         if self._executor is not None:
-            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor.terminate()
+            self._executor.join()
             self._executor = None
         self._pending = None
 

@@ -4,6 +4,7 @@ files in one line, and a tiny fine-tune refreshes its pool against the current p
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +13,7 @@ import torch
 from conftest import TINY
 
 import focalad_rl.envs  # noqa: F401  (registers the ids)
+from focalad_rl.algos.adversary_pool import AdversaryPool, PoolConfig
 from focalad_rl.checkpoint import save_checkpoint
 from focalad_rl.cli import main
 from focalad_rl.envs.pool_reader import FORMAT, VERSION, PoolReader
@@ -108,3 +110,16 @@ def test_tiny_finetune_refreshes_its_pool_against_the_current_policy(tmp_path, b
     assert (run / "pool" / "policy-2" / "model.safetensors").is_file()
     if background:  # the refreshes after each batch mined in a spawned process: training waited only to snapshot
         assert all(h["pool_blocking_s"] < h["pool_refresh_s"] for h in history[1:])
+
+
+def test_closing_the_pool_ends_a_refresh_in_flight(tmp_path):
+    """A stopped run (SIGINT/SIGTERM) closes its pool: the background miner is ended, not waited for."""
+    torch.manual_seed(0)
+    config = PoolConfig(enabled=True, background=True, base_seeds=8, budget=64, scenarios=["sudden-brake"])
+    pool = AdversaryPool(config, tmp_path / "pool", duration=15.0, env_id="focalad/adversarial-v0")
+    before = set(mp.active_children())
+    pool.refresh_in_background(FocalAD(TINY), iteration=0, meta={"command": "test"})
+    workers = [w for w in mp.active_children() if w not in before]
+    assert workers and all(w.is_alive() for w in workers)  # 8 bases x 64 draws of 15 s: minutes of mining left
+    pool.close()
+    assert not any(w.is_alive() for w in workers) and pool.poll() is None
