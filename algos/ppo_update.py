@@ -151,10 +151,10 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                     loss = loss + actor_terms["bc"]
                     terms.update({f"bc_{k}": bc[k].detach() for k in ("total", "plan", "motion", "fla", "score")})
                 if ac.refinement.learned_gaps and ppo.gap_coeff > 0:  # the scene's gaps: a target, never an input
-                    error = ac.refinement.predicted_gaps(policy_inputs) - minibatch[GAP_KEY].to(ratio.dtype)
-                    actor_terms["gaps"] = ppo.gap_coeff * nn.functional.smooth_l1_loss(error, torch.zeros_like(error))
+                    predicted, true = ac.refinement.predicted_gaps(policy_inputs), minibatch[GAP_KEY].to(ratio.dtype)
+                    actor_terms["gaps"] = ppo.gap_coeff * nn.functional.smooth_l1_loss(predicted, true)
                     loss = loss + actor_terms["gaps"]
-                    terms["gap_abs_error"] = error.detach().abs().mean()
+                    terms["gap_abs_error"] = (predicted.detach() - true).abs().mean()
                 if not first_step:  # which term drives the actor: gradient norm of each, once per update
                     first_step = _term_gradient_norms(actor_params, **actor_terms)
                     first_step["first_ratio_max_dev"] = float((ratio.detach() - 1).abs().max())

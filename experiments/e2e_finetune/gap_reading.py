@@ -30,15 +30,20 @@ COLUMNS = [(lane, side, what) for lane, _ in GAP_LANES for side in ("front", "re
 SCALES = torch.tensor([GAP_SCALE if what == "gap" else RELATIVE_SPEED_SCALE for *_, what in COLUMNS])
 
 
+def load(checkpoint: Path):
+    """(FocalAD, its refinement head) of a checkpoint whose head has a learned gap reading."""
+    model, info, extra = load_checkpoint(checkpoint)
+    head = load_refinement(model, info, extra)
+    if head is None or not head.learned_gaps:
+        raise SystemExit(f"{checkpoint}: its head has no learned gap reading (ppo.head.learned_gaps)")
+    return model, head
+
+
 @torch.no_grad()
-def readings(checkpoint: Path | None, scenes) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(predicted [N, 12] or None for no checkpoint, true [N, 12], lane_available [N, 3]) over ``scenes``."""
-    model, head = None, None
-    if checkpoint is not None:
-        model, info, extra = load_checkpoint(checkpoint)
-        head = load_refinement(model, info, extra)
-        if head is None or not head.learned_gaps:
-            raise SystemExit(f"{checkpoint}: its head has no learned gap reading (ppo.head.learned_gaps)")
+def readings(network, scenes) -> tuple[torch.Tensor | None, torch.Tensor, torch.Tensor]:
+    """(predicted [N, 12] or None without a ``network`` (model, head), true [N, 12], lane_available [N, 3])
+    over ``scenes``."""
+    model, head = network if network is not None else (None, None)
     predicted, true, available = [], [], []
     for start in range(0, len(scenes), CHUNK):
         batch = scenes[torch.arange(start, min(start + CHUNK, len(scenes)))]
@@ -85,14 +90,15 @@ def main() -> None:
     lines = [title, "",
              "    .venv/bin/python experiments/e2e_finetune/gap_reading.py " + " ".join(map(str, args.checkpoints)), ""]
     header = None
+    networks = {checkpoint.name: load(checkpoint) for checkpoint in args.checkpoints}
     for split in args.splits:
         scenes = open_split(args.data, split)
         rows = []
         _, true, available = readings(None, scenes)
         rows.append(("mean nominal-train gaps", scores(mean_gaps.expand_as(true), true, available)))
-        for checkpoint in args.checkpoints:
-            predicted, true, available = readings(checkpoint, scenes)
-            rows.append((checkpoint.name, scores(predicted, true, available)))
+        for name, network in networks.items():
+            predicted, _, _ = readings(network, scenes)
+            rows.append((name, scores(predicted, true, available)))
         header = header or list(rows[0][1])
         lines += [f"#### {split} ({len(scenes)} scenes)", "", "| reading | " + " | ".join(header) + " |",
                   "|---|" + "---:|" * len(header)]
