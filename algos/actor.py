@@ -32,6 +32,7 @@ from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, gum
 from focalad_rl.model.executed_segment import ExecutedSegmentDistribution
 from focalad_rl.model.head_spec import ALL_PARTS, HeadSpec
 from focalad_rl.model.refinement import (
+    AGENT_KEYS,
     FEATURE_KEYS,
     MOTION_KEY,
     SCENE_INPUTS,
@@ -44,7 +45,7 @@ from focalad_rl.model.refinement import (
 SCENE_KEYS = S.OBSERVATION_KEYS
 #: backbone outputs (and the lanes beside the ego and their gaps, from the scene) stored in the batch at collection,
 #: reused by the update
-CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, *TOKEN_KEYS, MOTION_KEY, *SCENE_INPUTS)
+CACHED_KEYS = ("plan_traj", "plan_logits", *FEATURE_KEYS, *TOKEN_KEYS, MOTION_KEY, *AGENT_KEYS, *SCENE_INPUTS)
 CHOICE_KEY = "choice"  # [.., 1 + R]: plan mode, refinement — what PPO's log-prob scores
 LOG_PROB_KEY = "choice_log_prob"
 ACTION_KEY = "action"  # [.., 12]: the waypoints the env executes

@@ -86,6 +86,11 @@ class PPOConfig:
                              doc="weight of the learned gap reading's smooth-L1 regression on the batch's true "
                                  "gaps (head.learned_gaps), added to every actor step; reaches the gap net and "
                                  "the backbone parts that learn, never the head's policy layers; 0: off")
+    gap_grad_norm: float = param(0.0, low=0.0, high=1e6,
+                                 doc="> 0: clip the gap regression's gradient (gap net and learning backbone "
+                                     "together) to this norm on its own, then add it to the clipped policy "
+                                     "gradients, so the policy term's larger gradient cannot swamp it in the "
+                                     "backbone; 0: it is clipped inside the head's and the backbone's groups")
     gamma: float = param(0.99, low=0.0, high=1.0,
                          doc="discount per 0.5 s decision: ~50 s horizon, longer than any episode")
     gae_lambda: float = param(0.95, low=0.0, high=1.0, doc="standard GAE bias/variance trade-off")

@@ -7,7 +7,9 @@ Per minibatch: the clipped surrogate on log π(choice) — the executed mode and
 entropy bonus, plus ``kl_coeff`` · KL to the pretrained policy, plus the anchor and the imitation term when on,
 plus ``gap_coeff`` · the learned gap reading's regression on the minibatch's true gaps (a head with
 ``learned_gaps``), plus the L2 value loss; one backward, then the head's, the learning backbone's and the critic's gradients
-clipped *separately* (one shared norm lets the critic's or the backbone's swamp the head's). With the backbone
+clipped *separately* (one shared norm lets the critic's or the backbone's swamp the head's). With
+``ppo.gap_grad_norm`` > 0 the gap regression is a fourth group: its gradient is taken on its own, clipped to that
+norm and added after the others are clipped. With the backbone
 frozen every term reads the outputs cached in the batch; with backbone parts learning the policy terms run
 FocalAD on the minibatch's scenes (eval mode, so an unchanged policy's ratio is 1: ``first_ratio_max_dev``
 measures it on the update's first minibatch), and the prior reads the frozen network's outputs cached per batch.
@@ -121,6 +123,7 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
             loss_critic = 0.5 * (ac.value(minibatch) - minibatch["value_target"]).square().mean()
             loss = loss_critic
             terms = {"loss_critic": loss_critic.detach()}
+            gap_term = None
 
             if inputs.train_actor:
                 # actor: clipped surrogate over the executed choice, entropy, KL to the pretrained policy
@@ -152,8 +155,9 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                     terms.update({f"bc_{k}": bc[k].detach() for k in ("total", "plan", "motion", "fla", "score")})
                 if ac.refinement.learned_gaps and ppo.gap_coeff > 0:  # the scene's gaps: a target, never an input
                     predicted, true = ac.refinement.predicted_gaps(policy_inputs), minibatch[GAP_KEY].to(ratio.dtype)
-                    actor_terms["gaps"] = ppo.gap_coeff * nn.functional.smooth_l1_loss(predicted, true)
-                    loss = loss + actor_terms["gaps"]
+                    gap_term = actor_terms["gaps"] = ppo.gap_coeff * nn.functional.smooth_l1_loss(predicted, true)
+                    if ppo.gap_grad_norm <= 0:
+                        loss = loss + gap_term
                     terms["gap_abs_error"] = (predicted.detach() - true).abs().mean()
                 if not first_step:  # which term drives the actor: gradient norm of each, once per update
                     first_step = _term_gradient_norms(actor_params, **actor_terms)
@@ -167,11 +171,19 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                 inputs.faults.fault("loss")  # never let a NaN reach the weights
                 continue
             inputs.optimizer.zero_grad(set_to_none=True)
+            gap_group = None
+            if gap_term is not None and ppo.gap_grad_norm > 0:  # its own group: taken before the shared backward
+                gap_params = [p for p in ac.refinement.gap_net.parameters() if p.requires_grad] + backbone_params
+                gap_group = gap_params, torch.autograd.grad(gap_term, gap_params, retain_graph=True,
+                                                            allow_unused=True)
             loss.backward()
             part_norms = _part_gradient_norms(ac) if backbone_params else {}
             actor_ok, actor_norm = finite_gradients(head_params, ppo.max_grad_norm_actor)
             backbone_ok, backbone_norm = finite_gradients(backbone_params, ppo.max_grad_norm_backbone)
             critic_ok, critic_norm = finite_gradients(critic_params, ppo.max_grad_norm_critic)
+            if gap_group is not None:
+                gap_ok, part_norms["grad_norm_gap_group"] = _add_clipped(*gap_group, ppo.gap_grad_norm)
+                actor_ok = actor_ok and gap_ok
             if not (actor_ok and backbone_ok and critic_ok):
                 inputs.optimizer.zero_grad(set_to_none=True)  # a finite loss can still back-propagate inf * 0
                 inputs.faults.fault("grad")
@@ -191,6 +203,19 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
 def _policy_inputs(ac: FocalADActorCritic, states: TensorDictBase):
     """What the policy reads at ``states``: the live backbone's outputs when it learns, else the cached ones."""
     return ac.features(states) if ac.backbone_learns else states
+
+
+def _add_clipped(params: list[torch.nn.Parameter], grads, max_norm: float) -> tuple[bool, float]:
+    """Add ``grads`` (one per param, None where unused), scaled to norm ≤ ``max_norm``, into ``params``' .grad;
+    (finite?, pre-clip norm)."""
+    pairs = [(p, g) for p, g in zip(params, grads, strict=True) if g is not None]
+    norm = torch.sqrt(sum((g.square().sum() for _, g in pairs), torch.tensor(0.0)))
+    if not torch.isfinite(norm):
+        return False, float(norm)
+    scale = min(1.0, max_norm / (float(norm) + 1e-6))
+    for p, g in pairs:
+        p.grad = g * scale if p.grad is None else p.grad + g * scale
+    return True, float(norm)
 
 
 def _part_gradient_norms(ac: FocalADActorCritic) -> dict[str, float]:

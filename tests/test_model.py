@@ -65,12 +65,21 @@ def test_output_keys_shapes_and_dtypes():
     expected = {"plan_traj": (b, 6, PLAN_STEPS, 2), "plan_logits": (b, 6), "motion_traj": (b, n, 6, MOTION_STEPS, 2),
                 "motion_logits": (b, n, 6), "scores": (b, n), "topk_index": (b, k), "topk_valid": (b, k),
                 "alpha": (b, k), "h_ego_prime": (b, d), "c_ego": (b, d), "topk_aggregate": (b, d),
-                "topk_tokens": (b, k, d), "topk_motion": (b, k, MOTION_STEPS, 2), "ego_feature": (b, d)}
+                "topk_tokens": (b, k, d), "topk_motion": (b, k, MOTION_STEPS, 2), "ego_feature": (b, d),
+                "agent_features": (b, n, d), "agents_present": (b, n), "agent_motion": (b, n, MOTION_STEPS, 2)}
     assert set(out.keys()) == set(OUTPUT_KEYS) == set(expected)
     assert out.batch_size == torch.Size([3])
     for key, shape in expected.items():
         assert tuple(out[key].shape) == shape, key
     assert out["topk_index"].dtype == torch.int64 and out["topk_valid"].dtype == torch.bool
+    assert out["agents_present"].dtype == torch.bool
+    present = out["agents_present"]
+    assert torch.equal(present, make_scene(batch=3)["agents_valid"][..., -1].bool()) and (~present).any()
+    assert torch.all(out["agent_features"][~present] == 0) and torch.all(out["agent_motion"][~present] == 0)
+    # the top-k picks' motion is their rows of every agent's likeliest motion
+    picks = out["topk_index"][..., None, None].expand(-1, -1, MOTION_STEPS, 2)
+    assert torch.equal(out["topk_motion"], out["agent_motion"].gather(1, picks)
+                       * out["topk_valid"][..., None, None].float())
     assert all(torch.isfinite(out[key]).all() for key in expected if out[key].is_floating_point())
     assert d == cfg.hidden_dim
 

@@ -280,6 +280,7 @@ def test_actor_parameters_leave_log_std_and_the_frozen_backbone_out():
     ac.train()
     assert ac.refinement.training and not ac.model.training  # dropout stays off in the backbone
     assert set(CACHED_KEYS) == {"plan_traj", "plan_logits", *FEATURE_KEYS, "topk_tokens", "topk_valid", "topk_motion",
+                                "agent_features", "agents_present", "agent_motion",
                                 LANE_KEY, GAP_KEY, CUT_IN_KEY, REACH_KEY}
 
 

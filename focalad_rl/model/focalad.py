@@ -14,7 +14,8 @@ from focalad_rl.model.encoder import SceneEncoder
 
 #: keys of FocalAD's output TensorDict (batch_size = the scene's)
 OUTPUT_KEYS = ("plan_traj", "plan_logits", "motion_traj", "motion_logits", "scores", "topk_index", "topk_valid",
-               "alpha", "h_ego_prime", "c_ego", "topk_aggregate", "topk_tokens", "topk_motion", "ego_feature")
+               "alpha", "h_ego_prime", "c_ego", "topk_aggregate", "topk_tokens", "topk_motion", "ego_feature",
+               "agent_features", "agents_present", "agent_motion")
 
 
 class FocalAD(nn.Module):
@@ -39,6 +40,10 @@ class FocalAD(nn.Module):
     topk_tokens     [B, k, D]          h_i^N of the top-k agents, best first (0 for padding picks)
     topk_motion     [B, k, 12, 2]      the top-k agents' most likely motion mode, as motion_traj (0 for padding)
     ego_feature     [B, D]             the encoder's ego token
+    agent_features  [B, N, D]          every agent's feature: ELAI's enhanced h^N (the encoder's token without
+                                       ELAI); 0 for agents absent from the current frame
+    agents_present  [B, N] bool        agent present in the current frame (ELAI's candidates)
+    agent_motion    [B, N, 12, 2]      every agent's most likely motion mode, as motion_traj (0 for absent agents)
     ==============  =================  ================================================================
 
     With ``use_elai=False`` (the no-ELAI baseline) the queries are not refined and the ELAI fields are
@@ -81,13 +86,19 @@ class FocalAD(nn.Module):
             extras = {"scores": elai.scores, "topk_index": elai.topk_index, "topk_valid": elai.topk_valid,
                       "alpha": elai.alpha, "h_ego_prime": elai.h_ego_prime, "c_ego": elai.c_ego,
                       "topk_aggregate": elai.topk_aggregate, "topk_tokens": topk_tokens(elai)}
+            agent_features = elai.h_enc
         else:
             extras = self._placeholders(present, enc.ego)
+            agent_features = enc.tokens[:, 1:]
+        agent_features = agent_features * present.unsqueeze(-1).to(agent_features.dtype)
         traj = self.planner(q_motion, q_plan, enc, agents_now, ego_now, ego_status)
-        motion = topk_motion(traj.motion_traj, traj.motion_logits, extras["topk_index"], extras["topk_valid"])
+        likeliest = likeliest_motion(traj.motion_traj, traj.motion_logits) * present[..., None, None].to(
+            traj.motion_traj.dtype)
+        motion = topk_motion(likeliest, extras["topk_index"], extras["topk_valid"])
         out = TensorDict({"plan_traj": traj.plan_traj, "plan_logits": traj.plan_logits,
                           "motion_traj": traj.motion_traj, "motion_logits": traj.motion_logits,
-                          **extras, "topk_motion": motion, "ego_feature": enc.ego}, batch_size=scene.batch_size)
+                          **extras, "topk_motion": motion, "ego_feature": enc.ego,
+                          "agent_features": agent_features, "agents_present": present, "agent_motion": likeliest}, batch_size=scene.batch_size)
         return out if len(batch_size) == 1 else out.reshape(batch_size)
 
     def _placeholders(self, present: torch.Tensor, ego_feature: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -108,13 +119,17 @@ def topk_tokens(elai: ELAIOutput) -> torch.Tensor:
     return elai.h_enc.gather(1, index) * elai.topk_valid.unsqueeze(-1).to(elai.h_enc.dtype)
 
 
-def topk_motion(motion_traj: torch.Tensor, motion_logits: torch.Tensor, topk_index: torch.Tensor,
-                topk_valid: torch.Tensor) -> torch.Tensor:
-    """[B, k, T, 2]: the most likely mode of motion_traj [B, N, Km, T, 2] (by motion_logits [B, N, Km]) for the
-    slots topk_index [B, k], best first, zeroed where topk_valid [B, k] is false (m, ego frame)."""
+def likeliest_motion(motion_traj: torch.Tensor, motion_logits: torch.Tensor) -> torch.Tensor:
+    """[B, N, T, 2]: the most likely mode of motion_traj [B, N, Km, T, 2] by motion_logits [B, N, Km] (m, ego
+    frame)."""
     best = motion_logits.argmax(-1, keepdim=True)  # [B, N, 1]
     modes = best[..., None, None].expand(*best.shape, *motion_traj.shape[-2:])
-    likeliest = motion_traj.gather(2, modes).squeeze(2)  # [B, N, T, 2]
+    return motion_traj.gather(2, modes).squeeze(2)
+
+
+def topk_motion(likeliest: torch.Tensor, topk_index: torch.Tensor, topk_valid: torch.Tensor) -> torch.Tensor:
+    """[B, k, T, 2]: the rows of likeliest [B, N, T, 2] (:func:`likeliest_motion`) for the slots topk_index
+    [B, k], best first, zeroed where topk_valid [B, k] is false (m, ego frame)."""
     index = topk_index[..., None, None].expand(*topk_index.shape, *likeliest.shape[-2:])
     return likeliest.gather(1, index) * topk_valid[..., None, None].to(likeliest.dtype)
 

@@ -64,6 +64,10 @@ class HeadSpec:
                                           "behind in the ego's and the next lanes (what gap_features reads) from "
                                           "FocalAD's outputs alone, regressed on the true gaps of the training "
                                           "batch (ppo.gap_coeff); the head reads the prediction: scene-only")
+    lane_query: bool = param(False, doc="with learned_gaps: the gap reading looks at every agent FocalAD encodes, "
+                                        "not at the head's inputs: one learned query per lane and side attends over "
+                                        "all present agents' features (ELAI's h^N) and their likeliest positions at "
+                                        "0.5 s and 1 s (model.lane_query.LaneQuery); still scene-only")
     lane_safety: bool = param(False, doc="hand-written rule: with lane_change, mask a change into a lane whose "
                                          "nearest car ahead or behind is closer than 5 m plus 1 s / 2 s of its "
                                          "closing speed (refinement.safe_lanes; of the predicted gaps with "
@@ -88,6 +92,8 @@ class HeadSpec:
             raise ConfigError("head: lane_safety=true masks lane changes, so it needs lane_change=true")
         if self.learned_gaps and self.gap_features:
             raise ConfigError("head: learned_gaps=true predicts the gaps that gap_features=true reads: choose one")
+        if self.lane_query and not self.learned_gaps:
+            raise ConfigError("head: lane_query=true is a way to read the learned gaps, so it needs learned_gaps=true")
         if not self.train or len(set(self.train)) != len(self.train):
             raise ConfigError(f"head: train={self.train} must name distinct parts of "
                               f"{', '.join((*TRAINABLE_PARTS, ALL_PARTS))}")

@@ -55,6 +55,7 @@ from focalad_rl.lane_relation import (
 from focalad_rl.model.executed_distribution import ExecutedPlanDistribution, executed_kl
 from focalad_rl.model.executed_segment import SEGMENT, ExecutedSegmentDistribution, segment_kl
 from focalad_rl.model.head_spec import REFINEMENT_BOUNDS, REFINEMENT_DIMS, HeadSpec
+from focalad_rl.model.lane_query import NUM_SLOTS, LaneQuery
 
 #: the backbone outputs the head (and the PPO critic) read, each [..., D]
 FEATURE_KEYS = ("h_ego_prime", "c_ego", "topk_aggregate", "ego_feature")
@@ -63,6 +64,9 @@ TOKEN_KEYS = ("topk_tokens", "topk_valid")
 #: the backbone output a head with ``agent_motion`` also reads (with ``topk_valid``): [..., k, 12, 2], m
 MOTION_KEY = "topk_motion"
 MOTION_READ_STEPS = S.PLAN_STEPS  # the head reads the picks' motion over the plan's horizon (0.5 … 3 s)
+#: the backbone outputs a ``lane_query`` gap reading attends over: [..., N, D], [..., N] bool, [..., N, 12, 2] m
+AGENT_KEYS = ("agent_features", "agents_present", "agent_motion")
+QUERY_MOTION_STEPS = 2  # a lane query reads each agent's likeliest position at 0.5 s and 1 s
 LOG_STD_BOUNDS = (-5.0, 2.0)  # log of the refinement's units: entropy bonuses cannot blow σ up
 PLAN_SCALE = 30.0  # m: plan coordinates enter the head divided by this (a 3 s plan at 10 m/s is ~1)
 _TIMES = tuple(S.POLICY_DT * (i + 1) for i in range(S.PLAN_STEPS))  # s: 0.5 … 3.0
@@ -254,6 +258,19 @@ READ_OPTIONS = (("gap_features", GAP_KEY, NUM_GAP_FEATURES), ("cut_in_features",
                 ("reach_features", REACH_KEY, NUM_REACH_FEATURES))
 
 
+class LaneQueryGaps(nn.Module):
+    """The ``lane_query`` gap net: a :class:`~focalad_rl.model.lane_query.LaneQuery` over every agent's memory row,
+    then (gap, closing) per slot. ``forward(memory [..., N, F], present [..., N])`` → [..., 12]."""
+
+    def __init__(self, memory_dim: int, hidden_dim: int):
+        super().__init__()
+        self.query = LaneQuery(memory_dim, hidden_dim)
+        self.out = nn.Linear(hidden_dim, NUM_GAP_FEATURES // NUM_SLOTS)
+
+    def forward(self, memory: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+        return self.out(self.query(memory, present)).flatten(-2)
+
+
 class PlanRefinement(nn.Module):
     """The refinement policy head.
 
@@ -273,11 +290,14 @@ class PlanRefinement(nn.Module):
             ``learned_gaps`` adds a gap net that predicts those gaps from FocalAD's outputs alone
             (:meth:`predicted_gaps`, trained by the update's regression on the batch's true gaps); the head reads
             the prediction detached (PPO does not reshape what it means) after every other input, and a
-            ``lane_safety`` mask then reads it instead of the scene's gaps.
+            ``lane_safety`` mask then reads it instead of the scene's gaps. With ``lane_query`` the gap net is a
+            :class:`LaneQueryGaps` over every present agent (:data:`AGENT_KEYS`) instead of an MLP on the head's
+            inputs.
 
     ``forward(plan_traj [..., Kp, 6, 2], plan_logits [..., Kp], *features [..., D] in FEATURE_KEYS order,
     lane_available=[..., 3] or None, topk_tokens=[..., k, D] and topk_valid=[..., k] with agent_tokens,
-    topk_motion=[..., k, 12, 2] (and topk_valid) with agent_motion, and one
+    topk_motion=[..., k, 12, 2] (and topk_valid) with agent_motion, agent_features=[..., N, D],
+    agents_present=[..., N] and agent_motion=[..., N, 12, 2] with lane_query, and one
     keyword per reading the head has: lane_gaps=[..., 12], lane_cut_ins=[..., 8], lane_reach=[..., 5])`` returns (mean [..., R], logits [..., Kp·L], log_std [R]),
     L = 3 with lane changes, else 1.
     """
@@ -304,7 +324,10 @@ class PlanRefinement(nn.Module):
         inputs = own + sum(size for _, _, size in self.readings) + NUM_GAP_FEATURES * self.learned_gaps
         outputs = len(self.dims) + self.plan_modes + (self.lanes if self.lane_change else 0)
         hidden_dim = self.hidden_dim
-        if self.learned_gaps:  # reads what the head reads of FocalAD, nothing of the scene
+        self.lane_query = bool(spec.lane_query)
+        if self.lane_query:  # reads every agent FocalAD encodes, nothing of the scene
+            self.gap_net = LaneQueryGaps(feature_dim + 2 * QUERY_MOTION_STEPS, hidden_dim)
+        elif self.learned_gaps:  # reads what the head reads of FocalAD, nothing of the scene
             self.gap_net = nn.Sequential(nn.Linear(own, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
                                          nn.Tanh(), nn.Linear(hidden_dim, NUM_GAP_FEATURES))
         self.net = nn.Sequential(nn.Linear(inputs, hidden_dim), nn.Tanh(), nn.Linear(hidden_dim, hidden_dim),
@@ -325,7 +348,8 @@ class PlanRefinement(nn.Module):
     def forward(self, plan_traj: torch.Tensor, plan_logits: torch.Tensor, *features: torch.Tensor,
                 lane_available: torch.Tensor | None = None, topk_tokens: torch.Tensor | None = None,
                 topk_valid: torch.Tensor | None = None, topk_motion: torch.Tensor | None = None,
-                **readings: torch.Tensor | None
+                agent_features: torch.Tensor | None = None, agents_present: torch.Tensor | None = None,
+                agent_motion: torch.Tensor | None = None, **readings: torch.Tensor | None
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         unknown = set(readings) - {key for _, key, _ in READ_OPTIONS}
         if unknown:
@@ -340,7 +364,7 @@ class PlanRefinement(nn.Module):
         parts += own[1:]
         predicted = None
         if self.learned_gaps:  # read detached: PPO never reshapes what the prediction means
-            predicted = self.gap_net(torch.cat(own, dim=-1)).detach()
+            predicted = self._gaps(own, agent_features, agents_present, agent_motion).detach()
             parts.append(predicted)
         raw = self.net(torch.cat(parts, dim=-1))
         r, kp = len(self.dims), self.plan_modes
@@ -390,9 +414,21 @@ class PlanRefinement(nn.Module):
         differentiable in the gap net and in whatever of the backbone produced ``outputs``."""
         if not self.learned_gaps:
             raise ValueError("PlanRefinement.predicted_gaps needs a head built with learned_gaps=True")
+        if self.lane_query:
+            return self._gaps(None, *(outputs[k] for k in AGENT_KEYS))
         picks = (outputs.get(k, None) for k in (*TOKEN_KEYS, MOTION_KEY))
         own = self._own_inputs(outputs["plan_traj"], [outputs[k] for k in FEATURE_KEYS], *picks)
-        return self.gap_net(torch.cat(own, dim=-1))
+        return self._gaps(own, None, None, None)
+
+    def _gaps(self, own: list[torch.Tensor] | None, agent_features: torch.Tensor | None,
+              agents_present: torch.Tensor | None, agent_motion: torch.Tensor | None) -> torch.Tensor:
+        """[..., 12] the gap net's reading: of the head's own inputs, or (lane_query) of every agent."""
+        if not self.lane_query:
+            return self.gap_net(torch.cat(own, dim=-1))
+        if agent_features is None or agents_present is None or agent_motion is None:
+            raise ValueError(f"PlanRefinement(lane_query=True) needs {AGENT_KEYS} in its inputs")
+        positions = agent_motion[..., :QUERY_MOTION_STEPS, :].flatten(-2) / PLAN_SCALE
+        return self.gap_net(torch.cat([agent_features, positions], dim=-1), agents_present)
 
     def distribution(self, outputs, scene=None) -> ExecutedPlanDistribution | ExecutedSegmentDistribution:
         """The policy at the backbone ``outputs`` (a mapping with plan_traj, plan_logits, FEATURE_KEYS and the
@@ -406,6 +442,8 @@ class PlanRefinement(nn.Module):
             extra.update({k: outputs[k] for k in TOKEN_KEYS})
         if self.motion_k:
             extra.update({MOTION_KEY: outputs[MOTION_KEY], "topk_valid": outputs["topk_valid"]})
+        if self.lane_query:
+            extra.update({k: outputs[k] for k in AGENT_KEYS})
         plan_traj = outputs["plan_traj"]
         mean, logits, log_std = self(plan_traj, outputs["plan_logits"], *(outputs[k] for k in FEATURE_KEYS), **extra)
         if self.spec.action == "executed":
