@@ -23,7 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 
 from focalad_rl.algos.actor import backbone_outputs
 from focalad_rl.model import FocalAD
-from focalad_rl.model.refinement import PlanRefinement, policy_kl
+from focalad_rl.model.refinement import PlanRefinement, allowed_lanes, policy_kl
 
 PRIOR_KEY = "prior"  # the batch's sub-TensorDict of the frozen network's outputs (when the backbone learns)
 PRIOR_CHUNK = 1024  # scenes per no-grad pass of the frozen network
@@ -54,7 +54,15 @@ class RefinementPrior:
            mean_std: float | None = None) -> torch.Tensor:
         """[batch] KL(policy ‖ prior) at the states of ``cached`` (the frozen network's outputs: ``td["prior"]``
         when the backbone learns, the batch itself otherwise), nats; differentiable in ``policy`` (``mean_std``:
-        see :func:`~focalad_rl.model.executed_distribution.executed_kl`)."""
+        see :func:`~focalad_rl.model.executed_distribution.executed_kl`).
+
+        A head whose lane-safety mask reads its own learned gaps offers the prior the policy's lanes: the prior's
+        gap net is the untrained one (it reads every lane as occupied), and a prior with no mass where the policy
+        has some makes the KL about 1e4 nats per unit of that mass, which drives every lane change out."""
+        if self.head.lane_safety and self.head.learned_gaps:
+            with torch.no_grad():
+                prior = self.head.distribution(cached, lane_mask=allowed_lanes(policy).detach())
+            return policy_kl(policy, prior, mean_std)
         return policy_kl(policy, self.distribution(cached), mean_std)
 
     @torch.no_grad()

@@ -17,11 +17,12 @@ from test_trainable_parts import collect, one_step_ppo, save_and_check_it_acts_a
 
 from focalad_rl.algos.actor import CHOICE_KEY, LOG_PROB_KEY, make_actor_critic
 from focalad_rl.algos.ppo_update import ppo_update
+from focalad_rl.algos.prior import RefinementPrior
 from focalad_rl.config import ConfigError
-from focalad_rl.lane_relation import MAX_GAP
+from focalad_rl.lane_relation import GAP_NAMES, MAX_GAP
 from focalad_rl.model import FocalAD
 from focalad_rl.model.head_spec import HeadSpec
-from focalad_rl.model.refinement import AGENT_KEYS, GAP_KEY, LANE_OPTIONS
+from focalad_rl.model.refinement import AGENT_KEYS, GAP_KEY, LANE_OPTIONS, policy_kl
 
 READINGS = [False, True]  # lane_query: the MLP on the head's inputs, the LaneQuery over every agent
 
@@ -129,6 +130,26 @@ def test_the_head_reads_the_prediction_and_a_safety_mask_reads_it_instead_of_the
         before = head.distribution(scene_gaps_gone).logits.clone()
         last.bias.fill_(1.0)
         assert float((head.distribution(scene_gaps_gone).logits - before).abs().max()) > 1e-6
+
+
+def test_a_mask_on_learned_gaps_offers_the_prior_the_policy_s_lanes(collected):
+    batch, _ = collected
+    ac = gap_actor(("head",), lane_safety=True)
+    head = ac.refinement
+    prior = RefinementPrior(head)
+    empty = torch.tensor([MAX_GAP, 0.0] * (len(GAP_NAMES) // 2))
+    with torch.no_grad():  # the prior's gap net reads every lane as touching (shut), the trained one as empty (open)
+        last_layer(prior.head).weight.zero_()
+        last_layer(prior.head).bias.zero_()
+        last_layer(head).weight.zero_()
+        last_layer(head).bias.copy_(empty)
+        policy = head.distribution(batch)
+        changes = lane_probs(head, batch)[:, 1:].sum(-1)
+        assert float(changes.max()) > 0.01  # the policy offers lane changes
+        own_mask = policy_kl(policy, prior.distribution(batch))
+        assert float(own_mask.max()) > 100  # the prior's own mask would cost ~1e4 nats per unit of change mass
+        # same policy layers, the prior on the policy's lanes: nothing to pay
+        assert float(prior.kl(policy, batch).abs().max()) < 1e-5
 
 
 @pytest.mark.parametrize("lane_query", READINGS)

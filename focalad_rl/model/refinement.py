@@ -92,6 +92,11 @@ SAFE_FRONT_TIME = 1.0  # s of the ego's closing speed on the car it would follow
 _MASKED_LOGIT = -1.0e4  # finite, so entropy and KL stay finite: exp() of it is exactly 0 in float32
 
 
+def allowed_lanes(policy) -> torch.Tensor:
+    """[..., 3] bool: the lanes (keep, left, right) a lane-change policy offers any probability."""
+    return policy.logits.unflatten(-1, (-1, len(LANE_OPTIONS)))[..., 0, :] > _MASKED_LOGIT / 2
+
+
 def policy_kl(p, q, mean_std: float | None = None) -> torch.Tensor:
     """[...] closed-form KL(p ‖ q) of two policies of the same kind (refinement or executed segment)."""
     if isinstance(p, ExecutedSegmentDistribution):
@@ -349,7 +354,8 @@ class PlanRefinement(nn.Module):
                 lane_available: torch.Tensor | None = None, topk_tokens: torch.Tensor | None = None,
                 topk_valid: torch.Tensor | None = None, topk_motion: torch.Tensor | None = None,
                 agent_features: torch.Tensor | None = None, agents_present: torch.Tensor | None = None,
-                agent_motion: torch.Tensor | None = None, **readings: torch.Tensor | None
+                agent_motion: torch.Tensor | None = None, lane_mask: torch.Tensor | None = None,
+                **readings: torch.Tensor | None
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         unknown = set(readings) - {key for _, key, _ in READ_OPTIONS}
         if unknown:
@@ -374,7 +380,9 @@ class PlanRefinement(nn.Module):
                 raise ValueError(f"PlanRefinement(lane_change=True) needs {LANE_KEY!r} in its inputs "
                                  "(distribution(outputs, scene) reads it from the scene's map)")
             allowed = lane_available.bool()
-            if self.lane_safety:
+            if lane_mask is not None:  # another head's choice of lanes (a prior sharing its policy's support)
+                allowed = lane_mask.bool()
+            elif self.lane_safety:
                 gaps = predicted if self.learned_gaps else readings.get(GAP_KEY)
                 if gaps is None:
                     raise ValueError(f"PlanRefinement(lane_safety=True) needs {GAP_KEY!r} in its inputs")
@@ -430,12 +438,14 @@ class PlanRefinement(nn.Module):
         positions = agent_motion[..., :QUERY_MOTION_STEPS, :].flatten(-2) / PLAN_SCALE
         return self.gap_net(torch.cat([agent_features, positions], dim=-1), agents_present)
 
-    def distribution(self, outputs, scene=None) -> ExecutedPlanDistribution | ExecutedSegmentDistribution:
+    def distribution(self, outputs, scene=None, lane_mask: torch.Tensor | None = None
+                     ) -> ExecutedPlanDistribution | ExecutedSegmentDistribution:
         """The policy at the backbone ``outputs`` (a mapping with plan_traj, plan_logits, FEATURE_KEYS and the
         :meth:`scene_keys` this head reads, or else the ``scene`` they are computed from; a head that reads none
         never touches the scene): over the refinement (``spec.action`` refinement) or over the executed segment
-        (executed)."""
-        extra = {}
+        (executed). ``lane_mask`` [..., 3] bool (a lane-change head): offer exactly these lanes instead of the
+        ones the map and this head's mask allow (:func:`allowed_lanes` of another policy)."""
+        extra = {} if lane_mask is None else {"lane_mask": lane_mask}
         for key in self.scene_keys():
             extra[key] = outputs[key] if key in outputs else (None if scene is None else SCENE_INPUTS[key](scene))
         if self.top_k:
