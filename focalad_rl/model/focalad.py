@@ -98,7 +98,8 @@ class FocalAD(nn.Module):
         out = TensorDict({"plan_traj": traj.plan_traj, "plan_logits": traj.plan_logits,
                           "motion_traj": traj.motion_traj, "motion_logits": traj.motion_logits,
                           **extras, "topk_motion": motion, "ego_feature": enc.ego,
-                          "agent_features": agent_features, "agents_present": present, "agent_motion": likeliest}, batch_size=scene.batch_size)
+                          "agent_features": agent_features, "agents_present": present, "agent_motion": likeliest},
+                         batch_size=scene.batch_size)
         return out if len(batch_size) == 1 else out.reshape(batch_size)
 
     def _placeholders(self, present: torch.Tensor, ego_feature: torch.Tensor) -> dict[str, torch.Tensor]:
