@@ -453,7 +453,8 @@ def test_lane_changing_head_starts_at_keep_and_never_picks_a_missing_lane():
     assert head.spec.architecture() == {"refinement": ["acceleration"], "hidden_dim": 16, "lane_change": True,
                                         "lane_change_logit": -3.0, "gap_features": False,
                                         "cut_in_features": False, "reach_features": False, "agent_tokens": False,
-                                        "agent_motion": False, "learned_gaps": False, "lane_safety": False, "action": "refinement"}
+                                        "agent_motion": False, "learned_gaps": False, "lane_query": False, "lane_safety": False,
+                                        "action": "refinement"}
     with pytest.raises(ValueError, match="needs 'lane_available'"):
         head.distribution(head_inputs(batch=3, modes=2))
 
