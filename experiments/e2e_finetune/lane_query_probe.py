@@ -1,7 +1,10 @@
 """Is the side-lane information in FocalAD's features? A probe on a frozen network, before any RL reads it.
 
-    .venv/bin/python experiments/e2e_finetune/lane_query_probe.py pretrained/focalad-highway \
-        [--data data/highway-lapses] [--train-scenes 8192] [--epochs 30] [--out results/lane_query_probe.md]
+    OMP_NUM_THREADS=1 .venv/bin/python experiments/e2e_finetune/lane_query_probe.py pretrained/focalad-highway \
+        [--data data/highway-lapses] [--train-scenes 8192] [--epochs 30] [--motion-steps 2] [--hidden 64] \
+        [--out results/lane_query_probe.md]
+
+The fits do not repeat bit for bit across thread counts: the thread count belongs to the command.
 
 Three readings of the 12 side-lane gap numbers (``lane_relation.side_lane_gaps``), each fitted with the same smooth
 L1 and Adam on nominal-train scenes, scored on adversarial-val and nominal-val as ``gap_reading.py`` scores a
