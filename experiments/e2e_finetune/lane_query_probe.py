@@ -88,10 +88,14 @@ class QueryReading(nn.Module):
         return self.out(self.query(data["memory"][..., :self.width], data["present"])).flatten(-2)
 
 
-def fit(reading: nn.Module, train: dict[str, torch.Tensor], epochs: int, seed: int) -> nn.Module:
+def fit(reading: nn.Module, train: dict[str, torch.Tensor], epochs: int, seed: int, lr: float = 1e-3,
+        decay: bool = False) -> nn.Module:
+    """Adam on smooth L1, minibatches of 256; ``decay``: the step falls linearly to 0 (as PPO's head's does)."""
     generator = torch.Generator().manual_seed(seed)
-    optimizer = torch.optim.Adam(reading.parameters(), lr=1e-3)
+    optimizer = torch.optim.Adam(reading.parameters(), lr=lr)
     n = len(train["true"])
+    steps = epochs * (n // 256)
+    schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda i: 1 - i / steps if decay else 1.0)
     for _ in range(epochs):
         order = torch.randperm(n, generator=generator)
         for start in range(0, n - 255, 256):
@@ -100,6 +104,7 @@ def fit(reading: nn.Module, train: dict[str, torch.Tensor], epochs: int, seed: i
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
+            schedule.step()
     return reading
 
 
@@ -111,6 +116,8 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=30)
     parser.add_argument("--motion-steps", type=int, default=2, help="predicted positions per agent (0.5 s each)")
     parser.add_argument("--hidden", type=int, default=64, help="the lane query's width")
+    parser.add_argument("--lr", type=float, default=1e-3, help="Adam step of every fit")
+    parser.add_argument("--decay", action="store_true", help="the step falls linearly to 0 over the fit")
     parser.add_argument("--splits", nargs="+", default=["adversarial-val", "nominal-val"])
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
@@ -125,12 +132,13 @@ def main() -> None:
                 "lane query": QueryReading(memory_dim, 2 * args.motion_steps, args.hidden),
                 "lane query + motion": QueryReading(memory_dim, 0, args.hidden)}
     for reading in readings.values():
-        fit(reading, train, args.epochs, seed=0)
+        fit(reading, train, args.epochs, seed=0, lr=args.lr, decay=args.decay)
     mean_gaps = train["true"].mean(0)
     lines = [(f"Frozen `{args.checkpoint}`: readings of the side-lane gaps fitted on {len(train['true'])} nominal-train "
              f"scenes ({args.epochs} epochs), scored on scenes no fit read."), "",
              (f"    .venv/bin/python experiments/e2e_finetune/lane_query_probe.py {args.checkpoint} --train-scenes "
-             f"{args.train_scenes} --epochs {args.epochs} --motion-steps {args.motion_steps} --hidden {args.hidden}"),
+             f"{args.train_scenes} --epochs {args.epochs} --motion-steps {args.motion_steps} --hidden {args.hidden}"
+              f" --lr {args.lr}" + (" --decay" if args.decay else "")),
              ""]
     for split in args.splits:
         data = frozen_features(model, open_split(args.data, split), args.motion_steps)
