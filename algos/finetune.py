@@ -173,19 +173,28 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
 
     # 3. optimiser (one group per part, each its own rate), return statistics, KL coefficient, counters
     groups = []  # head, log σ, critic first: the order a checkpoint's optimizer state was saved in
+    gap_group = ppo.gap_lr > 0 and actor_critic.refinement.learned_gaps and "head" in actor_critic.trained_parts
+    gap_params = list(actor_critic.refinement.gap_net.parameters()) if gap_group else []
     if "head" in actor_critic.trained_parts:
-        groups += [("actor", actor_critic.actor_parameters(), ppo.lr),
-                   ("log_std", [actor_critic.refinement.log_std], ppo.log_std_lr)]
+        head_params = [p for p in actor_critic.actor_parameters() if all(p is not g for g in gap_params)]
+        groups += [("actor", head_params, ppo.lr), ("log_std", [actor_critic.refinement.log_std], ppo.log_std_lr)]
     groups.append(("critic", list(actor_critic.value_head.parameters()), ppo.critic_lr))
     part_lr = {"encoder": ppo.encoder_lr, "elai": ppo.elai_lr, "planner": ppo.planner_lr}
     groups += [(part, params, part_lr[part]) for part, params in actor_critic.backbone_parameters().items()]
-    optimizer = torch.optim.Adam([{"name": name, "params": params, "lr": lr, "base_lr": lr}
-                                  for name, params, lr in groups])
+    if gap_group:  # last, so the groups of a run without it keep their saved order
+        groups.append(("gaps", gap_params, ppo.gap_lr))
+    optimizer = torch.optim.Adam([{"name": name, "params": params, "lr": lr, "base_lr": lr,
+                                   "constant": name == "gaps"} for name, params, lr in groups])
     return_scale = ReturnScale(ppo.num_envs, ppo.gamma) if ppo.normalize_returns else None
     kl_coeff = AdaptiveKLCoefficient(ppo.kl_coeff, ppo.kl_target)
     frames_done, iteration, history, evaluations, skipped = 0, 0, [], [], {}
     if resume:
         state = load_training_state(start_from)
+        saved = [group.get("name") for group in state["optimizer"]["param_groups"]]
+        if saved != [name for name, _, _ in groups]:
+            raise ConfigError(f"finetune: --resume with optimiser groups {[name for name, _, _ in groups]}, but "
+                              f"{start_from} was trained with {saved}: resume with the same ppo.head.train and "
+                              "ppo.gap_lr, or start a new run from it with --init")
         optimizer.load_state_dict(state["optimizer"])
         prior.load_state_dict(state["prior"])
         if return_scale is not None:
@@ -239,8 +248,9 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
         try:
             for batch in collector:
                 progress = frames_done / ppo.total_frames
-                for group in optimizer.param_groups:  # every group decays from its own base rate
-                    group["lr"] = ppo.learning_rate(progress, base=group["base_lr"])
+                for group in optimizer.param_groups:  # every group decays from its own base rate (or holds it)
+                    group["lr"] = group["base_lr"] if group.get("constant") else ppo.learning_rate(
+                        progress, base=group["base_lr"])
                 warming_up = iteration < ppo.critic_warmup_iters
                 cache_next_features(batch, actor_critic)
                 if actor_critic.backbone_learns:  # the pretrained network's outputs, once per batch

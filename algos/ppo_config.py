@@ -86,6 +86,10 @@ class PPOConfig:
                              doc="weight of the learned gap reading's smooth-L1 regression on the batch's true "
                                  "gaps (head.learned_gaps), added to every actor step; reaches the gap net and "
                                  "the backbone parts that learn, never the head's policy layers; 0: off")
+    gap_lr: float = param(0.0, low=0.0, high=1.0,
+                          doc="> 0: the learned gap net (head.learned_gaps) learns in its own Adam group at this "
+                              "step, held constant (a regression on fresh targets every batch, which the head's "
+                              "decaying step under-fits); 0: it learns in the head's group at lr")
     gap_grad_norm: float = param(0.0, low=0.0, high=1e6,
                                  doc="> 0: clip the gap regression's gradient (gap net and learning backbone "
                                      "together) to this norm on its own, then add it to the clipped policy "

@@ -182,3 +182,24 @@ def test_a_stock_finetune_refuses_what_needs_an_adversary():
     for bad in ("pool.enabled=true", "difficulties=[0.5]"):
         with pytest.raises(ConfigError, match="has no adversary"):
             load_config(FinetuneConfig, path, [bad])
+
+
+def test_a_gap_net_with_its_own_step_holds_it_while_the_others_decay_and_a_resume_without_it_is_refused(
+        pretrained, tmp_path, capsys):
+    run = tmp_path / "gap-lr"
+    common = ["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, *LR_ARGS,
+              "--set", "ppo.head.learned_gaps=true", "--set", "ppo.head.lane_query=true"]
+    assert main([*common, "--set", "ppo.gap_lr=1e-3", "--set", "ppo.total_frames=32"]) == 0
+    history = json.loads((run / "metrics.json").read_text())["history"]
+    assert [h["lr"]["gaps"] for h in history] == pytest.approx([1e-3, 1e-3])  # constant ...
+    assert history[1]["lr"]["actor"] == pytest.approx(RATES["actor"] * 0.5)  # ... while the head's decays
+    assert history[1]["grad_norm_gaps"] > 0
+    state = load_training_state(run / "checkpoints" / "last")
+    sizes = {g["name"]: len(g["params"]) for g in state["optimizer"]["param_groups"]}
+    _, _, extra = load_checkpoint(run / "checkpoints" / "last")
+    gap_tensors = [k for k in extra if k.startswith("refinement.gap_net.")]
+    assert sizes["gaps"] == len(gap_tensors) > 0  # every gap-net tensor is in its own group, none in the head's
+    assert sizes["actor"] == len([k for k in extra if k.startswith("refinement.") and k not in gap_tensors
+                                  and k != "refinement.log_std"])
+    code = main([*common, "--set", "ppo.total_frames=48", "--resume"])
+    assert code == 2 and "ppo.gap_lr" in capsys.readouterr().err
