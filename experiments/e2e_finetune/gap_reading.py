@@ -74,6 +74,16 @@ def scores(predicted: torch.Tensor, true: torch.Tensor, available: torch.Tensor)
     return out
 
 
+def split_table(split: str, scenes: int, rows: list[tuple[str, dict[str, float]]]) -> list[str]:
+    """Markdown lines of one split's table: a row per reading of :func:`scores`, then a blank line."""
+    header = list(rows[0][1])
+    lines = [f"#### {split} ({scenes} scenes)", "", "| reading | " + " | ".join(header) + " |",
+             "|---|" + "---:|" * len(header)]
+    lines += [f"| {name} | " + " | ".join(f"{row[k]:.2f}" if k != "unsafe side lanes" else f"{row[k]:.0f}"
+                                        for k in header) + " |" for name, row in rows]
+    return [*lines, ""]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("checkpoints", nargs="+", type=Path)
@@ -89,7 +99,6 @@ def main() -> None:
              "gaps: mean absolute error and the lane-safety rule's decision on the prediction.")
     lines = [title, "",
              "    .venv/bin/python experiments/e2e_finetune/gap_reading.py " + " ".join(map(str, args.checkpoints)), ""]
-    header = None
     networks = {checkpoint.name: load(checkpoint) for checkpoint in args.checkpoints}
     for split in args.splits:
         scenes = open_split(args.data, split)
@@ -99,12 +108,7 @@ def main() -> None:
         for name, network in networks.items():
             predicted, _, _ = readings(network, scenes)
             rows.append((name, scores(predicted, true, available)))
-        header = header or list(rows[0][1])
-        lines += [f"#### {split} ({len(scenes)} scenes)", "", "| reading | " + " | ".join(header) + " |",
-                  "|---|" + "---:|" * len(header)]
-        lines += [f"| {name} | " + " | ".join(f"{row[k]:.2f}" if k != "unsafe side lanes" else f"{row[k]:.0f}"
-                                            for k in header) + " |" for name, row in rows]
-        lines.append("")
+        lines += split_table(split, len(scenes), rows)
     text = "\n".join(lines)
     print(text)
     if args.out:

@@ -25,7 +25,7 @@ import argparse
 from pathlib import Path
 
 import torch
-from gap_reading import scores
+from gap_reading import scores, split_table
 from tensordict import TensorDict
 from torch import nn
 
@@ -145,12 +145,7 @@ def main() -> None:
         rows = [("mean nominal-train gaps", scores(mean_gaps.expand_as(data["true"]), data["true"], data["available"]))]
         with torch.no_grad():
             rows += [(name, scores(reading(data), data["true"], data["available"])) for name, reading in readings.items()]
-        header = list(rows[0][1])
-        lines += [f"#### {split} ({len(data['true'])} scenes)", "", "| reading | " + " | ".join(header) + " |",
-                  "|---|" + "---:|" * len(header)]
-        lines += [f"| {name} | " + " | ".join(f"{row[k]:.2f}" if k != "unsafe side lanes" else f"{row[k]:.0f}"
-                                            for k in header) + " |" for name, row in rows]
-        lines.append("")
+        lines += split_table(split, len(data["true"]), rows)
     text = "\n".join(lines)
     print(text)
     if args.out:
