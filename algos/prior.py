@@ -47,8 +47,9 @@ class RefinementPrior:
             self.backbone.requires_grad_(False)
 
     @torch.no_grad()
-    def distribution(self, cached: Mapping[str, torch.Tensor]):
-        return self.head.distribution(cached)
+    def distribution(self, cached: Mapping[str, torch.Tensor], lane_mask: torch.Tensor | None = None):
+        """The prior at ``cached``; ``lane_mask`` [..., 3]: offer exactly these lanes (a lane-change head)."""
+        return self.head.distribution(cached, lane_mask=lane_mask)
 
     def kl(self, policy, cached: Mapping[str, torch.Tensor],
            mean_std: float | None = None) -> torch.Tensor:
@@ -56,14 +57,12 @@ class RefinementPrior:
         when the backbone learns, the batch itself otherwise), nats; differentiable in ``policy`` (``mean_std``:
         see :func:`~focalad_rl.model.executed_distribution.executed_kl`).
 
-        A head whose lane-safety mask reads its own learned gaps offers the prior the policy's lanes: the prior's
-        gap net is the untrained one (it reads every lane as occupied), and a prior with no mass where the policy
-        has some makes the KL about 1e4 nats per unit of that mass, which drives every lane change out."""
-        if self.head.lane_safety and self.head.learned_gaps:
-            with torch.no_grad():
-                prior = self.head.distribution(cached, lane_mask=allowed_lanes(policy).detach())
-            return policy_kl(policy, prior, mean_std)
-        return policy_kl(policy, self.distribution(cached), mean_std)
+        A lane-change prior is offered exactly the policy's lanes. With the map's mask, or a mask on the scene's gaps,
+        that is the mask it would compute itself; with a mask on learned gaps its own copy of the gap net is the
+        untrained one (it reads every lane as occupied), and a prior with no mass where the policy has some makes the
+        KL about 1e4 nats per unit of that mass, which drives every lane change out."""
+        lanes = allowed_lanes(policy).detach() if self.head.lane_change else None
+        return policy_kl(policy, self.distribution(cached, lanes), mean_std)
 
     @torch.no_grad()
     def cache(self, states: TensorDictBase) -> None:
