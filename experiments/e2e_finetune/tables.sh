@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The study's test-block tables from the committed outputs (results/test_*_dD.json.gz and docs/results/test_*):
 # results/test_d1.0.md and results/test_d0.5.md (test_followups_d*.md for the follow-ups, test_round2_d*.md and
-# test_round3_d*.md, test_round4_d*.md for the second, third and fourth rounds), every recipe's seeds beside the shipped planner and the references,
+# test_round3_d*.md, test_round4_d*.md, test_round5_d*.md for the second to fifth rounds), every recipe's seeds beside the shipped planner and the references,
 # with paired sign tests over the episodes, Holm-corrected as one family per difficulty.
 #   bash experiments/e2e_finetune/tables.sh
 set -euo pipefail
@@ -22,9 +22,12 @@ ROUND3_PAIRS="e2e-gaps:e2e-motion e2e-gaps:scene-gaps e2e-gaps:head e2e-gaps:spa
 # the fourth round (README): the lane-query gap reading; every arm is named, none gated (sparse-query if it was run)
 ROUND4="e2e-query scene-query sparse-query"
 ROUND4_PAIRS="e2e-query:scene-query e2e-query:e2e-gaps e2e-query:e2e-motion e2e-query:head e2e-query:sparse-e2e e2e-query:pretrained scene-query:scene-gaps e2e-query:sparse-query"
+# the fifth round (README): the lane query's gap net at its own constant step; every arm is named, none gated
+ROUND5="e2e-query-step scene-query-step sparse-query-step"
+ROUND5_PAIRS="e2e-query-step:scene-query-step e2e-query-step:e2e-query e2e-query-step:e2e-motion e2e-query-step:head e2e-query-step:sparse-e2e e2e-query-step:sb3-bc e2e-query-step:escape-rule e2e-query-step:pretrained scene-query-step:scene-query e2e-query-step:sparse-query-step"
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 | sed 's/ /|/g'))-s")  # rounds one, follow-ups
+  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
   FILES=$(echo "$ALL" | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
   FOLLOW=$ALL                                                             # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
@@ -33,18 +36,26 @@ for D in 1.0 0.5; do
   $PY experiments/e2e_finetune/seed_table.py $REF $FOLLOW --recipes $REFS --paired $FOLLOWUP_PAIRS \
     --title "Test block, difficulty $D: the follow-up recipes beside the study's, every seed's last checkpoint" \
     --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $FOLLOW)" --out $R/test_followups_d$D.md > /dev/null
-  SECOND=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND2 | sed 's/ /|/g'))-s" || true)
-  THIRD=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND3 | sed 's/ /|/g'))-s" || true)
-  FOURTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND4 | sed 's/ /|/g'))-s" || true)
+  SECOND=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND2 | sed 's/ /|/g'))-s[0-9]" || true)
+  THIRD=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND3 | sed 's/ /|/g'))-s[0-9]" || true)
+  FOURTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND4 | sed 's/ /|/g'))-s[0-9]" || true)
+  FIFTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND5 | sed 's/ /|/g'))-s[0-9]" || true)
+  if [[ -n $FIFTH ]]; then
+    PRESENT5=$(for P in $ROUND5_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$FIFTH" | grep -q "test_$A-s[0-9]" \
+      && { [[ ! $ROUND5 =~ (^| )$B( |$) ]] || echo "$FIFTH" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true)
+    $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND $THIRD $FOURTH $FIFTH --recipes $REFS --paired $PRESENT5 \
+      --title "Test block, difficulty $D: the fifth round beside the earlier recipes, every seed's last checkpoint" \
+      --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND $THIRD $FOURTH $FIFTH)" --out $R/test_round5_d$D.md > /dev/null
+  fi
   if [[ -n $FOURTH ]]; then
-    PRESENT4=$(for P in $ROUND4_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$FOURTH" | grep -q "test_$A-s" \
-      && { [[ ! $ROUND4 =~ (^| )$B( |$) ]] || echo "$FOURTH" | grep -q "test_$B-s"; } && echo "$P"; done || true)
+    PRESENT4=$(for P in $ROUND4_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$FOURTH" | grep -q "test_$A-s[0-9]" \
+      && { [[ ! $ROUND4 =~ (^| )$B( |$) ]] || echo "$FOURTH" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true)
     $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND $THIRD $FOURTH --recipes $REFS --paired $PRESENT4 \
       --title "Test block, difficulty $D: the fourth round beside the earlier recipes, every seed's last checkpoint" \
       --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND $THIRD $FOURTH)" --out $R/test_round4_d$D.md > /dev/null
   fi
   if [[ -n $THIRD ]]; then
-    PRESENT3=$(for P in $ROUND3_PAIRS; do A=${P%%:*}; echo "$THIRD" | grep -q "test_$A-s" && echo "$P"; done || true)
+    PRESENT3=$(for P in $ROUND3_PAIRS; do A=${P%%:*}; echo "$THIRD" | grep -q "test_$A-s[0-9]" && echo "$P"; done || true)
     $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND $THIRD --recipes $REFS --paired $PRESENT3 \
       --title "Test block, difficulty $D: the third round beside the earlier recipes, every seed's last checkpoint" \
       --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND $THIRD)" --out $R/test_round3_d$D.md > /dev/null
