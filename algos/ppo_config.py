@@ -95,6 +95,11 @@ class PPOConfig:
                                      "together) to this norm on its own, then add it to the clipped policy "
                                      "gradients, so the policy term's larger gradient cannot swamp it in the "
                                      "backbone; 0: it is clipped inside the head's and the backbone's groups")
+    unsafe_lane_coeff: float = param(0.0, low=0.0, high=1000.0,
+                                     doc="weight of −log(1 − P(a change into a side lane the lane-safety rule "
+                                         "calls unsafe on the scene's true gaps)) on the batch's states, added to "
+                                         "every actor step (a lane-change head): the rule is a training target, "
+                                         "never part of what is executed or read; 0: off")
     gamma: float = param(0.99, low=0.0, high=1.0,
                          doc="discount per 0.5 s decision: ~50 s horizon, longer than any episode")
     gae_lambda: float = param(0.95, low=0.0, high=1.0, doc="standard GAE bias/variance trade-off")
@@ -146,6 +151,8 @@ class PPOConfig:
         if self.frames_per_batch > self.total_frames:
             raise ConfigError(f"ppo: frames_per_batch={self.frames_per_batch} exceeds "
                               f"total_frames={self.total_frames}")
+        if self.unsafe_lane_coeff > 0 and not self.head.lane_change:  # it shapes the lane choice only
+            raise ConfigError(f"ppo: unsafe_lane_coeff={self.unsafe_lane_coeff} needs head.lane_change=true")
         if self.collector != "single":  # each worker runs an equal share of envs and of every batch
             if self.num_envs % self.num_workers:
                 raise ConfigError(f"ppo: num_envs={self.num_envs} is not a multiple of "

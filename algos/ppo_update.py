@@ -6,8 +6,9 @@
 Per minibatch: the clipped surrogate on log π(choice) — the executed mode and refinement only —, minus the
 entropy bonus, plus ``kl_coeff`` · KL to the pretrained policy, plus the anchor and the imitation term when on,
 plus ``gap_coeff`` · the learned gap reading's regression on the minibatch's true gaps (a head with
-``learned_gaps``), plus the L2 value loss; one backward, then the head's, the learning backbone's and the critic's gradients
-clipped *separately* (one shared norm lets the critic's or the backbone's swamp the head's). With
+``learned_gaps``), plus ``unsafe_lane_coeff`` · −log(1 − the policy's probability of changing into a lane the
+lane-safety rule calls unsafe on those true gaps), plus the L2 value loss; one backward, then the head's, the
+learning backbone's and the critic's gradients clipped *separately* (one shared norm lets the critic's or the backbone's swamp the head's). With
 ``ppo.gap_grad_norm`` > 0 the gap regression is a fourth group: its gradient is taken on its own, clipped to that
 norm and added after the others are clipped. With the backbone
 frozen every term reads the outputs cached in the batch; with backbone parts learning the policy terms run
@@ -31,7 +32,7 @@ from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import RefinementPrior, prior_inputs
 from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter, finite_gradients
-from focalad_rl.model.refinement import GAP_KEY
+from focalad_rl.model.refinement import GAP_KEY, LANE_KEY, lane_probabilities, unsafe_lanes
 
 BACKBONE_CHUNK = 1024  # scenes per no-grad backbone pass over the next observations
 
@@ -159,6 +160,13 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                     if ppo.gap_grad_norm <= 0:
                         loss = loss + gap_term
                     terms["gap_abs_error"] = (predicted.detach() - true).abs().mean()
+                if ppo.unsafe_lane_coeff > 0:  # the lane-safety rule on the true gaps: a target, never executed
+                    unsafe = unsafe_lanes(minibatch[LANE_KEY], minibatch[GAP_KEY])
+                    mass = (lane_probabilities(dist) * unsafe).sum(-1)
+                    actor_terms["unsafe_lane"] = ppo.unsafe_lane_coeff * -torch.log1p(
+                        -mass.clamp(max=1.0 - 1e-6)).mean()
+                    loss = loss + actor_terms["unsafe_lane"]
+                    terms["unsafe_lane_mass"] = mass.detach().mean()
                 if not first_step:  # which term drives the actor: gradient norm of each, once per update
                     first_step = _term_gradient_norms(actor_params, **actor_terms)
                     first_step["first_ratio_max_dev"] = float((ratio.detach() - 1).abs().max())

@@ -97,6 +97,11 @@ def allowed_lanes(policy) -> torch.Tensor:
     return policy.logits.unflatten(-1, (-1, len(LANE_OPTIONS)))[..., 0, :] > _MASKED_LOGIT / 2
 
 
+def lane_probabilities(policy) -> torch.Tensor:
+    """[..., 3] P(keep), P(left), P(right) of a lane-change policy, summed over its plan modes."""
+    return policy.logits.softmax(-1).unflatten(-1, (-1, len(LANE_OPTIONS))).sum(-2)
+
+
 def policy_kl(p, q, mean_std: float | None = None) -> torch.Tensor:
     """[...] closed-form KL(p ‖ q) of two policies of the same kind (refinement or executed segment)."""
     if isinstance(p, ExecutedSegmentDistribution):
@@ -207,6 +212,12 @@ def safe_lanes(lane_gaps: torch.Tensor) -> torch.Tensor:
     needed = SAFE_GAP + closing * closing.new_tensor([SAFE_FRONT_TIME, SAFE_REAR_TIME])
     safe = (gap_m >= needed).all(-1)  # [..., 3]
     return torch.cat([torch.ones_like(safe[..., :1]), safe[..., 1:]], dim=-1)
+
+
+def unsafe_lanes(lane_available: torch.Tensor, lane_gaps: torch.Tensor) -> torch.Tensor:
+    """[..., 3] bool: the side lanes the map offers (``lane_available`` [..., 3]) that :func:`safe_lanes` calls
+    unsafe on ``lane_gaps`` [..., 12]; keeping the lane never is."""
+    return lane_available.bool() & ~safe_lanes(lane_gaps)
 
 
 def lane_gaps(scene) -> torch.Tensor:
