@@ -1,6 +1,6 @@
 """The unsafe-lane term (``ppo.unsafe_lane_coeff``): the lane-safety rule on the scene's true gaps as a training
 target for a scene-only lane choice. Where the batch's gaps say a side lane is unsafe, the update takes probability
-off that lane and nowhere else; where no lane is unsafe it has no gradient; at weight 0 it is absent; nothing of it
+off that lane, and the safe one gains; where no lane is unsafe it has no gradient; at weight 0 it is absent; nothing of it
 is read or executed."""
 
 from __future__ import annotations
