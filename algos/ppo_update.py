@@ -10,8 +10,9 @@ plus ``gap_coeff`` · the learned gap reading's regression on the minibatch's tr
 lane-safety rule calls unsafe on those true gaps), plus the L2 value loss; one backward, then the head's, the
 learning backbone's and the critic's gradients clipped *separately* (one shared norm lets the critic's or the
 backbone's swamp the head's). With ``ppo.gap_grad_norm`` > 0 the gap regression is a fourth group: its gradient is
-taken on its own, clipped to that norm and added after the others are clipped. With the backbone frozen every term reads the outputs cached in the batch; with backbone parts learning the policy terms run
-FocalAD on the minibatch's scenes (eval mode, so an unchanged policy's ratio is 1: ``first_ratio_max_dev``
+taken on its own, clipped to that norm and added after the others are clipped. With the backbone frozen every term
+reads the outputs cached in the batch; with backbone parts learning the policy terms run FocalAD on the minibatch's
+scenes (eval mode, so an unchanged policy's ratio is 1: ``first_ratio_max_dev``
 measures it on the update's first minibatch), and the prior reads the frozen network's outputs cached per batch.
 The critic always reads the collection-time features the advantages were estimated with.
 """
