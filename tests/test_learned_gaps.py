@@ -22,7 +22,7 @@ from focalad_rl.config import ConfigError
 from focalad_rl.lane_relation import GAP_NAMES, MAX_GAP
 from focalad_rl.model import FocalAD
 from focalad_rl.model.head_spec import HeadSpec
-from focalad_rl.model.refinement import AGENT_KEYS, GAP_KEY, LANE_OPTIONS, policy_kl
+from focalad_rl.model.refinement import AGENT_KEYS, GAP_KEY, lane_probabilities, policy_kl
 
 READINGS = [False, True]  # lane_query: the MLP on the head's inputs, the LaneQuery over every agent
 
@@ -51,8 +51,7 @@ def last_layer(head):
 
 def lane_probs(head, outputs):
     """[B, 3] probability of keep, left, right (summed over plan modes)."""
-    logits = head.distribution(outputs).logits
-    return logits.softmax(-1).unflatten(-1, (-1, len(LANE_OPTIONS))).sum(-2)
+    return lane_probabilities(head.distribution(outputs))
 
 
 def policy_inputs(ac, batch):

@@ -19,7 +19,7 @@ import torch
 from focalad_rl.algos.actor import SCENE_KEYS, backbone_outputs
 from focalad_rl.algos.finetune_env import FinetuneEnvFactory
 from focalad_rl.checkpoint import load_checkpoint, load_refinement
-from focalad_rl.model.refinement import GAP_KEY, LANE_KEY, LANE_OPTIONS, safe_lanes
+from focalad_rl.model.refinement import GAP_KEY, LANE_KEY, LANE_OPTIONS, lane_probabilities, safe_lanes
 
 
 def bits(mask: torch.Tensor) -> str:
@@ -55,7 +55,7 @@ def main() -> None:
                 out = backbone_outputs(model, {k: td[k].unsqueeze(0) for k in SCENE_KEYS})
                 predicted = head.predicted_gaps(out)[0] if head.learned_gaps else out[GAP_KEY][0]
                 dist = head.distribution(out)
-                probs = dist.logits.softmax(-1)[0].unflatten(-1, (-1, len(LANE_OPTIONS))).sum(0)
+                probs = lane_probabilities(dist)[0]
                 action = head.action(dist, out["plan_traj"], dist.deterministic)  # as evaluation acts
             print(scenario, t, bits(out[LANE_KEY][0]), bits(safe_lanes(out[GAP_KEY])[0]), bits(safe_lanes(predicted)),
                   numbers(predicted[4:8]), numbers(out[GAP_KEY][0, 4:8]), " ".join(f"{float(p):.1e}" for p in probs))
