@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The study's test-block tables from the committed outputs (results/test_*_dD.json.gz and docs/results/test_*):
 # results/test_d1.0.md and results/test_d0.5.md (test_followups_d*.md for the follow-ups, test_round2_d*.md and
-# test_round3_d*.md, test_round4_d*.md, test_round5_d*.md for the second to fifth rounds), every recipe's seeds beside the shipped planner and the references,
+# test_round3_d*.md to test_round6_d*.md for the second to sixth rounds), every recipe's seeds beside the shipped planner and the references,
 # with paired sign tests over the episodes, Holm-corrected as one family per difficulty.
 #   bash experiments/e2e_finetune/tables.sh
 set -euo pipefail
@@ -25,9 +25,12 @@ ROUND4_PAIRS="e2e-query:scene-query e2e-query:e2e-gaps e2e-query:e2e-motion e2e-
 # the fifth round (README): the lane query's gap net at its own constant step; every arm is named, none gated
 ROUND5="e2e-query-step scene-query-step sparse-query-step"
 ROUND5_PAIRS="e2e-query-step:scene-query-step e2e-query-step:e2e-query e2e-query-step:e2e-motion e2e-query-step:head e2e-query-step:sparse-e2e e2e-query-step:sb3-bc e2e-query-step:escape-rule e2e-query-step:pretrained scene-query-step:scene-query e2e-query-step:sparse-query-step"
+# the sixth round (README): the lane-safety rule as a training target; both arms named, none gated
+ROUND6="e2e-query-rule scene-query-rule"
+ROUND6_PAIRS="e2e-query-rule:scene-query-rule e2e-query-rule:e2e-query-step e2e-query-rule:e2e-motion e2e-query-rule:head e2e-query-rule:sparse-e2e e2e-query-rule:sb3-bc e2e-query-rule:escape-rule e2e-query-rule:pretrained scene-query-rule:scene-query-step"
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
+  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
   FILES=$(echo "$ALL" | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
   FOLLOW=$ALL                                                             # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
@@ -40,6 +43,17 @@ for D in 1.0 0.5; do
   THIRD=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND3 | sed 's/ /|/g'))-s[0-9]" || true)
   FOURTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND4 | sed 's/ /|/g'))-s[0-9]" || true)
   FIFTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND5 | sed 's/ /|/g'))-s[0-9]" || true)
+  SIXTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND6 | sed 's/ /|/g'))-s[0-9]" || true)
+  if [[ -n $SIXTH ]]; then
+    # the privileged lookahead expert as a reference row where the product's test block has it (1.0)
+    BOUNDS=$(ls docs/results/test_d${D}_bounds.json.gz 2>/dev/null || true)
+    PRESENT6=$(for P in $ROUND6_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$SIXTH" | grep -q "test_$A-s[0-9]" \
+      && { [[ ! $ROUND6 =~ (^| )$B( |$) ]] || echo "$SIXTH" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true)
+    $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH \
+      --recipes $REFS ${BOUNDS:+lookahead-expert} --paired $PRESENT6 \
+      --title "Test block, difficulty $D: the sixth round beside the earlier recipes, every seed's last checkpoint" \
+      --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH)" --out $R/test_round6_d$D.md > /dev/null
+  fi
   if [[ -n $FIFTH ]]; then
     PRESENT5=$(for P in $ROUND5_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$FIFTH" | grep -q "test_$A-s[0-9]" \
       && { [[ ! $ROUND5 =~ (^| )$B( |$) ]] || echo "$FIFTH" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true)
