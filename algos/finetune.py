@@ -176,7 +176,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
     gap_group = ppo.gap_lr > 0 and actor_critic.refinement.learned_gaps and "head" in actor_critic.trained_parts
     gap_params = list(actor_critic.refinement.gap_net.parameters()) if gap_group else []
     if "head" in actor_critic.trained_parts:
-        head_params = [p for p in actor_critic.actor_parameters() if all(p is not g for g in gap_params)]
+        gap_ids = {id(p) for p in gap_params}  # the gap net's tensors go to their own group, not the head's
+        head_params = [p for p in actor_critic.actor_parameters() if id(p) not in gap_ids]
         groups += [("actor", head_params, ppo.lr), ("log_std", [actor_critic.refinement.log_std], ppo.log_std_lr)]
     groups.append(("critic", list(actor_critic.value_head.parameters()), ppo.critic_lr))
     part_lr = {"encoder": ppo.encoder_lr, "elai": ppo.elai_lr, "planner": ppo.planner_lr}
