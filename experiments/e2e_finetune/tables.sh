@@ -45,12 +45,12 @@ for D in 1.0 0.5; do
   FIFTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND5 | sed 's/ /|/g'))-s[0-9]" || true)
   SIXTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND6 | sed 's/ /|/g'))-s[0-9]" || true)
   if [[ -n $SIXTH ]]; then
-    # the privileged lookahead expert as a reference row where the product's test block has it (1.0)
+    # idm-planner and the privileged lookahead expert as reference rows too (at 1.0 the expert is in the bounds file)
     BOUNDS=$(ls docs/results/test_d${D}_bounds.json.gz 2>/dev/null || true)
     PRESENT6=$(for P in $ROUND6_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$SIXTH" | grep -q "test_$A-s[0-9]" \
       && { [[ ! $ROUND6 =~ (^| )$B( |$) ]] || echo "$SIXTH" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true)
     $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH \
-      --recipes $REFS ${BOUNDS:+lookahead-expert} --paired $PRESENT6 \
+      --recipes $REFS idm-planner lookahead-expert --paired $PRESENT6 \
       --title "Test block, difficulty $D: the sixth round beside the earlier recipes, every seed's last checkpoint" \
       --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH)" --out $R/test_round6_d$D.md > /dev/null
   fi
