@@ -28,6 +28,12 @@ ROUND5_PAIRS="e2e-query-step:scene-query-step e2e-query-step:e2e-query e2e-query
 # the sixth round (README): the lane-safety rule as a training target; both arms named, none gated
 ROUND6="e2e-query-rule scene-query-rule"
 ROUND6_PAIRS="e2e-query-rule:scene-query-rule e2e-query-rule:e2e-query-step e2e-query-rule:e2e-motion e2e-query-rule:head e2e-query-rule:sparse-e2e e2e-query-rule:sb3-bc e2e-query-rule:escape-rule e2e-query-rule:pretrained scene-query-rule:scene-query-step"
+# the pairs of a round whose arm A has runs among FILES, and whose arm B has too where B is one of the round's own
+present() {
+  local round=$1 pairs=$2 files=$3 P A B
+  for P in $pairs; do A=${P%%:*} B=${P##*:}; echo "$files" | grep -q "test_$A-s[0-9]" \
+    && { [[ ! $round =~ (^| )$B( |$) ]] || echo "$files" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true
+}
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
   ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
@@ -47,23 +53,20 @@ for D in 1.0 0.5; do
   if [[ -n $SIXTH ]]; then
     # idm-planner and the privileged lookahead expert as reference rows too (at 1.0 the expert is in the bounds file)
     BOUNDS=$(ls docs/results/test_d${D}_bounds.json.gz 2>/dev/null || true)
-    PRESENT6=$(for P in $ROUND6_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$SIXTH" | grep -q "test_$A-s[0-9]" \
-      && { [[ ! $ROUND6 =~ (^| )$B( |$) ]] || echo "$SIXTH" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true)
+    PRESENT6=$(present "$ROUND6" "$ROUND6_PAIRS" "$SIXTH")
     $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH \
       --recipes $REFS idm-planner lookahead-expert --paired $PRESENT6 \
       --title "Test block, difficulty $D: the sixth round beside the earlier recipes, every seed's last checkpoint" \
       --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH)" --out $R/test_round6_d$D.md > /dev/null
   fi
   if [[ -n $FIFTH ]]; then
-    PRESENT5=$(for P in $ROUND5_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$FIFTH" | grep -q "test_$A-s[0-9]" \
-      && { [[ ! $ROUND5 =~ (^| )$B( |$) ]] || echo "$FIFTH" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true)
+    PRESENT5=$(present "$ROUND5" "$ROUND5_PAIRS" "$FIFTH")
     $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND $THIRD $FOURTH $FIFTH --recipes $REFS --paired $PRESENT5 \
       --title "Test block, difficulty $D: the fifth round beside the earlier recipes, every seed's last checkpoint" \
       --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND $THIRD $FOURTH $FIFTH)" --out $R/test_round5_d$D.md > /dev/null
   fi
   if [[ -n $FOURTH ]]; then
-    PRESENT4=$(for P in $ROUND4_PAIRS; do A=${P%%:*} B=${P##*:}; echo "$FOURTH" | grep -q "test_$A-s[0-9]" \
-      && { [[ ! $ROUND4 =~ (^| )$B( |$) ]] || echo "$FOURTH" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true)
+    PRESENT4=$(present "$ROUND4" "$ROUND4_PAIRS" "$FOURTH")
     $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND $THIRD $FOURTH --recipes $REFS --paired $PRESENT4 \
       --title "Test block, difficulty $D: the fourth round beside the earlier recipes, every seed's last checkpoint" \
       --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND $THIRD $FOURTH)" --out $R/test_round4_d$D.md > /dev/null
