@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The study's test-block tables from the committed outputs (results/test_*_dD.json.gz and docs/results/test_*):
 # results/test_d1.0.md and results/test_d0.5.md (test_followups_d*.md for the follow-ups, test_round2_d*.md and
-# test_round3_d*.md to test_round6_d*.md for the second to sixth rounds), every recipe's seeds beside the shipped planner and the references,
+# test_round3_d*.md to test_round7_d*.md for the second to seventh rounds), every recipe's seeds beside the shipped planner and the references,
 # with paired sign tests over the episodes, Holm-corrected as one family per difficulty.
 #   bash experiments/e2e_finetune/tables.sh
 set -euo pipefail
@@ -28,6 +28,9 @@ ROUND5_PAIRS="e2e-query-step:scene-query-step e2e-query-step:e2e-query e2e-query
 # the sixth round (README): the lane-safety rule as a training target; both arms named, none gated
 ROUND6="e2e-query-rule scene-query-rule"
 ROUND6_PAIRS="e2e-query-rule:scene-query-rule e2e-query-rule:e2e-query-step e2e-query-rule:e2e-motion e2e-query-rule:head e2e-query-rule:sparse-e2e e2e-query-rule:sb3-bc e2e-query-rule:escape-rule e2e-query-rule:pretrained scene-query-rule:scene-query-step"
+# the seventh round (README): the plan held to imitation, and the no-ELAI twin through e2e-query-rule; none gated
+ROUND7="e2e-query-rule-bc sparse-query-rule"
+ROUND7_PAIRS="e2e-query-rule-bc:e2e-query-rule e2e-query-rule-bc:head e2e-query-rule-bc:scene-query-rule e2e-query-rule-bc:sb3-bc e2e-query-rule-bc:escape-rule e2e-query-rule-bc:pretrained sparse-query-rule:e2e-query-rule sparse-query-rule:sparse-query-step"
 # the pairs of a round whose arm A has runs among FILES, and whose arm B has too where B is one of the round's own
 present() {
   local round=$1 pairs=$2 files=$3 P A B
@@ -36,7 +39,7 @@ present() {
 }
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
+  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 $ROUND7 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
   FILES=$(echo "$ALL" | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
   FOLLOW=$ALL                                                             # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
@@ -50,9 +53,17 @@ for D in 1.0 0.5; do
   FOURTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND4 | sed 's/ /|/g'))-s[0-9]" || true)
   FIFTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND5 | sed 's/ /|/g'))-s[0-9]" || true)
   SIXTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND6 | sed 's/ /|/g'))-s[0-9]" || true)
+  SEVENTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND7 | sed 's/ /|/g'))-s[0-9]" || true)
+  BOUNDS=$(ls docs/results/test_d${D}_bounds.json.gz 2>/dev/null || true)
+  if [[ -n $SEVENTH ]]; then
+    PRESENT7=$(present "$ROUND7" "$ROUND7_PAIRS" "$SEVENTH")
+    $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH \
+      --recipes $REFS idm-planner lookahead-expert --paired $PRESENT7 \
+      --title "Test block, difficulty $D: the seventh round beside the earlier recipes, every seed's last checkpoint" \
+      --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH)" --out $R/test_round7_d$D.md > /dev/null
+  fi
   if [[ -n $SIXTH ]]; then
     # idm-planner and the privileged lookahead expert as reference rows too (at 1.0 the expert is in the bounds file)
-    BOUNDS=$(ls docs/results/test_d${D}_bounds.json.gz 2>/dev/null || true)
     PRESENT6=$(present "$ROUND6" "$ROUND6_PAIRS" "$SIXTH")
     $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH \
       --recipes $REFS idm-planner lookahead-expert --paired $PRESENT6 \
