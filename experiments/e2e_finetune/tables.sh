@@ -30,7 +30,7 @@ ROUND6="e2e-query-rule scene-query-rule"
 ROUND6_PAIRS="e2e-query-rule:scene-query-rule e2e-query-rule:e2e-query-step e2e-query-rule:e2e-motion e2e-query-rule:head e2e-query-rule:sparse-e2e e2e-query-rule:sb3-bc e2e-query-rule:escape-rule e2e-query-rule:pretrained scene-query-rule:scene-query-step"
 # the seventh round (README): the plan held to imitation, and the no-ELAI twin through e2e-query-rule; none gated
 ROUND7="e2e-query-rule-bc sparse-query-rule"
-ROUND7_PAIRS="e2e-query-rule-bc:e2e-query-rule e2e-query-rule-bc:head e2e-query-rule-bc:scene-query-rule e2e-query-rule-bc:sb3-bc e2e-query-rule-bc:escape-rule e2e-query-rule-bc:pretrained sparse-query-rule:e2e-query-rule sparse-query-rule:sparse-query-step"
+ROUND7_PAIRS="e2e-query-rule-bc:e2e-query-rule e2e-query-rule-bc:head e2e-query-rule-bc:scene-query-rule e2e-query-rule-bc:sb3-bc e2e-query-rule-bc:escape-rule e2e-query-rule-bc:pretrained sparse-query-rule:e2e-query-rule sparse-query-rule:sparse-e2e"
 # the pairs of a round whose arm A has runs among FILES, and whose arm B has too where B is one of the round's own
 present() {
   local round=$1 pairs=$2 files=$3 P A B
