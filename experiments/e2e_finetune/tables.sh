@@ -32,10 +32,11 @@ ROUND6_PAIRS="e2e-query-rule:scene-query-rule e2e-query-rule:e2e-query-step e2e-
 ROUND7="e2e-query-rule-bc sparse-query-rule"
 ROUND7_PAIRS="e2e-query-rule-bc:e2e-query-rule e2e-query-rule-bc:head e2e-query-rule-bc:scene-query-rule e2e-query-rule-bc:sb3-bc e2e-query-rule-bc:escape-rule e2e-query-rule-bc:pretrained sparse-query-rule:e2e-query-rule sparse-query-rule:sparse-e2e"
 # the pairs of a round whose arm A has runs among FILES, and whose arm B has too where B is one of the round's own
+# (here-strings, not `echo | grep -q`: under pipefail grep's early exit can kill echo and silently drop a pair)
 present() {
   local round=$1 pairs=$2 files=$3 P A B
-  for P in $pairs; do A=${P%%:*} B=${P##*:}; echo "$files" | grep -q "test_$A-s[0-9]" \
-    && { [[ ! $round =~ (^| )$B( |$) ]] || echo "$files" | grep -q "test_$B-s[0-9]"; } && echo "$P"; done || true
+  for P in $pairs; do A=${P%%:*} B=${P##*:}; grep -q "test_$A-s[0-9]" <<< "$files" \
+    && { [[ ! $round =~ (^| )$B( |$) ]] || grep -q "test_$B-s[0-9]" <<< "$files"; } && echo "$P"; done || true
 }
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
@@ -83,13 +84,13 @@ for D in 1.0 0.5; do
       --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND $THIRD $FOURTH)" --out $R/test_round4_d$D.md > /dev/null
   fi
   if [[ -n $THIRD ]]; then
-    PRESENT3=$(for P in $ROUND3_PAIRS; do A=${P%%:*}; echo "$THIRD" | grep -q "test_$A-s[0-9]" && echo "$P"; done || true)
+    PRESENT3=$(for P in $ROUND3_PAIRS; do A=${P%%:*}; grep -q "test_$A-s[0-9]" <<< "$THIRD" && echo "$P"; done || true)
     $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND $THIRD --recipes $REFS --paired $PRESENT3 \
       --title "Test block, difficulty $D: the third round beside the earlier recipes, every seed's last checkpoint" \
       --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND $THIRD)" --out $R/test_round3_d$D.md > /dev/null
   fi
   [[ -z $SECOND ]] && continue
-  PRESENT=$(for P in $ROUND2_PAIRS; do A=${P%%:*}; echo "$SECOND" | grep -q "test_$A-" && echo "$P"; done || true)
+  PRESENT=$(for P in $ROUND2_PAIRS; do A=${P%%:*}; grep -q "test_$A-" <<< "$SECOND" && echo "$P"; done || true)
   $PY experiments/e2e_finetune/seed_table.py $REF $ALL $SECOND --recipes $REFS --paired $PRESENT \
     --title "Test block, difficulty $D: the second round beside the study's recipes, every seed's last checkpoint" \
     --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $ALL $SECOND)" --out $R/test_round2_d$D.md > /dev/null
