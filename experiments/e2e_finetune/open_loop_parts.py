@@ -69,11 +69,12 @@ def main() -> None:
         raise SystemExit(f"--split {args.split}: this diagnostic reads validation splits only")
     data = open_split(args.data, args.split)
     base = drift(load_checkpoint(args.init)[0], None, data)["network"]
-    rows = [f"# Open-loop drift by part: {args.split} ({len(data)} samples), stp3 L2 avg (m), against {args.init}'s "
-            f"{base:.4f} m", "", "    OMP_NUM_THREADS=2 .venv/bin/python experiments/e2e_finetune/open_loop_parts.py "
-            + (f"--init {args.init} " if args.init != parser.get_default("init") else "") + " ".join(args.checkpoints),
-            "", "| checkpoint | network | choice | executed | choice ≠ (argmax, keep) | shift at 1 s (m) |",
-            "|---|---:|---:|---:|---:|---:|"]
+    title = (f"# Open-loop drift by part: {args.split} ({len(data)} samples), stp3 L2 avg (m), against {args.init}'s "
+             f"{base:.4f} m")
+    command = ("    OMP_NUM_THREADS=2 .venv/bin/python experiments/e2e_finetune/open_loop_parts.py "
+               + (f"--init {args.init} " if args.init != parser.get_default("init") else "") + " ".join(args.checkpoints))
+    header = "| checkpoint | network | choice | executed | choice ≠ (argmax, keep) | shift at 1 s (m) |"
+    rows = [title, "", command, "", header, "|---|---:|---:|---:|---:|---:|"]
     for path in args.checkpoints:
         model, info, extra = load_checkpoint(path)
         result = drift(model, load_refinement(model, info, extra), data)
