@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The study's test-block tables from the committed outputs (results/test_*_dD.json.gz and docs/results/test_*):
 # results/test_d1.0.md and results/test_d0.5.md (test_followups_d*.md for the follow-ups, test_round2_d*.md and
-# test_round3_d*.md to test_round8_d*.md for the second to eighth rounds), every recipe's seeds beside the shipped planner and the references,
+# test_round3_d*.md to test_round9_d*.md for the second to ninth rounds), every recipe's seeds beside the shipped planner and the references,
 # with paired sign tests over the episodes, Holm-corrected as one family per difficulty.
 #   bash experiments/e2e_finetune/tables.sh
 set -euo pipefail
@@ -34,6 +34,9 @@ ROUND7_PAIRS="e2e-query-rule-bc:e2e-query-rule e2e-query-rule-bc:head e2e-query-
 # the eighth round (README): the anchor on the head's mean shift; one arm, not gated
 ROUND8="e2e-query-rule-anchor"
 ROUND8_PAIRS="e2e-query-rule-anchor:e2e-query-rule e2e-query-rule-anchor:head e2e-query-rule-anchor:scene-query-rule e2e-query-rule-anchor:sb3-bc e2e-query-rule-anchor:escape-rule e2e-query-rule-anchor:pretrained"
+# the ninth round (README): the anchor at σ 0.6; one arm, not gated
+ROUND9="e2e-query-rule-anchor-mid"
+ROUND9_PAIRS="e2e-query-rule-anchor-mid:e2e-query-rule e2e-query-rule-anchor-mid:e2e-query-rule-anchor e2e-query-rule-anchor-mid:head e2e-query-rule-anchor-mid:scene-query-rule e2e-query-rule-anchor-mid:escape-rule e2e-query-rule-anchor-mid:pretrained"
 # the pairs of a round whose arm A has runs among FILES, and whose arm B has too where B is one of the round's own
 # (here-strings, not `echo | grep -q`: under pipefail grep's early exit can kill echo and silently drop a pair)
 present() {
@@ -43,7 +46,7 @@ present() {
 }
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 $ROUND7 $ROUND8 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
+  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 $ROUND7 $ROUND8 $ROUND9 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
   FILES=$(echo "$ALL" | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
   FOLLOW=$ALL                                                             # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
@@ -59,7 +62,15 @@ for D in 1.0 0.5; do
   SIXTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND6 | sed 's/ /|/g'))-s[0-9]" || true)
   SEVENTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND7 | sed 's/ /|/g'))-s[0-9]" || true)
   EIGHTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND8 | sed 's/ /|/g'))-s[0-9]" || true)
+  NINTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND9 | sed 's/ /|/g'))-s[0-9]" || true)
   BOUNDS=$(ls docs/results/test_d${D}_bounds.json.gz 2>/dev/null || true)
+  if [[ -n $NINTH ]]; then
+    PRESENT9=$(present "$ROUND9" "$ROUND9_PAIRS" "$NINTH")
+    $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH $NINTH \
+      --recipes $REFS idm-planner lookahead-expert --paired $PRESENT9 \
+      --title "Test block, difficulty $D: the ninth round beside the earlier recipes, every seed's last checkpoint" \
+      --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH $NINTH)" --out $R/test_round9_d$D.md > /dev/null
+  fi
   if [[ -n $EIGHTH ]]; then
     PRESENT8=$(present "$ROUND8" "$ROUND8_PAIRS" "$EIGHTH")
     $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH \
