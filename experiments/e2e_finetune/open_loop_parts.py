@@ -30,6 +30,16 @@ from focalad_rl.model.refinement import executed_waypoints, lane_reach
 PLANS = ("network", "choice", "executed")
 
 
+def executed_plans(head, out, batch) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor, torch.Tensor]:
+    """(mode [B], lane [B] or None, unrefined plan [B, 6, 2], executed plan [B, 6, 2]) of the deterministic choice
+    of ``head`` at the network outputs ``out`` of ``batch``."""
+    dist = head.distribution(out, batch)
+    choice = dist.deterministic
+    mode, lane, refined = head.split_choice(choice)
+    plain = executed_waypoints(out["plan_traj"], mode, torch.zeros_like(refined), head.dims, lane).reshape(-1, 6, 2)
+    return mode, lane, plain, head.action(dist, out["plan_traj"], choice).reshape(-1, 6, 2)
+
+
 @torch.inference_mode()
 def drift(model, refinement, data, batch_size: int = 256) -> dict[str, float]:
     """{plan: stp3 L2 avg (m)} for PLANS (a head-less checkpoint: ``network`` only) and ``changed`` (share)."""
@@ -43,12 +53,7 @@ def drift(model, refinement, data, batch_size: int = 256) -> dict[str, float]:
         argmax = out["plan_logits"].argmax(-1)
         plans = {"network": out["plan_traj"][torch.arange(len(batch)), argmax]}
         if refinement is not None:
-            dist = refinement.distribution(out, batch)
-            choice = dist.deterministic
-            mode, lane, refined = refinement.split_choice(choice)
-            plans["choice"] = executed_waypoints(out["plan_traj"], mode, torch.zeros_like(refined),
-                                                 refinement.dims, lane).reshape(-1, 6, 2)
-            plans["executed"] = refinement.action(dist, out["plan_traj"], choice).reshape(-1, 6, 2)
+            mode, lane, plans["choice"], plans["executed"] = executed_plans(refinement, out, batch)
             moved = plans["executed"][:, 1, 0] - plans["choice"][:, 1, 0]
             reach = lane_reach(batch["map"], batch["map_valid"], batch["ego_status"])  # [B, 5]
             ramp = ((reach[:, :2] > 0) & (reach[:, 3:] < 1)).any(-1)  # a side lane that ends ahead

@@ -14,14 +14,17 @@ nominal-train states; this reads whether it also holds it where the scene is not
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import torch
 
 from focalad_rl.checkpoint import load_checkpoint, load_refinement
 from focalad_rl.data.dataset import open_split
-from focalad_rl.model.refinement import executed_waypoints
 from focalad_rl.scene import SCENARIOS
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from open_loop_parts import executed_plans  # a sibling script, not a package
 
 
 @torch.inference_mode()
@@ -35,12 +38,8 @@ def shifts(path: str, data, early: int, batch_size: int = 256) -> dict[tuple[str
     for start in range(0, len(data), batch_size):
         batch = data[torch.arange(start, min(start + batch_size, len(data)))]
         out = model(batch)
-        dist = head.distribution(out, batch)
-        choice = dist.deterministic
-        mode, lane, refined = head.split_choice(choice)
-        plain = executed_waypoints(out["plan_traj"], mode, torch.zeros_like(refined), head.dims, lane)
-        executed = head.action(dist, out["plan_traj"], choice)
-        moved = (executed.reshape(-1, 6, 2) - plain.reshape(-1, 6, 2))[:, 1, 0]
+        _, lane, plain, executed = executed_plans(head, out, batch)
+        moved = (executed - plain)[:, 1, 0]
         changed = (lane != 0) if lane is not None else torch.zeros_like(moved, dtype=torch.bool)
         for i, (scenario, step) in enumerate(zip(batch["meta"]["scenario"].tolist(), batch["meta"]["step"].tolist(),
                                                  strict=True)):
