@@ -8,7 +8,9 @@ lane-changing heads changed lane in nominal episodes. The anchor adds
 
 to the PPO loss: the prior's mean refinement is 0 and its lane choice is keep, so on states like the expert's
 the anchor pulls the policy back to the pretrained plan, while the states where PPO has something to gain (the
-adversarial ones) stay free, apart from the usual ``kl_coeff`` prior term. The prior's outputs on the anchor
+adversarial ones) stay free, apart from the usual ``kl_coeff`` prior term. ``ppo.anchor_max_criticality`` < 1 also
+leaves out the nominal states where a car is about to come close (the dataset's ``critical`` label), the ones
+that look like an adversary's opening. The prior's outputs on the anchor
 states are computed once here (by the pretrained network); with the backbone frozen a minibatch of them costs only
 a head pass, and with backbone parts learning the states keep their scenes for the live backbone pass.
 """
@@ -31,16 +33,18 @@ ANCHOR_CHUNK = 512  # scenes per backbone pass while caching
 
 @torch.no_grad()
 def anchor_states(actor_critic: FocalADActorCritic, data: str | Path, split: str, samples: int, seed: int,
-                  prior: RefinementPrior | None = None) -> TensorDict:
+                  prior: RefinementPrior | None = None, max_criticality: float = 1.0) -> TensorDict:
     """[S] anchor states: ``samples`` scenes of ``data``'s ``split`` drawn without replacement with ``seed`` (all of
     them when the split is smaller), as the pretrained network's cached outputs (``CACHED_KEYS``); when the
     backbone learns (``prior`` then holds the pretrained copy), the scene keys plus those outputs under
-    ``"prior"``. ``ConfigError`` naming the dataset when it cannot be opened."""
+    ``"prior"``. ``max_criticality`` < 1 draws only scenes where no present agent's ``critical`` label (the
+    dataset's, in [0, 1]) exceeds it. ``ConfigError`` naming the dataset when it cannot be opened."""
     try:
         scenes = open_split(data, split)
     except DatasetError as err:  # no manifest, no such split, a bad shard: one line naming the file
         raise ConfigError(f"finetune: anchor_data={str(data)!r}, anchor_split={split!r}: {err}") from None
-    order = torch.randperm(len(scenes), generator=torch.Generator().manual_seed(seed))[:samples]
+    order = torch.randperm(len(scenes), generator=torch.Generator().manual_seed(seed))
+    order = order[:samples] if max_criticality >= 1.0 else _calm(scenes, order, samples, max_criticality)
     device = next(actor_critic.parameters()).device
     parts = []
     for start in range(0, len(order), ANCHOR_CHUNK):
@@ -56,3 +60,22 @@ def anchor_states(actor_critic: FocalADActorCritic, data: str | Path, split: str
                              "network")
         prior.cache(states)
     return states
+
+
+def scene_criticality(scene) -> torch.Tensor:
+    """[...] the largest ``critical`` label [..., N] among the agents present now (0 with none present)."""
+    present = scene["agents_valid"][..., -1].bool()
+    return (scene["critical"] * present).amax(-1)
+
+
+def _calm(scenes, order: torch.Tensor, samples: int, max_criticality: float) -> torch.Tensor:
+    """The first ``samples`` indices of ``order`` whose :func:`scene_criticality` is at most ``max_criticality``
+    (all such, if fewer)."""
+    kept, count = [], 0
+    for start in range(0, len(order), ANCHOR_CHUNK):
+        index = order[start:start + ANCHOR_CHUNK]
+        kept.append(index[scene_criticality(scenes[index]) <= max_criticality])
+        count += len(kept[-1])
+        if count >= samples:
+            break
+    return torch.cat(kept)[:samples]

@@ -166,7 +166,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
         pretrained = load_checkpoint(init, map_location=device)[0] if resume else model
     prior = RefinementPrior(actor_critic.refinement, pretrained)
     anchor = (anchor_states(actor_critic, config.anchor_data, config.anchor_split, ppo.anchor_samples, ppo.seed,
-                            prior) if ppo.anchor_coeff > 0 else None)
+                            prior, ppo.anchor_max_criticality) if ppo.anchor_coeff > 0 else None)
     imitation = (ImitationTerm(config.anchor_data, config.anchor_split, ppo.bc_samples, ppo.bc_batch_size,
                                config.imitation, ppo.seed, device)
                  if ppo.bc_coeff > 0 and actor_critic.backbone_learns else None)

@@ -58,6 +58,11 @@ class PPOConfig:
                                    doc="σ (m/s², m) at which the anchor scores the mean refinement's shift, instead "
                                        "of the exploration σ (≈1 m/s², where a 0.05 m/s² brake is nearly free yet "
                                        "adds 6.5% open-loop L2); 0: the exploration σ")
+    anchor_max_criticality: float = param(1.0, low=0.0, high=1.0,
+                                          doc="the anchor draws only dataset scenes where no present agent's "
+                                              "criticality label exceeds this (1: every scene): it holds the plan "
+                                              "where nothing is critical and leaves RL free where a car is about "
+                                              "to come close, as an adversary does")
     anchor_samples: int = param(4096, low=1, high=10_000_000,
                                 doc="dataset scenes the anchor draws its minibatches from (cached once)")
     value_hidden_dim: int = param(128, low=8, high=4096, doc="width of the value MLP")

@@ -339,6 +339,14 @@ def test_anchor_states_cache_the_backbone_on_a_dataset_split(monkeypatch):
     order = torch.randperm(10, generator=torch.Generator().manual_seed(0))[:6]
     torch.testing.assert_close(states["plan_traj"], ac.backbone(scenes[order])["plan_traj"])
     assert anchor_module.anchor_states(ac, "x", "y", samples=100, seed=0).batch_size == torch.Size([10])
+    scenes["critical"][:, 0] = torch.linspace(0.0, 0.9, 10)  # scene i: its first agent's label 0.1 · i
+    scenes["agents_valid"][:, 0, -1] = True
+    scenes["critical"][:5, 1] = 0.95  # scenes 0-4: a second agent, absent, would be the most critical
+    calm = anchor_module.anchor_states(ac, "x", "y", samples=3, seed=0, max_criticality=0.45)
+    expected = [int(i) for i in torch.randperm(10, generator=torch.Generator().manual_seed(0)) if i < 5][:3]
+    torch.testing.assert_close(calm["plan_traj"], ac.backbone(scenes[torch.tensor(expected)])["plan_traj"])
+    assert anchor_module.anchor_states(ac, "x", "y", samples=100, seed=0, max_criticality=0.45).batch_size == \
+        torch.Size([5])  # fewer calm scenes than asked for: all of them
     monkeypatch.undo()
     with pytest.raises(ConfigError, match=r"anchor_data='/nonexistent/data', anchor_split='nominal-train'.*manifest"):
         anchor_module.anchor_states(ac, "/nonexistent/data", "nominal-train", 6, 0)
