@@ -37,6 +37,8 @@ ROUND8_PAIRS="e2e-query-rule-anchor:e2e-query-rule e2e-query-rule-anchor:head e2
 # the ninth round (README): the anchor at σ 0.6; one arm, not gated
 ROUND9="e2e-query-rule-anchor-mid"
 ROUND9_PAIRS="e2e-query-rule-anchor-mid:e2e-query-rule e2e-query-rule-anchor-mid:e2e-query-rule-anchor e2e-query-rule-anchor-mid:head e2e-query-rule-anchor-mid:scene-query-rule e2e-query-rule-anchor-mid:escape-rule e2e-query-rule-anchor-mid:pretrained"
+ROUND10="e2e-query-rule-anchor-calm"
+ROUND10_PAIRS="e2e-query-rule-anchor-calm:e2e-query-rule e2e-query-rule-anchor-calm:e2e-query-rule-anchor e2e-query-rule-anchor-calm:head e2e-query-rule-anchor-calm:scene-query-rule e2e-query-rule-anchor-calm:escape-rule e2e-query-rule-anchor-calm:pretrained"
 # the pairs of a round whose arm A has runs among FILES, and whose arm B has too where B is one of the round's own
 # (here-strings, not `echo | grep -q`: under pipefail grep's early exit can kill echo and silently drop a pair)
 present() {
@@ -46,7 +48,7 @@ present() {
 }
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 $ROUND7 $ROUND8 $ROUND9 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
+  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 $ROUND7 $ROUND8 $ROUND9 $ROUND10 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
   FILES=$(echo "$ALL" | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
   FOLLOW=$ALL                                                             # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
@@ -63,7 +65,15 @@ for D in 1.0 0.5; do
   SEVENTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND7 | sed 's/ /|/g'))-s[0-9]" || true)
   EIGHTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND8 | sed 's/ /|/g'))-s[0-9]" || true)
   NINTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND9 | sed 's/ /|/g'))-s[0-9]" || true)
+  TENTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND10 | sed 's/ /|/g'))-s[0-9]" || true)
   BOUNDS=$(ls docs/results/test_d${D}_bounds.json.gz 2>/dev/null || true)
+  if [[ -n $TENTH ]]; then
+    PRESENT10=$(present "$ROUND10" "$ROUND10_PAIRS" "$TENTH")
+    $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH $NINTH $TENTH \
+      --recipes $REFS idm-planner lookahead-expert --paired $PRESENT10 \
+      --title "Test block, difficulty $D: the tenth round beside the earlier recipes, every seed's last checkpoint" \
+      --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH $NINTH $TENTH)" --out $R/test_round10_d$D.md > /dev/null
+  fi
   if [[ -n $NINTH ]]; then
     PRESENT9=$(present "$ROUND9" "$ROUND9_PAIRS" "$NINTH")
     $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH $NINTH \
