@@ -262,7 +262,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                 estimate_advantages(batch, actor_critic, ppo.gamma, lmbda, return_scale)
                 ev_before = explained_variance(batch)
                 inputs = UpdateInputs(batch.reshape(-1), actor_critic, prior, optimizer, ppo, kl_coeff.value,
-                                      faults, train_actor=not warming_up, epochs=ppo.epochs, anchor=anchor,
+                                      faults, train_actor=not warming_up, epochs=ppo.epochs,
+                                      anchor=anchor if frames_done >= ppo.anchor_from_frames else None,
                                       imitation=imitation)
                 if warming_up:  # the targets bootstrap from the critic itself: re-estimate as it learns
                     for _ in range(WARMUP_REFITS):

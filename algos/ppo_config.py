@@ -63,6 +63,9 @@ class PPOConfig:
                                               "criticality label exceeds this (1: every scene): it holds the plan "
                                               "where nothing is critical and leaves RL free where a car is about "
                                               "to come close, as an adversary does")
+    anchor_from_frames: int = param(0, low=0, high=1_000_000_000,
+                                    doc="frames collected before the anchor acts (0: from the first update): PPO "
+                                        "first finds what the reward asks for, then the anchor holds calm traffic")
     anchor_samples: int = param(4096, low=1, high=10_000_000,
                                 doc="dataset scenes the anchor draws its minibatches from (cached once)")
     value_hidden_dim: int = param(128, low=8, high=4096, doc="width of the value MLP")

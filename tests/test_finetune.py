@@ -203,3 +203,21 @@ def test_a_gap_net_with_its_own_step_holds_it_while_the_others_decay_and_a_resum
                                   and k != "refinement.log_std"])
     code = main([*common, "--set", "ppo.total_frames=48", "--resume"])
     assert code == 2 and "ppo.gap_lr" in capsys.readouterr().err
+
+
+def test_the_anchor_acts_only_from_anchor_from_frames(pretrained, tmp_path, monkeypatch):
+    from tensordict import TensorDict
+
+    from focalad_rl.algos import finetune as finetune_module
+
+    def calm_states(actor_critic, *args, **kwargs):  # the anchor's states without a dataset: 8 empty scenes
+        return TensorDict(actor_critic.backbone(S.empty_scene((8,))), batch_size=[8])
+
+    monkeypatch.setattr(finetune_module, "anchor_states", calm_states)
+    run = tmp_path / "late-anchor"
+    assert main(["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, "--set", "ppo.total_frames=48",
+                 "--set", "ppo.anchor_coeff=0.5", "--set", "ppo.anchor_from_frames=32"]) == 0
+    history = json.loads((run / "metrics.json").read_text())["history"]
+    assert [h["frames"] for h in history] == [16, 32, 48] and history[0]["warmup"]
+    assert "anchor_kl" not in history[1] and "grad_norm_anchor" not in history[1]  # 16 frames in: not yet
+    assert history[2]["anchor_kl"] >= 0 and history[2]["grad_norm_anchor"] >= 0  # from 32 frames on
