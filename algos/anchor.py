@@ -45,6 +45,9 @@ def anchor_states(actor_critic: FocalADActorCritic, data: str | Path, split: str
         raise ConfigError(f"finetune: anchor_data={str(data)!r}, anchor_split={split!r}: {err}") from None
     order = torch.randperm(len(scenes), generator=torch.Generator().manual_seed(seed))
     order = order[:samples] if max_criticality >= 1.0 else _calm(scenes, order, samples, max_criticality)
+    if len(order) == 0 and max_criticality < 1.0:
+        raise ConfigError(f"finetune: ppo.anchor_max_criticality={max_criticality} leaves no scene of "
+                          f"anchor_data={str(data)!r}, anchor_split={split!r} (allowed range [0, 1]; 1 keeps all)")
     device = next(actor_critic.parameters()).device
     parts = []
     for start in range(0, len(order), ANCHOR_CHUNK):

@@ -347,6 +347,9 @@ def test_anchor_states_cache_the_backbone_on_a_dataset_split(monkeypatch):
     torch.testing.assert_close(calm["plan_traj"], ac.backbone(scenes[torch.tensor(expected)])["plan_traj"])
     assert anchor_module.anchor_states(ac, "x", "y", samples=100, seed=0, max_criticality=0.45).batch_size == \
         torch.Size([5])  # fewer calm scenes than asked for: all of them
+    scenes["critical"][:, 0] = 0.9
+    with pytest.raises(ConfigError, match=r"anchor_max_criticality=0.45 leaves no scene of anchor_data='x'"):
+        anchor_module.anchor_states(ac, "x", "y", samples=3, seed=0, max_criticality=0.45)
     monkeypatch.undo()
     with pytest.raises(ConfigError, match=r"anchor_data='/nonexistent/data', anchor_split='nominal-train'.*manifest"):
         anchor_module.anchor_states(ac, "/nonexistent/data", "nominal-train", 6, 0)
