@@ -53,12 +53,15 @@ VALUE_KEY = "state_value"
 STEP_KEY = "step_count"  # decisions since the episode's reset (torchrl's StepCounter in algos/finetune_env.py)
 
 
-def backbone_outputs(model: FocalAD, scene: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+def backbone_outputs(model: FocalAD, scene: Mapping[str, torch.Tensor], extra: tuple[str, ...] = ()
+                     ) -> dict[str, torch.Tensor]:
     """{key: tensor} for CACHED_KEYS from scene tensors with batch dims [...] (masks int8 or bool): ``model``'s
-    outputs the head and the critic read, and the scene readings of :data:`SCENE_INPUTS`."""
+    outputs the head and the critic read, and the scene readings of :data:`SCENE_INPUTS`; plus the FocalAD
+    outputs named in ``extra`` (e.g. ``scores``, for a loss on them)."""
     fields = S.with_bool_masks({k: scene[k] for k in SCENE_KEYS})
     out = model(TensorDict(fields, batch_size=fields["agents"].shape[:-3]))
-    return with_scene_inputs({k: out.get(k) for k in CACHED_KEYS if k not in SCENE_INPUTS}, fields)
+    keys = [k for k in CACHED_KEYS if k not in SCENE_INPUTS] + list(extra)
+    return with_scene_inputs({k: out.get(k) for k in keys}, fields)
 
 
 def backbone_modules(model: FocalAD) -> dict[str, nn.Module]:
@@ -107,9 +110,9 @@ class FocalADActorCritic(nn.Module):
         self.model.eval()  # the backbone never runs with dropout, learning or not
         return self
 
-    def features(self, scene: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def features(self, scene: Mapping[str, torch.Tensor], extra: tuple[str, ...] = ()) -> dict[str, torch.Tensor]:
         """:func:`backbone_outputs` of this actor's FocalAD: differentiable in the learning backbone parts."""
-        return backbone_outputs(self.model, scene)
+        return backbone_outputs(self.model, scene, extra)
 
     @torch.no_grad()
     def backbone(self, scene: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:

@@ -15,7 +15,8 @@ The story, top to bottom:
 4. build the mixture envs (curriculum: the adversarial share ramps 0.1 → 0.9; optional online adversary pool)
    and the ``ppo.collector`` backend that steps them;
 5. for each collected batch: cache the backbone's outputs for the next states (and the pretrained network's for
-   the prior when the backbone learns), normalise rewards, GAE; the first
+   the prior when the backbone learns), with ``ppo.hindsight_score_coeff`` > 0 label ELAI's score targets from
+   the batch's own next 6 s (``algos/hindsight.py``), normalise rewards, GAE; the first
    ``critic_warmup_iters`` batches fit only the critic, on λ = 1 Monte-Carlo targets re-estimated as it learns;
    afterwards ``ppo_update`` (``algos/ppo_update.py``); adapt the KL coefficient;
 6. log return, failure rate, explained variance (before the update), KL to the prior, clip fraction, gradient
@@ -45,6 +46,7 @@ from focalad_rl.algos.adversary_pool import AdversaryPool, PoolConfig
 from focalad_rl.algos.anchor import anchor_states
 from focalad_rl.algos.collectors import make_collector
 from focalad_rl.algos.finetune_env import env_factories
+from focalad_rl.algos.hindsight import CRITICAL_KEY, KNOWN_KEY, write_hindsight_targets
 from focalad_rl.algos.imitation_term import ImitationTerm
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.ppo_update import (
@@ -254,6 +256,8 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                         progress, base=group["base_lr"])
                 warming_up = iteration < ppo.critic_warmup_iters
                 cache_next_features(batch, actor_critic)
+                if ppo.hindsight_score_coeff > 0 and actor_critic.backbone_learns:  # from the batch's own futures
+                    write_hindsight_targets(batch, config.imitation.score_target)
                 if actor_critic.backbone_learns:  # the pretrained network's outputs, once per batch
                     prior.cache(batch)
                 if return_scale is not None:
@@ -288,7 +292,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                 record = {"iteration": iteration, "frames": frames_done, "warmup": warming_up,
                           "adversarial_share": ppo.curriculum.adversarial_share(progress),
                           "frames_per_s": (frames_done - frames_at_start) / max(time.perf_counter() - started, 1e-9),
-                          "batch": batch.numel(), **_episode_stats(batch),
+                          "batch": batch.numel(), **_episode_stats(batch), **_hindsight_stats(batch),
                           **_executed_stats(batch, actor_critic.refinement), **stats,
                           "explained_variance": ev_before, "kl_coeff": kl_coeff.value,
                           "return_std": return_scale.std if return_scale else 1.0,
@@ -371,6 +375,17 @@ def evaluate_during_training(actor_critic: FocalADActorCritic, config: FinetuneC
         for scenario, row in table["scenarios"].items():
             out[f"{name}_failure_{scenario}"] = float(row["failure"]["rate"])
     return out
+
+
+def _hindsight_stats(batch) -> dict:
+    """{"hindsight_labelled": share of the batch's decisions labelled, "hindsight_critical": share of those where
+    some agent came critically close (label ≥ 0.5)} when the hindsight score term is on, else {}."""
+    if batch.get(CRITICAL_KEY, None) is None:
+        return {}
+    known = batch[KNOWN_KEY]
+    critical = (batch[CRITICAL_KEY].max(-1).values >= 0.5) & known
+    return {"hindsight_labelled": float(known.float().mean()),
+            "hindsight_critical": float(critical.sum() / known.sum().clamp(min=1))}
 
 
 def _episode_stats(batch) -> dict:

@@ -1,9 +1,8 @@
 """The fine-tuning environment: the suite's mixture env as torchrl sees it during PPO.
 
-``GymWrapper`` (reading ``crashed`` from info; the action is the 12 executed waypoints) → ``StepCounter``
-(``step_count``, which the collection policy reads to hold its exploration noise) → ``RewardSum`` (episode return
-in ``episode_reward``). ``num_envs``
-copies, each with its share of the curriculum: the adversarial probability ramps over ``ramp_frames / num_envs``
+``GymWrapper`` (reading ``crashed`` and ``agent_ids`` from info; the action is the 12 executed waypoints) →
+``StepCounter`` (``step_count``, which the collection policy reads to hold its exploration noise) → ``RewardSum``
+(episode return in ``episode_reward``). ``num_envs`` copies, each with its share of the curriculum: the adversarial probability ramps over ``ramp_frames / num_envs``
 of its own steps, so the schedule is the same whichever process steps the copy. A collector worker (or the
 single process) runs its copies in a ``SerialEnv`` built by :class:`BatchedEnvFactory`.
 """
@@ -15,13 +14,16 @@ from typing import Any
 
 import highway_env  # noqa: F401  (spawned workers start with an empty registry)
 import torch
-from torchrl.data import Categorical
+from torchrl.data import Categorical, Unbounded
 from torchrl.envs import Compose, GymWrapper, RewardSum, SerialEnv, StepCounter, TransformedEnv
 from torchrl.envs.gym_like import default_info_dict_reader
 
 import focalad_rl.envs as suite
+from focalad_rl import scene as S
 
 BOOL_SPEC = Categorical(2, shape=(), dtype=torch.bool)
+#: the simulator's stable vehicle id in each agent slot (-1 empty), per step: what hindsight labels track
+IDS_SPEC = Unbounded(shape=(S.NUM_AGENTS,), dtype=torch.int64)
 
 
 @dataclass(eq=False)  # hashable by identity: torchrl puts the factories in a set
@@ -40,7 +42,8 @@ class FinetuneEnvFactory:
     def __call__(self):
         base = GymWrapper(suite.make(self.env_id, config=dict(self.config)))
         # declared bool (the env's info is a bool): inferred, the spec said float32 and check_env_specs failed
-        base.set_info_dict_reader(default_info_dict_reader(["crashed"], spec={"crashed": BOOL_SPEC}))
+        base.set_info_dict_reader(default_info_dict_reader(["crashed", "agent_ids"],
+                                                           spec={"crashed": BOOL_SPEC, "agent_ids": IDS_SPEC}))
         return TransformedEnv(base, Compose(StepCounter(), RewardSum()))  # step_count: held exploration noise
 
 

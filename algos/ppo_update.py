@@ -4,10 +4,10 @@
     stats = ppo_update(UpdateInputs(batch.reshape(-1), actor_critic, prior, optimizer, ppo, kl_coeff, ...))
 
 Per minibatch: the clipped surrogate on log π(choice) — the executed mode and refinement only —, minus the
-entropy bonus, plus ``kl_coeff`` · KL to the pretrained policy, plus the anchor and the imitation term when on,
-plus ``gap_coeff`` · the learned gap reading's regression on the minibatch's true gaps (a head with
-``learned_gaps``), plus ``unsafe_lane_coeff`` · −log(1 − the policy's probability of changing into a lane the
-lane-safety rule calls unsafe on those true gaps), plus the L2 value loss; one backward, then the head's, the
+entropy bonus, plus ``kl_coeff`` · KL to the pretrained policy, plus the anchor, the imitation term and the
+hindsight score term (``algos/hindsight.py``) when on, plus ``gap_coeff`` · the learned gap reading's regression
+on the minibatch's true gaps (a head with ``learned_gaps``), plus ``unsafe_lane_coeff`` · −log(1 − the policy's
+probability of changing into a lane the lane-safety rule calls unsafe on those true gaps), plus the L2 value loss; one backward, then the head's, the
 learning backbone's and the critic's gradients clipped *separately* (one shared norm lets the critic's or the
 backbone's swamp the head's). With ``ppo.gap_grad_norm`` > 0 the gap regression is a fourth group: its gradient is
 taken on its own, clipped to that norm and added after the others are clipped. With the backbone frozen every term
@@ -27,11 +27,13 @@ from torch import nn
 from torchrl.objectives.value.functional import generalized_advantage_estimate
 
 from focalad_rl.algos.actor import CACHED_KEYS, CHOICE_KEY, LOG_PROB_KEY, VALUE_KEY, FocalADActorCritic
+from focalad_rl.algos.hindsight import KNOWN_KEY, TARGET_KEY
 from focalad_rl.algos.imitation_term import ImitationTerm
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.prior import RefinementPrior, prior_inputs
 from focalad_rl.algos.return_scale import ReturnScale
 from focalad_rl.algos.training_run import FaultCounter, finite_gradients
+from focalad_rl.losses.score import score_bce
 from focalad_rl.model.refinement import GAP_KEY, LANE_KEY, lane_probabilities, unsafe_lanes
 
 BACKBONE_CHUNK = 1024  # scenes per no-grad backbone pass over the next observations
@@ -111,6 +113,7 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
     actor_params = head_params + backbone_params
     critic_params = list(ac.value_head.parameters())
     imitation = inputs.imitation if ppo.bc_coeff > 0 and ac.backbone_learns else None
+    hindsight = ppo.hindsight_score_coeff > 0 and ac.backbone_learns
     sums: dict[str, float] = {}
     first_step: dict[str, float] = {}  # measured once per update, reported as is
     steps = 0
@@ -128,7 +131,7 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
 
             if inputs.train_actor:
                 # actor: clipped surrogate over the executed choice, entropy, KL to the pretrained policy
-                policy_inputs = _policy_inputs(ac, minibatch)
+                policy_inputs = _policy_inputs(ac, minibatch, ("scores",) if hindsight else ())
                 dist = ac.distribution(policy_inputs)
                 log_ratio = dist.log_prob(minibatch[CHOICE_KEY]) - minibatch[LOG_PROB_KEY]
                 ratio = log_ratio.exp()
@@ -154,6 +157,12 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
                     actor_terms["bc"] = ppo.bc_coeff * bc["total"]
                     loss = loss + actor_terms["bc"]
                     terms.update({f"bc_{k}": bc[k].detach() for k in ("total", "plan", "motion", "fla", "score")})
+                if hindsight:  # where the batch's own episodes came close: ELAI's scores learn to rank them
+                    present = minibatch["agents_valid"][..., -1].bool() & minibatch[KNOWN_KEY][..., None]
+                    bce = score_bce(policy_inputs["scores"], minibatch[TARGET_KEY], present)
+                    actor_terms["hindsight_score"] = ppo.hindsight_score_coeff * bce
+                    loss = loss + actor_terms["hindsight_score"]
+                    terms["hindsight_bce"] = bce.detach()
                 if ac.refinement.learned_gaps and ppo.gap_coeff > 0:  # the scene's gaps: a target, never an input
                     predicted, true = ac.refinement.predicted_gaps(policy_inputs), minibatch[GAP_KEY].to(ratio.dtype)
                     gap_term = actor_terms["gaps"] = ppo.gap_coeff * nn.functional.smooth_l1_loss(predicted, true)
@@ -208,9 +217,10 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
     return {**means, **first_step, "gradient_steps": float(steps)}
 
 
-def _policy_inputs(ac: FocalADActorCritic, states: TensorDictBase):
-    """What the policy reads at ``states``: the live backbone's outputs when it learns, else the cached ones."""
-    return ac.features(states) if ac.backbone_learns else states
+def _policy_inputs(ac: FocalADActorCritic, states: TensorDictBase, extra: tuple[str, ...] = ()):
+    """What the policy reads at ``states``: the live backbone's outputs (and the ``extra`` ones) when it learns,
+    else the cached ones."""
+    return ac.features(states, extra) if ac.backbone_learns else states
 
 
 def _add_clipped(params: list[torch.nn.Parameter], grads, max_norm: float) -> tuple[bool, float]:

@@ -1,6 +1,6 @@
 """FocalAD itself learning under PPO (``ppo.head.train``): the ratio of an unchanged policy is 1 whichever parts
-learn, gradients reach exactly the named parts, the prior's network stays frozen, the imitation term acts only
-with a weight, and the executed-segment policy scores what the env executes.
+learn, gradients reach exactly the named parts, the prior's network stays frozen, the imitation and hindsight
+score terms act only with a weight, and the executed-segment policy scores what the env executes.
 
 Real numbers: a tiny FocalAD, one Collector batch from the fine-tuning env, the real update.
 """
@@ -21,6 +21,7 @@ import focalad_rl.envs  # noqa: F401  (registers the focalad/* ids)
 from focalad_rl.algos import imitation_term as imitation_module
 from focalad_rl.algos.actor import ACTION_KEY, CHOICE_KEY, LOG_PROB_KEY, collection_policy, make_actor_critic
 from focalad_rl.algos.finetune_env import FinetuneEnvFactory
+from focalad_rl.algos.hindsight import KNOWN_KEY, TARGET_KEY, write_hindsight_targets
 from focalad_rl.algos.imitation_term import ImitationTerm
 from focalad_rl.algos.ppo_config import PPOConfig
 from focalad_rl.algos.ppo_update import UpdateInputs, ppo_update
@@ -171,6 +172,30 @@ def test_the_imitation_term_acts_only_with_a_weight_and_only_on_the_backbone(col
     ppo_update(inputs)
     assert all(torch.equal(a, b) for a, b in zip(moved[0.0], plain.model.parameters(), strict=True))
     assert not all(torch.equal(a, b) for a, b in zip(moved[1.0], plain.model.parameters(), strict=True))
+
+
+def test_the_hindsight_score_term_reaches_elai_only_with_a_weight_and_keeps_the_ratio(collected):
+    batch, _ = collected
+    batch = batch.clone()
+    # the env's ids, read every step: within an episode a step's root ids are the previous step's next ids
+    same_episode = ~batch["next", "done"].squeeze(-1)[:-1]
+    assert torch.equal(batch["agent_ids"][1:][same_episode], batch["next", "agent_ids"][:-1][same_episode])
+    write_hindsight_targets(batch, "critical_or_leader")
+    assert batch[KNOWN_KEY].any() and float(batch[TARGET_KEY].max()) > 0
+    elai = {}
+    for train, coeff in ((("all",), 0.0), (("all",), 1.0), (("head",), 1.0)):
+        ac = actor(train)
+        inputs, _ = update_inputs(ac, batch, one_step_ppo(hindsight_score_coeff=coeff))
+        stats = ppo_update(inputs)
+        assert stats["first_ratio_max_dev"] < 1e-5
+        on = coeff > 0 and ac.backbone_learns  # a frozen backbone has no scores to teach
+        assert ("grad_norm_hindsight_score" in stats) == on and ("hindsight_bce" in stats) == on
+        if on:
+            assert stats["grad_norm_hindsight_score"] > 0 and stats["hindsight_bce"] > 0
+        elai[train, coeff] = [p.detach().clone() for p in ac.model.elai.parameters()]
+    assert not all(torch.equal(a, b) for a, b in zip(elai[("all",), 0.0], elai[("all",), 1.0], strict=True))
+    fresh = [p.detach() for p in actor(("head",)).model.elai.parameters()]
+    assert all(torch.equal(a, b) for a, b in zip(elai[("head",), 1.0], fresh, strict=True))
 
 
 def test_naming_a_part_the_model_lacks_or_a_refinement_action_for_a_learning_backbone_is_refused():

@@ -41,6 +41,8 @@ ROUND10="e2e-query-rule-anchor-calm"
 ROUND10_PAIRS="e2e-query-rule-anchor-calm:e2e-query-rule e2e-query-rule-anchor-calm:e2e-query-rule-anchor e2e-query-rule-anchor-calm:head e2e-query-rule-anchor-calm:scene-query-rule e2e-query-rule-anchor-calm:escape-rule e2e-query-rule-anchor-calm:pretrained"
 ROUND11="e2e-query-rule-anchor-calm-late"
 ROUND11_PAIRS="e2e-query-rule-anchor-calm-late:e2e-query-rule e2e-query-rule-anchor-calm-late:e2e-query-rule-anchor-calm e2e-query-rule-anchor-calm-late:head e2e-query-rule-anchor-calm-late:scene-query-rule e2e-query-rule-anchor-calm-late:escape-rule e2e-query-rule-anchor-calm-late:pretrained"
+ROUND12="e2e-query-rule-hindsight"
+ROUND12_PAIRS="e2e-query-rule-hindsight:e2e-query-rule e2e-query-rule-hindsight:head e2e-query-rule-hindsight:scene-query-rule e2e-query-rule-hindsight:sparse-query-rule e2e-query-rule-hindsight:escape-rule e2e-query-rule-hindsight:pretrained"
 # the pairs of a round whose arm A has runs among FILES, and whose arm B has too where B is one of the round's own
 # (here-strings, not `echo | grep -q`: under pipefail grep's early exit can kill echo and silently drop a pair)
 present() {
@@ -50,7 +52,7 @@ present() {
 }
 for D in 1.0 0.5; do
   REF=docs/results/test_d$D.json.gz
-  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 $ROUND7 $ROUND8 $ROUND9 $ROUND10 $ROUND11 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
+  ALL=$(ls $R/test_*_d$D.json.gz | grep -v -E "test_($(echo $ROUND2 $ROUND3 $ROUND4 $ROUND5 $ROUND6 $ROUND7 $ROUND8 $ROUND9 $ROUND10 $ROUND11 $ROUND12 | sed 's/ /|/g'))-s[0-9]")  # rounds one, follow-ups
   FILES=$(echo "$ALL" | grep -v -E "$(echo $FOLLOWUPS | sed 's/ /|/g')")  # each run or group of runs
   FOLLOW=$ALL                                                             # ... and the follow-ups
   $PY experiments/e2e_finetune/seed_table.py $REF $FILES --recipes $REFS --paired $PAIRS \
@@ -69,7 +71,15 @@ for D in 1.0 0.5; do
   NINTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND9 | sed 's/ /|/g'))-s[0-9]" || true)
   TENTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND10 | sed 's/ /|/g'))-s[0-9]" || true)
   ELEVENTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND11 | sed 's/ /|/g'))-s[0-9]" || true)
+  TWELFTH=$(ls $R/test_*_d$D.json.gz | grep -E "test_($(echo $ROUND12 | sed 's/ /|/g'))-s[0-9]" || true)
   BOUNDS=$(ls docs/results/test_d${D}_bounds.json.gz 2>/dev/null || true)
+  if [[ -n $TWELFTH ]]; then
+    PRESENT12=$(present "$ROUND12" "$ROUND12_PAIRS" "$TWELFTH")
+    $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH $NINTH $TENTH $ELEVENTH $TWELFTH \
+      --recipes $REFS idm-planner lookahead-expert --paired $PRESENT12 \
+      --title "Test block, difficulty $D: the twelfth round beside the earlier recipes, every seed's last checkpoint" \
+      --commands "bash experiments/e2e_finetune/tables.sh  # inputs: $REF $(echo $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH $NINTH $TENTH $ELEVENTH $TWELFTH)" --out $R/test_round12_d$D.md > /dev/null
+  fi
   if [[ -n $ELEVENTH ]]; then
     PRESENT11=$(present "$ROUND11" "$ROUND11_PAIRS" "$ELEVENTH")
     $PY experiments/e2e_finetune/seed_table.py $REF $BOUNDS $ALL $SECOND $THIRD $FOURTH $FIFTH $SIXTH $SEVENTH $EIGHTH $NINTH $TENTH $ELEVENTH \

@@ -35,6 +35,8 @@
 #              configs/finetune_e2e_query_rule_anchor_calm.yaml)
 #   e2e-query-rule-anchor-calm-late  the same with the anchor on from half-way (51,200 frames;
 #              configs/finetune_e2e_query_rule_anchor_calm_late.yaml)
+#   e2e-query-rule-hindsight  e2e-query-rule with ELAI's scores also taught which agents came close in the
+#              batch's own next 6 s (configs/finetune_e2e_query_rule_hindsight.yaml)
 #   sb3-bc     (f) SB3 PPO warm-started by behaviour cloning on the same data, trained where (c) trains
 #              (configs/sb3_bc.yaml; training envs seeded 100*SEED ...; the closed-loop scoring is left to the study)
 # Each run writes runs/finetune/e2e-study/RECIPE-sSEED/ and RECIPE-sSEED.log; a run directory that already holds
@@ -71,9 +73,10 @@ one() {
     e2e-query-rule-anchor-mid) config=configs/finetune_e2e_query_rule_anchor_mid.yaml ;;
     e2e-query-rule-anchor-calm) config=configs/finetune_e2e_query_rule_anchor_calm.yaml ;;
     e2e-query-rule-anchor-calm-late) config=configs/finetune_e2e_query_rule_anchor_calm_late.yaml ;;
+    e2e-query-rule-hindsight) config=configs/finetune_e2e_query_rule_hindsight.yaml ;;
     e2e-rear) config=configs/finetune_e2e_rear.yaml; init=runs/pretrain/focalad-rear/checkpoints/last ;;
     sb3-bc) config=configs/sb3_bc.yaml ;;
-    *) echo "unknown recipe '$recipe' (head, scene, e2e, sparse-e2e, e2e-rear, e2e-tokens, scene-tokens, e2e-motion, scene-motion, e2e-safe, e2e-gaps, scene-gaps, e2e-gaps-safe, e2e-query, scene-query, e2e-query-step, scene-query-step, sparse-query-step, e2e-query-rule, scene-query-rule, sparse-query-rule, e2e-query-rule-bc, e2e-query-rule-anchor, e2e-query-rule-anchor-mid, e2e-query-rule-anchor-calm, e2e-query-rule-anchor-calm-late, sb3-bc)" >&2; return 2 ;;
+    *) echo "unknown recipe '$recipe' (head, scene, e2e, sparse-e2e, e2e-rear, e2e-tokens, scene-tokens, e2e-motion, scene-motion, e2e-safe, e2e-gaps, scene-gaps, e2e-gaps-safe, e2e-query, scene-query, e2e-query-step, scene-query-step, sparse-query-step, e2e-query-rule, scene-query-rule, sparse-query-rule, e2e-query-rule-bc, e2e-query-rule-anchor, e2e-query-rule-anchor-mid, e2e-query-rule-anchor-calm, e2e-query-rule-anchor-calm-late, e2e-query-rule-hindsight, sb3-bc)" >&2; return 2 ;;
   esac
   local run="$OUT/$recipe-s$seed"
   [[ -e $run/metrics.json ]] && { echo "skip $run (done)"; return 0; }
