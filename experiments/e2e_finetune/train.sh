@@ -76,7 +76,8 @@ one() {
     e2e-query-rule-hindsight) config=configs/finetune_e2e_query_rule_hindsight.yaml ;;
     e2e-rear) config=configs/finetune_e2e_rear.yaml; init=runs/pretrain/focalad-rear/checkpoints/last ;;
     sb3-bc) config=configs/sb3_bc.yaml ;;
-    *) echo "unknown recipe '$recipe' (head, scene, e2e, sparse-e2e, e2e-rear, e2e-tokens, scene-tokens, e2e-motion, scene-motion, e2e-safe, e2e-gaps, scene-gaps, e2e-gaps-safe, e2e-query, scene-query, e2e-query-step, scene-query-step, sparse-query-step, e2e-query-rule, scene-query-rule, sparse-query-rule, e2e-query-rule-bc, e2e-query-rule-anchor, e2e-query-rule-anchor-mid, e2e-query-rule-anchor-calm, e2e-query-rule-anchor-calm-late, e2e-query-rule-hindsight, sb3-bc)" >&2; return 2 ;;
+    *) echo "unknown recipe '$recipe' ($(grep -oE '^    [a-z0-9-]+\)' "$SCRIPT" | tr -d ' )' | paste -sd, | sed 's/,/, /g'))" >&2
+       return 2 ;;
   esac
   local run="$OUT/$recipe-s$seed"
   [[ -e $run/metrics.json ]] && { echo "skip $run (done)"; return 0; }
@@ -91,5 +92,5 @@ one() {
   echo "$(date -u +%FT%TZ) end $run"
 }
 export -f one
-export OUT
+export OUT SCRIPT="$PWD/experiments/e2e_finetune/train.sh"  # the unknown-recipe message lists its case labels
 printf '%s\n' "$@" | xargs -P "${PARALLEL:-2}" -I{} bash -c 'one {}'
