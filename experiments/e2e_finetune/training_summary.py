@@ -12,10 +12,10 @@ import json
 import math
 from pathlib import Path
 
-KEYS = ("grad_norm_policy", "grad_norm_kl", "grad_norm_anchor", "grad_norm_bc", "grad_norm_gaps", "grad_norm_gap_group", "grad_norm_unsafe_lane",
+KEYS = ("grad_norm_policy", "grad_norm_kl", "grad_norm_anchor", "grad_norm_bc", "grad_norm_hindsight_score", "grad_norm_gaps", "grad_norm_gap_group", "grad_norm_unsafe_lane",
         "grad_norm_actor", "grad_norm_encoder",
         "grad_norm_elai", "grad_norm_planner", "first_ratio_max_dev", "kl_prior", "anchor_kl", "bc_total", "bc_plan",
-        "bc_fla", "gap_abs_error", "unsafe_lane_mass", "explained_variance", "executed_acceleration", "braking_share", "lane_left_share",
+        "bc_fla", "hindsight_bce", "hindsight_critical", "gap_abs_error", "unsafe_lane_mass", "explained_variance", "executed_acceleration", "braking_share", "lane_left_share",
         "lane_right_share", "failure_rate", "pool_refresh_s", "pool_blocking_s")
 LAST = 5  # batches averaged at the end of each run
 
