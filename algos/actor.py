@@ -105,6 +105,12 @@ class FocalADActorCritic(nn.Module):
         """True when some FocalAD part learns: the update then runs the backbone inside every minibatch."""
         return bool(self.learning_parts)
 
+    @property
+    def scores_learn(self) -> bool:
+        """True when ELAI's interaction scores have learning weights behind them (ELAI or the encoder learns, and
+        the model has ELAI: without it the scores are constant placeholders)."""
+        return self.model.elai is not None and bool({"elai", "encoder"} & set(self.learning_parts))
+
     def train(self, mode: bool = True) -> FocalADActorCritic:
         super().train(mode)
         self.model.eval()  # the backbone never runs with dropout, learning or not

@@ -256,7 +256,7 @@ def finetune(config: FinetuneConfig, run_dir, init: str, resume: bool = False) -
                         progress, base=group["base_lr"])
                 warming_up = iteration < ppo.critic_warmup_iters
                 cache_next_features(batch, actor_critic)
-                if ppo.hindsight_score_coeff > 0 and actor_critic.backbone_learns:  # from the batch's own futures
+                if ppo.hindsight_score_coeff > 0 and actor_critic.scores_learn:  # from the batch's own futures
                     write_hindsight_targets(batch, config.imitation.score_target)
                 if actor_critic.backbone_learns:  # the pretrained network's outputs, once per batch
                     prior.cache(batch)

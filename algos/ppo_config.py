@@ -94,8 +94,8 @@ class PPOConfig:
                                          doc="weight of the BCE of ELAI's scores against hindsight criticality "
                                              "labels of the batch's own episodes (algos/hindsight.py: how close "
                                              "each agent came in the next 6 s; target as the finetune section's "
-                                             "imitation score_target), added to every actor step; acts only on "
-                                             "backbone parts that learn; 0: off")
+                                             "imitation score_target), added to every actor step; acts only when "
+                                             "ELAI or the encoder learns (the scores' weights); 0: off")
     gap_coeff: float = param(1.0, low=0.0, high=1000.0,
                              doc="weight of the learned gap reading's smooth-L1 regression on the batch's true "
                                  "gaps (head.learned_gaps), added to every actor step; reaches the gap net and "

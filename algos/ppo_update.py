@@ -113,7 +113,7 @@ def ppo_update(inputs: UpdateInputs) -> dict[str, float]:
     actor_params = head_params + backbone_params
     critic_params = list(ac.value_head.parameters())
     imitation = inputs.imitation if ppo.bc_coeff > 0 and ac.backbone_learns else None
-    hindsight = ppo.hindsight_score_coeff > 0 and ac.backbone_learns
+    hindsight = ppo.hindsight_score_coeff > 0 and ac.scores_learn
     sums: dict[str, float] = {}
     first_step: dict[str, float] = {}  # measured once per update, reported as is
     steps = 0

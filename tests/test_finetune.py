@@ -221,3 +221,24 @@ def test_the_anchor_acts_only_from_anchor_from_frames(pretrained, tmp_path, monk
     assert [h["frames"] for h in history] == [16, 32, 48] and history[0]["warmup"]
     assert "anchor_kl" not in history[1] and "grad_norm_anchor" not in history[1]  # 16 frames in: not yet
     assert history[2]["anchor_kl"] >= 0 and history[2]["grad_norm_anchor"] >= 0  # from 32 frames on
+
+
+def test_a_learning_backbone_with_hindsight_scores_trains_and_a_resume_with_other_parts_is_refused(
+        pretrained, tmp_path, capsys):
+    run = tmp_path / "e2e"
+    e2e = ["finetune", "--init", str(pretrained), "--out", str(run), *ARGS, "--set", "ppo.head.action=executed"]
+    assert main([*e2e, "--set", "ppo.head.train=[head, elai]", "--set", "ppo.total_frames=32",
+                 "--set", "ppo.hindsight_score_coeff=1.0"]) == 0
+    history = json.loads((run / "metrics.json").read_text())["history"]
+    assert 0 < history[1]["hindsight_labelled"] <= 1 and 0 <= history[1]["hindsight_critical"] <= 1
+    assert history[1]["hindsight_bce"] > 0 and history[1]["grad_norm_hindsight_score"] > 0  # it reaches ELAI
+    before = load_file(str(pretrained / "model.safetensors"))
+    after = load_file(str(run / "checkpoints" / "last" / "model.safetensors"))
+    moved = {k.split(".")[0] for k in before if not torch.equal(before[k], after[k])}
+    assert moved == {"elai"}, moved  # only the part named learned
+    capsys.readouterr()
+    code = main([*e2e, "--set", "ppo.head.train=[head]", "--set", "ppo.total_frames=48", "--resume"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--resume with ppo.head.train=['head']" in err[0], err
+    assert "trained with ['head', 'elai']" in err[0]
+    assert load_training_state(run / "checkpoints" / "last")["frames"] == 32  # the refused resume lost nothing

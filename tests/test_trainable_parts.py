@@ -183,12 +183,13 @@ def test_the_hindsight_score_term_reaches_elai_only_with_a_weight_and_keeps_the_
     write_hindsight_targets(batch, "critical_or_leader")
     assert batch[KNOWN_KEY].any() and float(batch[TARGET_KEY].max()) > 0
     elai = {}
-    for train, coeff in ((("all",), 0.0), (("all",), 1.0), (("head",), 1.0)):
+    for train, coeff in ((("all",), 0.0), (("all",), 1.0), (("head",), 1.0), (("head", "planner"), 1.0)):
         ac = actor(train)
         inputs, _ = update_inputs(ac, batch, one_step_ppo(hindsight_score_coeff=coeff))
         stats = ppo_update(inputs)
         assert stats["first_ratio_max_dev"] < 1e-5
-        on = coeff > 0 and ac.backbone_learns  # a frozen backbone has no scores to teach
+        on = coeff > 0 and ac.scores_learn  # neither ELAI nor the encoder learning: no score weights to teach
+        assert ac.scores_learn == ("all" in train)
         assert ("grad_norm_hindsight_score" in stats) == on and ("hindsight_bce" in stats) == on
         if on:
             assert stats["grad_norm_hindsight_score"] > 0 and stats["hindsight_bce"] > 0
