@@ -2,9 +2,10 @@
 
 ``GymWrapper`` (reading ``crashed`` and ``agent_ids`` from info; the action is the 12 executed waypoints) →
 ``StepCounter`` (``step_count``, which the collection policy reads to hold its exploration noise) → ``RewardSum``
-(episode return in ``episode_reward``). ``num_envs`` copies, each with its share of the curriculum: the adversarial probability ramps over ``ramp_frames / num_envs``
-of its own steps, so the schedule is the same whichever process steps the copy. A collector worker (or the
-single process) runs its copies in a ``SerialEnv`` built by :class:`BatchedEnvFactory`.
+(episode return in ``episode_reward``). ``num_envs`` copies, each with its share of the curriculum: the
+adversarial probability ramps over ``ramp_frames / num_envs`` of its own steps, so the schedule is the same
+whichever process steps the copy. A collector worker (or the single process) runs its copies in a ``SerialEnv``
+built by :class:`BatchedEnvFactory`.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """Hindsight criticality: ELAI's score target read off the fine-tuning batch's own episodes.
 
-Pretraining teaches ELAI's scores which agents matter from nominal driving, where almost no car comes close to the
-ego (6.8% of nominal-train scenes hold an agent with criticality > 0.3). The fine-tuning batch holds the episodes
-where they do: each collected decision's next 6 s are in the batch. This module labels every decision the way the
-dataset labels its samples (:func:`focalad_rl.data.samples.criticality`: how close the agent comes to the ego over
-the decision's frame and the next 12 decisions), from what the collected episode did, so that
+Pretraining teaches ELAI's scores which agents matter from nominal driving, where a car seldom comes close to the
+ego. The fine-tuning batch holds the adversarial episodes where cars do, and each collected decision's next 6 s
+are in it. This module labels every decision the way the dataset labels its samples
+(:func:`focalad_rl.data.samples.criticality`: how close the agent comes to the ego over the decision's frame and
+the next 12 decisions), from what the collected episode did, so that
 
     hindsight_score_coeff · BCE(sigmoid(scores(s_t)), target_t)   over present agents of labelled decisions
 

@@ -7,13 +7,14 @@ Per minibatch: the clipped surrogate on log π(choice) — the executed mode and
 entropy bonus, plus ``kl_coeff`` · KL to the pretrained policy, plus the anchor, the imitation term and the
 hindsight score term (``algos/hindsight.py``) when on, plus ``gap_coeff`` · the learned gap reading's regression
 on the minibatch's true gaps (a head with ``learned_gaps``), plus ``unsafe_lane_coeff`` · −log(1 − the policy's
-probability of changing into a lane the lane-safety rule calls unsafe on those true gaps), plus the L2 value loss; one backward, then the head's, the
-learning backbone's and the critic's gradients clipped *separately* (one shared norm lets the critic's or the
-backbone's swamp the head's). With ``ppo.gap_grad_norm`` > 0 the gap regression is a fourth group: its gradient is
-taken on its own, clipped to that norm and added after the others are clipped. With the backbone frozen every term
-reads the outputs cached in the batch; with backbone parts learning the policy terms run FocalAD on the minibatch's
-scenes (eval mode, so an unchanged policy's ratio is 1: ``first_ratio_max_dev``
-measures it on the update's first minibatch), and the prior reads the frozen network's outputs cached per batch.
+probability of changing into a lane the lane-safety rule calls unsafe on those true gaps), plus the L2 value
+loss; one backward, then the head's, the learning backbone's and the critic's gradients clipped *separately* (one
+shared norm lets the critic's or the backbone's swamp the head's). With ``ppo.gap_grad_norm`` > 0 the gap
+regression is a fourth group: its gradient is taken on its own, clipped to that norm and added after the others
+are clipped. With the backbone frozen every term reads the outputs cached in the batch; with backbone parts
+learning the policy terms run FocalAD on the minibatch's scenes (eval mode, so an unchanged policy's ratio is 1:
+``first_ratio_max_dev`` measures it on the update's first minibatch), and the prior reads the frozen network's
+outputs cached per batch.
 The critic always reads the collection-time features the advantages were estimated with.
 """
 
