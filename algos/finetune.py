@@ -66,6 +66,7 @@ from focalad_rl.envs.config import check_env_section
 from focalad_rl.envs.stock import PREFIX as STOCK_PREFIX
 from focalad_rl.envs.stock import STOCK_CLASSES, STOCK_IDS, stock_env_id
 from focalad_rl.evaluation.closed_loop import compare_closed_loop
+from focalad_rl.evaluation.open_loop import CRITICAL_THRESHOLD
 from focalad_rl.evaluation.policies import FocalADPolicy
 from focalad_rl.losses.config import LossConfig
 from focalad_rl.model.head_spec import HeadSpec
@@ -379,11 +380,11 @@ def evaluate_during_training(actor_critic: FocalADActorCritic, config: FinetuneC
 
 def _hindsight_stats(batch) -> dict:
     """{"hindsight_labelled": share of the batch's decisions labelled, "hindsight_critical": share of those where
-    some agent came critically close (label ≥ 0.5)} when the hindsight score term is on, else {}."""
+    some agent came critically close (label ≥ CRITICAL_THRESHOLD, the top-k recall's)} when the hindsight score term is on, else {}."""
     if batch.get(CRITICAL_KEY, None) is None:
         return {}
     known = batch[KNOWN_KEY]
-    critical = (batch[CRITICAL_KEY].max(-1).values >= 0.5) & known
+    critical = (batch[CRITICAL_KEY].max(-1).values >= CRITICAL_THRESHOLD) & known
     return {"hindsight_labelled": float(known.float().mean()),
             "hindsight_critical": float(critical.sum() / known.sum().clamp(min=1))}
 

@@ -35,7 +35,7 @@ IDS_KEY = "agent_ids"  # [.., N] int64 simulator id per agent slot (-1 empty): t
 TARGET_KEY = "hindsight_target"  # [.., N] the score target of each decision
 KNOWN_KEY = "hindsight_known"  # [..] bool: the decision's 6 s are in the batch (or its episode ended first)
 CRITICAL_KEY = "hindsight_critical"  # [.., N] the hindsight criticality labels alone, for the logs
-_X, _Y, _LENGTH, _WIDTH = 0, 1, 6, 7  # columns of S.AGENT_FEATURE_NAMES
+_X, _Y, _LENGTH, _WIDTH = (S.AGENT_FEATURE_NAMES.index(name) for name in ("x", "y", "length", "width"))
 
 
 def hindsight_criticality(batch: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
